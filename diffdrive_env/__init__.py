@@ -1,0 +1,21 @@
+"""DiffDrive: a Gymnasium environment for judging wheeled-robot motor control by trajectory deduction.
+
+Importing this package registers the environment ids listed in ``ENV_IDS``.
+"""
+
+from gymnasium.envs.registration import register
+
+from diffdrive_env.config import EnvConfig, make_config
+from diffdrive_env.envs.diffdrive import DiffDriveEnv
+
+__version__ = "0.1.0"
+
+ENV_IDS = ("DiffDrive-v0",)
+
+register(
+    id="DiffDrive-v0",
+    entry_point="diffdrive_env.envs.diffdrive:DiffDriveEnv",
+    max_episode_steps=1000,
+)
+
+__all__ = ["DiffDriveEnv", "ENV_IDS", "EnvConfig", "make_config", "__version__"]

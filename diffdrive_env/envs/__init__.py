@@ -1,0 +1,5 @@
+"""The Gymnasium environment classes: thin junctions of robot, world and task."""
+
+from diffdrive_env.envs.diffdrive import DiffDriveEnv
+
+__all__ = ["DiffDriveEnv"]

@@ -1,0 +1,328 @@
+"""DiffDrive-v0: roam a room with a two-wheeled differential-drive robot, judged by its wheels."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+
+from diffdrive_env.config import EnvConfig, make_config
+from diffdrive_env.sim.robot import Robot
+from diffdrive_env.sim.scenes import ARENA_BOUNDS, SCENES, Scene, build_scene
+from diffdrive_env.sim.world import World
+
+
+class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
+    """
+    ## Description
+
+    A DaNI-like differential-drive robot (two motored wheels, a caster, a front range sensor)
+    roams a walled 6 m x 6 m room with obstacles, simulated with pymunk rigid-body physics:
+    motors with a time constant and a torque limit, traction limited by friction (the robot slips
+    when commands demand more), real collisions. It reproduces the testbed of Shen (2020),
+    *Trajectory deduction model based on motor motion control of wheeled robot*: the controller is
+    a black box and the trajectory deduced from the wheel speeds in ``info`` (see the
+    ``deduction`` package) is compared with the true one.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``: (left, right) wheel speed commands as a fraction of
+    ``max_wheel_speed`` (15.7 rad/s). Out-of-range values are clipped; a wrong shape or a
+    non-finite value raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(float32)`` of shape ``(num_rays + 2,)``:
+
+    | Num          | Observation                                   | Min | Max |
+    |--------------|-----------------------------------------------|-----|-----|
+    | 0..n-1       | range reading / max_range, rays right to left | 0   | 1   |
+    | n            | measured left wheel speed / max_wheel_speed   | -1  | 1   |
+    | n+1          | measured right wheel speed / max_wheel_speed  | -1  | 1   |
+
+    A range of 1 means nothing within ``max_range`` (3 m). Ray 0 points 90 degrees to the right.
+
+    ## Rewards
+
+    A weighted sum of named terms, each in ``info["rewards"]``: ``progress`` (metres driven along
+    the heading x ``progress_weight``), ``collision`` (``-collision_penalty`` per period in
+    contact), ``spin`` (``-spin_penalty`` x radians turned), ``jerk`` (``-jerk_penalty`` x squared
+    change of the normalised command).
+
+    ## Starting State
+
+    ``reset(options={"start_pose": [x, y, theta]})`` places the robot (a pose outside the arena or
+    inside an obstacle is a ``ValueError``). Otherwise the scene chooses: ``paper`` starts in the
+    lower left corner facing the room, ``empty`` at the centre facing +x, ``clutter`` at a free
+    random pose drawn from the seed together with the obstacles.
+
+    ## Episode End
+
+    Truncation after 1000 steps (50 s) by the registered ``TimeLimit``. Collisions terminate the
+    episode only with ``terminate_on_collision=True``.
+
+    ## Arguments
+
+    >>> import gymnasium as gym
+    >>> import diffdrive_env
+    >>> env = gym.make("DiffDrive-v0", scene="empty", preset="ideal", friction=2.0)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, info["pose"].tolist()
+    ((34,), [0.0, 0.0, 0.0])
+
+    | Argument      | Default     | Meaning                                                     |
+    |---------------|-------------|-------------------------------------------------------------|
+    | ``scene``     | ``"paper"`` | ``"paper"``, ``"clutter"`` or ``"empty"``                   |
+    | ``preset``    | ``"default"``| ``"default"`` (DaNI-like) or ``"ideal"`` (no slip, no noise)|
+    | ``render_mode``| ``None``   | ``"human"`` or ``"rgb_array"``                              |
+    | ``**overrides``|            | any field of ``diffdrive_env.config`` (SI units), e.g.      |
+    |               |             | ``friction``, ``wheel_radius_error=(e_L, e_R)``,            |
+    |               |             | ``track_width_error``, ``ticks_per_rev``, ``num_rays``,     |
+    |               |             | ``dt``, ``substeps``, ``terminate_on_collision``            |
+
+    ## Info
+
+    ``pose`` true [x, y, theta] of the axle midpoint (theta in (-pi, pi]); ``wheel_speeds``
+    measured [w_L, w_R] rad/s over the last period; ``wheel_speeds_cmd`` commanded [w_L, w_R]
+    rad/s; ``encoder_ticks`` cumulative [L, R] int64 (zeros with ideal encoders,
+    ``ticks_per_rev=0``); ``collision`` contact during the step; ``rewards`` the named terms;
+    ``t`` simulated seconds; ``dt`` the control period.
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        scene: str = "paper",
+        preset: str = "default",
+        **overrides: Any,
+    ):
+        if scene not in SCENES:
+            raise ValueError(f"unknown scene {scene!r}; allowed: {list(SCENES)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"unknown render_mode {render_mode!r}; allowed: {self.metadata['render_modes']}"
+            )
+        self.config: EnvConfig = make_config(preset, **overrides)
+        self._init_args = {"scene": scene, "preset": preset, **overrides}
+        self.scene_name = scene
+        self.render_mode = render_mode
+        self.arena_bounds = ARENA_BOUNDS
+        n = self.config.sensor.num_rays
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        low = np.concatenate([np.zeros(n), -np.ones(2)]).astype(np.float32)
+        self.observation_space = spaces.Box(low, np.ones(n + 2, np.float32), dtype=np.float32)
+        self._max_speed = self.config.robot.max_wheel_speed
+        self._dt = self.config.sim.dt
+        self._world: World | None = None
+        self._renderer: Any = None
+        self.trails: dict[str, tuple[list[tuple[float, float]], tuple[int, int, int]]] = {}
+        self._replay: dict[str, Any] | None = None
+
+    # -- public accessors ---------------------------------------------------------------------
+    @property
+    def robot(self) -> Robot:
+        """The robot of the current episode (nominal ``wheel_radius`` and ``track_width``)."""
+        if self._world is None:
+            raise ResetNeeded("the robot exists after reset(): call env.reset() first")
+        return self._world.robot
+
+    @property
+    def world(self) -> World:
+        """The physics world of the current episode."""
+        if self._world is None:
+            raise ResetNeeded("the world exists after reset(): call env.reset() first")
+        return self._world
+
+    @property
+    def scene(self) -> Scene:
+        """The scene geometry of the current episode."""
+        return self.world.scene
+
+    # -- Gymnasium API ------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"start_pose"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: ['start_pose']")
+        # Everything needed to rebuild this episode by replay (pickle, deepcopy).
+        self._replay = {
+            "rng_state": self.np_random.bit_generator.state,
+            "options": options,
+            "actions": [],
+        }
+        return self._start_episode(options)
+
+    def _start_episode(self, options: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+        robot_radius = math.hypot(
+            self.config.robot.chassis_length / 2, self.config.robot.chassis_width / 2
+        )
+        scene = build_scene(self.scene_name, self.np_random, robot_radius)
+        start = scene.start_pose
+        if "start_pose" in options:
+            start = _validate_pose(options["start_pose"])
+        self._world = World(self.config, scene, start)
+        self._steps = 0
+        self._last_action = np.zeros(2)
+        self._pose = self._world.robot.pose
+        self.trails = {}
+        self._trail = [self._pose[:2]]
+        obs = self._observe(0.0, 0.0)
+        zero = np.zeros(2)
+        info = self._info(zero, zero, False, dict.fromkeys(REWARD_TERMS, 0.0))
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._world is None:
+            raise ResetNeeded("step() called before reset(): call env.reset() first")
+        act = np.asarray(action, dtype=np.float64)
+        if act.shape != (2,):
+            raise ValueError(
+                f"action must have shape (2,) = (left, right) wheel commands, got shape "
+                f"{act.shape} ({action!r})"
+            )
+        if not np.isfinite(act).all():
+            raise ValueError(f"action must be finite, got {act.tolist()}")
+        self._replay["actions"].append(act)
+        act = np.clip(act, -1.0, 1.0)
+        cmd_l, cmd_r = float(act[0]) * self._max_speed, float(act[1]) * self._max_speed
+
+        world = self._world
+        x0, y0, th0 = self._pose
+        collision = world.step(cmd_l, cmd_r)
+        self._steps += 1
+        robot = world.robot
+        pose = robot.pose
+        self._pose = pose
+        self._trail.append(pose[:2])
+        wl, wr = world.encoders.measure(robot.angle_l, robot.angle_r, self._dt, self.np_random)
+
+        rcfg = self.config.reward
+        turn = pose[2] - th0
+        turn = (turn + math.pi) % (2 * math.pi) - math.pi
+        mid = th0 + turn / 2
+        forward = (pose[0] - x0) * math.cos(mid) + (pose[1] - y0) * math.sin(mid)
+        change = act - self._last_action
+        self._last_action = act
+        rewards = {
+            "progress": rcfg.progress_weight * forward,
+            "collision": -rcfg.collision_penalty if collision else 0.0,
+            "spin": -rcfg.spin_penalty * abs(turn),
+            "jerk": -rcfg.jerk_penalty * float(change @ change),
+        }
+        reward = rewards["progress"] + rewards["collision"] + rewards["spin"] + rewards["jerk"]
+        terminated = bool(collision and rcfg.terminate_on_collision)
+        obs = self._observe(wl, wr)
+        info = self._info(np.array([wl, wr]), np.array([cmd_l, cmd_r]), collision, rewards)
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), terminated, False, info
+
+    def _observe(self, wl: float, wr: float) -> np.ndarray:
+        x, y, th = self._pose
+        ranges = self._world.sensor.read(x, y, th, self.np_random)
+        obs = np.empty(ranges.shape[0] + 2, dtype=np.float32)
+        obs[:-2] = ranges / self.config.sensor.max_range
+        s = self._max_speed
+        obs[-2] = min(max(wl / s, -1.0), 1.0)
+        obs[-1] = min(max(wr / s, -1.0), 1.0)
+        return obs
+
+    def _info(
+        self, measured: np.ndarray, commanded: np.ndarray, collision: bool, rewards: dict
+    ) -> dict[str, Any]:
+        return {
+            "pose": np.array(self._pose),
+            "wheel_speeds": measured,
+            "wheel_speeds_cmd": commanded,
+            "encoder_ticks": np.array(self._world.encoders.ticks, dtype=np.int64),
+            "collision": bool(collision),
+            "rewards": rewards,
+            "t": self._steps * self._dt,
+            "dt": self._dt,
+        }
+
+    # -- rendering ----------------------------------------------------------------------------
+    def set_trail(
+        self, name: str, points: Sequence[Sequence[float]], color: tuple[int, int, int]
+    ) -> None:
+        """Draw another path (e.g. the deduced trajectory) next to the true one when rendering."""
+        self.trails[name] = ([(float(p[0]), float(p[1])) for p in points], color)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render_mode: pass render_mode='rgb_array' or 'human' "
+                'to gym.make("DiffDrive-v0", ...)'
+            )
+            return None
+        if self._world is None:
+            raise ResetNeeded("render() called before reset(): call env.reset() first")
+        if self._renderer is None:
+            from diffdrive_env.rendering import Renderer
+
+            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(self)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- pickle / deepcopy by replay ----------------------------------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        # pymunk's own Space copy is not bit-exact in contact; rebuilding the episode from its
+        # reset and replaying the actions is.
+        return {
+            "init": self._init_args,
+            "render_mode": self.render_mode,
+            "replay": self._replay,
+            "rng_state": None if self._np_random is None else self.np_random.bit_generator.state,
+            "seed": self._np_random_seed,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(render_mode=state["render_mode"], **state["init"])
+        replay = state["replay"]
+        if replay is not None:
+            self._np_random = np.random.Generator(np.random.PCG64())
+            self._np_random.bit_generator.state = replay["rng_state"]
+            self._replay = {**replay, "actions": []}
+            self._start_episode(replay["options"])
+            render_mode, self.render_mode = self.render_mode, None
+            for action in replay["actions"]:
+                self.step(action)
+            self.render_mode = render_mode
+        if state["rng_state"] is not None:
+            if self._np_random is None:
+                self._np_random = np.random.Generator(np.random.PCG64())
+            self._np_random.bit_generator.state = state["rng_state"]
+        self._np_random_seed = state["seed"]
+
+
+REWARD_TERMS = ("progress", "collision", "spin", "jerk")
+
+
+def _validate_pose(pose: Any) -> tuple[float, float, float]:
+    try:
+        arr = np.asarray(pose, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"start_pose must be [x, y, theta], got {pose!r}") from None
+    if arr.shape != (3,) or not np.isfinite(arr).all():
+        raise ValueError(f"start_pose must be 3 finite numbers [x, y, theta], got {pose!r}")
+    return float(arr[0]), float(arr[1]), float(arr[2])

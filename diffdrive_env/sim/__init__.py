@@ -1,0 +1,1 @@
+"""Physics: world, robot (motors, traction), sensors (range, encoders) and scenes."""

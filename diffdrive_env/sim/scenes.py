@@ -1,0 +1,166 @@
+"""Obstacle scenes inside the walled 6 m x 6 m arena.
+
+A scene is pure geometry: convex obstacle polygons and a start pose. The world turns it into
+pymunk shapes and the range sensor into segments. ``clutter`` draws from the reset's generator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+ARENA_BOUNDS = (-3.0, -3.0, 3.0, 3.0)  # [m] (xmin, ymin, xmax, ymax) inside the walls
+WALL_THICKNESS = 0.2  # [m]
+SCENES = ("paper", "clutter", "empty")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Convex obstacles (each a (k, 2) array of counter-clockwise vertices [m]) and a start."""
+
+    name: str
+    obstacles: tuple[np.ndarray, ...]
+    start_pose: tuple[float, float, float]
+
+
+def box(cx: float, cy: float, w: float, h: float, angle: float = 0.0) -> np.ndarray:
+    """A w x h rectangle centred at (cx, cy), rotated by angle [rad]; CCW vertices."""
+    corners = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2
+    c, s = math.cos(angle), math.sin(angle)
+    return corners @ np.array([[c, s], [-s, c]]) + (cx, cy)
+
+
+def regular_polygon(cx: float, cy: float, radius: float, sides: int = 8) -> np.ndarray:
+    """A round obstacle (pillar, bin) as a regular polygon circumscribing the circle."""
+    a = np.arange(sides) * 2 * math.pi / sides
+    rr = radius / math.cos(math.pi / sides)
+    return np.stack([cx + rr * np.cos(a), cy + rr * np.sin(a)], axis=1)
+
+
+def wall_boxes() -> list[np.ndarray]:
+    """The four walls, outside ARENA_BOUNDS."""
+    x0, y0, x1, y1 = ARENA_BOUNDS
+    t = WALL_THICKNESS
+    w, h = x1 - x0 + 2 * t, y1 - y0 + 2 * t
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    return [
+        box(cx, y0 - t / 2, w, t),
+        box(cx, y1 + t / 2, w, t),
+        box(x0 - t / 2, cy, t, h),
+        box(x1 + t / 2, cy, t, h),
+    ]
+
+
+def paper_scene() -> Scene:
+    """A fixed furnished room in the spirit of LabVIEW's robotics starter scene."""
+    obstacles = (
+        box(0.7, 0.8, 1.2, 0.7, 0.0),  # table
+        box(0.7, 1.45, 0.35, 0.35),  # chair behind the table
+        box(-2.1, 2.55, 1.5, 0.8),  # sofa against the far wall
+        box(2.75, -0.5, 0.5, 2.0),  # bookshelf against the right wall
+        box(-1.0, -0.6, 0.5, 0.5, math.radians(30)),  # crate
+        box(1.4, -1.9, 0.7, 0.45, math.radians(-15)),  # low cabinet
+        regular_polygon(-0.5, 1.6, 0.22),  # pillar
+        regular_polygon(-2.4, -0.3, 0.18),  # waste bin
+        box(2.2, 2.4, 0.9, 0.9, math.radians(45)),  # armchair in the corner
+    )
+    return Scene("paper", obstacles, (-2.2, -2.2, math.pi / 4))
+
+
+def empty_scene() -> Scene:
+    """Walls only; starts at the centre facing +x."""
+    return Scene("empty", (), (0.0, 0.0, 0.0))
+
+
+def _distance_to_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance from each point (n, 2) to a convex CCW polygon; 0 inside."""
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    e = b - a  # (k, 2)
+    ap = points[:, None, :] - a[None]  # (n, k, 2)
+    t = np.clip((ap * e).sum(-1) / (e * e).sum(-1), 0.0, 1.0)
+    nearest = a[None] + t[..., None] * e[None]
+    d = np.linalg.norm(points[:, None, :] - nearest, axis=-1).min(axis=1)
+    inside = (e[None, :, 0] * ap[..., 1] - e[None, :, 1] * ap[..., 0] >= 0).all(axis=1)
+    return np.where(inside, 0.0, d)
+
+
+def free_space_grid(
+    obstacles: tuple[np.ndarray, ...], clearance: float, resolution: float = 0.05
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cell centres (h, w, 2) and a mask of cells where a disc of radius clearance fits."""
+    x0, y0, x1, y1 = ARENA_BOUNDS
+    xs = np.arange(x0 + resolution / 2, x1, resolution)
+    ys = np.arange(y0 + resolution / 2, y1, resolution)
+    centres = np.stack(np.meshgrid(xs, ys), axis=-1)
+    flat = centres.reshape(-1, 2)
+    free = (
+        (flat[:, 0] - x0 >= clearance)
+        & (x1 - flat[:, 0] >= clearance)
+        & (flat[:, 1] - y0 >= clearance)
+        & (y1 - flat[:, 1] >= clearance)
+    )
+    for poly in obstacles:
+        free &= _distance_to_polygon(flat, poly) >= clearance
+    return centres, free.reshape(centres.shape[:2])
+
+
+def reachable(free: np.ndarray, start: tuple[int, int]) -> np.ndarray:
+    """Cells of the free mask connected (4-neighbourhood) to the start cell."""
+    reach = np.zeros_like(free)
+    if not free[start]:
+        return reach
+    reach[start] = True
+    while True:
+        grown = reach.copy()
+        grown[1:] |= reach[:-1]
+        grown[:-1] |= reach[1:]
+        grown[:, 1:] |= reach[:, :-1]
+        grown[:, :-1] |= reach[:, 1:]
+        grown &= free
+        if (grown == reach).all():
+            return reach
+        reach = grown
+
+
+def clutter_scene(rng: np.random.Generator, robot_radius: float) -> Scene:
+    """Random boxes and pillars drawn from rng, never on the start, start connected to open space.
+
+    The start is drawn first; obstacles keep clear of it; a draw is kept only when the start's
+    connected free area (for a disc of the robot's radius) is at least half of all free area.
+    """
+    x0, y0, x1, y1 = ARENA_BOUNDS
+    margin = robot_radius + 0.2
+    for _ in range(100):
+        sx, sy = rng.uniform((x0 + margin, y0 + margin), (x1 - margin, y1 - margin))
+        heading = float(rng.uniform(-math.pi, math.pi))
+        obstacles: list[np.ndarray] = []
+        for _ in range(int(rng.integers(8, 15))):
+            cx, cy = rng.uniform((x0, y0), (x1, y1))
+            if rng.random() < 0.6:
+                w, h = rng.uniform(0.2, 0.7, size=2)
+                poly = box(cx, cy, w, h, float(rng.uniform(0, math.pi)))
+            else:
+                poly = regular_polygon(cx, cy, float(rng.uniform(0.1, 0.35)))
+            start = np.array([[sx, sy]])
+            if _distance_to_polygon(start, poly)[0] >= robot_radius + 0.4:
+                obstacles.append(poly)
+        centres, free = free_space_grid(tuple(obstacles), robot_radius)
+        res = centres[0, 1, 0] - centres[0, 0, 0]
+        cell = (int((sy - y0) / res), int((sx - x0) / res))
+        if free.sum() and reachable(free, cell).sum() >= 0.5 * free.sum():
+            return Scene("clutter", tuple(obstacles), (float(sx), float(sy), heading))
+    raise RuntimeError("could not draw a connected clutter scene in 100 tries")  # pragma: no cover
+
+
+def build_scene(name: str, rng: np.random.Generator, robot_radius: float) -> Scene:
+    """The scene called name; clutter draws its layout and start from rng."""
+    if name == "paper":
+        return paper_scene()
+    if name == "empty":
+        return empty_scene()
+    if name == "clutter":
+        return clutter_scene(rng, robot_radius)
+    raise ValueError(f"unknown scene {name!r}; allowed: {list(SCENES)}")

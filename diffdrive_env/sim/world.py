@@ -1,0 +1,89 @@
+"""The physics world: a fresh pymunk space per episode with the arena, a scene and the robot."""
+
+from __future__ import annotations
+
+import numpy as np
+import pymunk
+
+from diffdrive_env.config import EnvConfig
+from diffdrive_env.sim.robot import ROBOT_COLLISION_TYPE, Robot
+from diffdrive_env.sim.scenes import ARENA_BOUNDS, Scene, wall_boxes
+from diffdrive_env.sim.sensors import Encoders, RangeSensor, arena_edges, polygon_edges
+
+OBSTACLE_COLLISION_TYPE = 2
+STATIC_CATEGORY = 0b01
+SENSOR_SETBACK = 0.02  # [m] range sensor behind the front bumper
+
+
+class World:
+    """Arena walls, the scene's obstacles and the robot, stepped one control period at a time.
+
+    Raises:
+        ValueError: if the start pose puts the robot outside the arena or into an obstacle.
+    """
+
+    def __init__(self, cfg: EnvConfig, scene: Scene, start_pose: tuple[float, float, float]):
+        self.cfg = cfg
+        self.scene = scene
+        self.space = pymunk.Space()
+        self.space.iterations = 20
+        # pymunk's defaults are for pixels: 0.1 units of allowed overlap would be 10 cm here.
+        self.space.collision_slop = 0.0005  # [m]
+        self.walls = wall_boxes()
+        static = self.space.static_body
+        for poly in [*self.walls, *scene.obstacles]:
+            shape = pymunk.Poly(static, [tuple(v) for v in poly])
+            shape.friction = 0.3
+            shape.elasticity = 0.0
+            shape.collision_type = OBSTACLE_COLLISION_TYPE
+            shape.filter = pymunk.ShapeFilter(categories=STATIC_CATEGORY)
+            self.space.add(shape)
+
+        self.robot = Robot(self.space, cfg.robot, start_pose)
+        self._check_start(start_pose)
+        edges = arena_edges(ARENA_BOUNDS)
+        if scene.obstacles:
+            obstacle_edges = polygon_edges(list(scene.obstacles))
+            edges = tuple(np.concatenate(pair) for pair in zip(edges, obstacle_edges))
+        # Mounted SENSOR_SETBACK behind the front bumper, so it stays outside an obstacle the
+        # bumper touches (contacts may overlap by up to collision_slop).
+        self.sensor = RangeSensor(
+            cfg.sensor, edges, offset=cfg.robot.chassis_length / 2 - SENSOR_SETBACK
+        )
+        self.encoders = Encoders(cfg.encoder)
+        self.encoders.reset(0.0, 0.0)
+
+        self._contacts = 0
+        self._touched = False
+        self.space.on_collision(
+            ROBOT_COLLISION_TYPE,
+            OBSTACLE_COLLISION_TYPE,
+            begin=self._on_begin,
+            separate=self._on_separate,
+        )
+        self.substep_dt = cfg.sim.dt / cfg.sim.substeps
+
+    def _check_start(self, pose: tuple[float, float, float]) -> None:
+        x0, y0, x1, y1 = ARENA_BOUNDS
+        x, y, _ = pose
+        if not (x0 < x < x1 and y0 < y < y1):
+            raise ValueError(f"start_pose {list(pose)} is outside the arena {ARENA_BOUNDS}")
+        hits = self.space.shape_query(self.robot.shape)
+        if hits:
+            raise ValueError(
+                f"start_pose {list(pose)} puts the robot into an obstacle or a wall "
+                f"(overlap {max(-p.contact_point_set.points[0].distance for p in hits):.3f} m)"
+            )
+
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self._contacts += 1
+        self._touched = True
+
+    def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self._contacts -= 1
+
+    def step(self, cmd_l: float, cmd_r: float) -> bool:
+        """Run one control period with wheel speed commands [rad/s]; True if anything touched."""
+        self._touched = self._contacts > 0
+        self.robot.drive(cmd_l, cmd_r, self.substep_dt, self.cfg.sim.substeps)
+        return self._touched or self._contacts > 0
