@@ -144,7 +144,7 @@ class SimConfig:
     """Time stepping."""
 
     dt: float = 0.05  # [s] control period
-    substeps: int = 5  # [-] physics steps per control period (10 ms at the defaults)
+    substeps: int = 4  # [-] physics steps per control period (12.5 ms at the defaults)
 
     def __post_init__(self) -> None:
         _positive("dt", self.dt)

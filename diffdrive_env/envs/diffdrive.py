@@ -176,7 +176,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
             start = _validate_pose(options["start_pose"])
         self._world = World(self.config, scene, start)
         self._steps = 0
-        self._last_action = np.zeros(2)
+        self._last_action = (0.0, 0.0)
         self._pose = self._world.robot.pose
         self.trails = {}
         self._trail = [self._pose[:2]]
@@ -196,11 +196,12 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"action must have shape (2,) = (left, right) wheel commands, got shape "
                 f"{act.shape} ({action!r})"
             )
-        if not np.isfinite(act).all():
+        a_l, a_r = float(act[0]), float(act[1])
+        if not (math.isfinite(a_l) and math.isfinite(a_r)):
             raise ValueError(f"action must be finite, got {act.tolist()}")
-        self._replay["actions"].append(act)
-        act = np.clip(act, -1.0, 1.0)
-        cmd_l, cmd_r = float(act[0]) * self._max_speed, float(act[1]) * self._max_speed
+        self._replay["actions"].append((a_l, a_r))
+        a_l, a_r = min(max(a_l, -1.0), 1.0), min(max(a_r, -1.0), 1.0)
+        cmd_l, cmd_r = a_l * self._max_speed, a_r * self._max_speed
 
         world = self._world
         x0, y0, th0 = self._pose
@@ -217,18 +218,18 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         turn = (turn + math.pi) % (2 * math.pi) - math.pi
         mid = th0 + turn / 2
         forward = (pose[0] - x0) * math.cos(mid) + (pose[1] - y0) * math.sin(mid)
-        change = act - self._last_action
-        self._last_action = act
+        jerk = (a_l - self._last_action[0]) ** 2 + (a_r - self._last_action[1]) ** 2
+        self._last_action = (a_l, a_r)
         rewards = {
             "progress": rcfg.progress_weight * forward,
             "collision": -rcfg.collision_penalty if collision else 0.0,
             "spin": -rcfg.spin_penalty * abs(turn),
-            "jerk": -rcfg.jerk_penalty * float(change @ change),
+            "jerk": -rcfg.jerk_penalty * jerk,
         }
         reward = rewards["progress"] + rewards["collision"] + rewards["spin"] + rewards["jerk"]
         terminated = bool(collision and rcfg.terminate_on_collision)
         obs = self._observe(wl, wr)
-        info = self._info(np.array([wl, wr]), np.array([cmd_l, cmd_r]), collision, rewards)
+        info = self._info(np.array((wl, wr)), np.array((cmd_l, cmd_r)), collision, rewards)
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), terminated, False, info

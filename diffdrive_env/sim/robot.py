@@ -145,7 +145,11 @@ class Robot:
 
             v = (rl * wl + rr * wr) / 2
             w = (rr * wr - rl * wl) / track
+            # The velocity solved now moves the chassis in the *next* substep, while it turns
+            # from angle + w_now h to that + w h: aim it at the middle of that turn, so that
+            # the substep integration is time-centred (second order) rather than lagging.
             angle = _lib.cpBodyGetAngle(chassis)
+            angle += (_lib.cpBodyGetAngularVelocity(chassis) + 0.5 * w) * h
             c, s = math.cos(angle), math.sin(angle)
             _lib.cpBodySetVelocity(control, (v * c, v * s))
             _lib.cpBodySetAngularVelocity(control, w)

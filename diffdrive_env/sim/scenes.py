@@ -88,7 +88,7 @@ def _distance_to_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
 
 
 def free_space_grid(
-    obstacles: tuple[np.ndarray, ...], clearance: float, resolution: float = 0.05
+    obstacles: tuple[np.ndarray, ...], clearance: float, resolution: float = 0.1
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cell centres (h, w, 2) and a mask of cells where a disc of radius clearance fits."""
     x0, y0, x1, y1 = ARENA_BOUNDS
@@ -103,7 +103,10 @@ def free_space_grid(
         & (y1 - flat[:, 1] >= clearance)
     )
     for poly in obstacles:
-        free &= _distance_to_polygon(flat, poly) >= clearance
+        # Only cells near the polygon's bounding box can be too close to it.
+        lo, hi = poly.min(axis=0) - clearance, poly.max(axis=0) + clearance
+        near = np.flatnonzero(((flat >= lo) & (flat <= hi)).all(axis=1))
+        free[near] &= _distance_to_polygon(flat[near], poly) >= clearance
     return centres, free.reshape(centres.shape[:2])
 
 

@@ -53,13 +53,11 @@ class RangeSensor:
         starts, vectors = edges
         ax, ay = starts[:, 0], starts[:, 1]
         ex, ey = vectors[:, 0], vectors[:, 1]
-        e_perp = np.stack([ey, -ex], axis=1)  # D x E = e_perp @ D
-        u_part = np.stack([-2 * ay - ey, 2 * ax + ex], axis=1)  # 2 AP x D - D x E, P = 0
-        self._matrix = np.concatenate([e_perp, u_part])
-        self._n_edges = len(ax)
-        self._ep_x, self._ep_y = e_perp[:, 0].copy(), e_perp[:, 1].copy()
+        self._e_perp = np.stack([ey, -ex], axis=1)  # (S, 2): D x E = e_perp @ D
+        self._u_part = np.stack([-2 * ay - ey, 2 * ax + ex], axis=1)  # 2 AP x D - D x E at P = 0
         self._k = ax * ey - ay * ex  # AP x E at P = 0
         self._rays = np.stack([np.cos(self.angles), np.sin(self.angles)])  # (2, n) robot frame
+        self._inv_max = 1.0 / cfg.max_range
 
     def origin(self, x: float, y: float, theta: float) -> tuple[float, float]:
         """World position of the sensor for the robot pose (x, y, theta)."""
@@ -70,24 +68,23 @@ class RangeSensor:
         c, s = math.cos(theta), math.sin(theta)
         px, py = x + self.offset * c, y + self.offset * s
         rays = np.array([[c, -s], [s, c]]) @ self._rays  # (2, n) world directions
-        both = self._matrix @ rays
-        n = self._n_edges
-        cross_de = both[:n]
-        u_test = both[n:] + (2 * py * rays[0] - 2 * px * rays[1])
-        t_num = self._k - (self._ep_x * px + self._ep_y * py)
+        cross_de = self._e_perp @ rays  # (S, n)
+        u_test = (self._u_part + (2 * py, -2 * px)) @ rays
+        t_num = self._k - self._e_perp @ (px, py)
         inv_t_num = (t_num < 0) / t_num  # 1 / (AP x E) on edges facing the sensor, else 0
-        inv_t = (cross_de * inv_t_num[:, None]) * (np.abs(u_test) < -cross_de)  # 1/t or 0
-        nearest = 1.0 / np.maximum(inv_t.max(axis=0), 1.0 / self.cfg.max_range)
-        return np.maximum(nearest, self.cfg.min_range)
+        hit = np.abs(u_test, out=u_test) < np.negative(cross_de)
+        inv_t = np.multiply(cross_de, inv_t_num[:, None], out=cross_de)  # 1/t, <= 0 if missed
+        inv_t *= hit
+        nearest = 1.0 / np.maximum(inv_t.max(axis=0), self._inv_max)
+        return np.maximum(nearest, self.cfg.min_range, out=nearest)
 
     def read(self, x: float, y: float, theta: float, rng: np.random.Generator) -> np.ndarray:
         """Measured distances [m]: the cast plus noise and dropout drawn from rng."""
         dist = self.cast(x, y, theta)
         cfg = self.cfg
         if cfg.range_noise_std > 0:
-            dist = np.clip(
-                dist + rng.normal(0.0, cfg.range_noise_std, dist.shape), cfg.min_range, cfg.max_range
-            )
+            dist += rng.normal(0.0, cfg.range_noise_std, dist.shape)
+            np.minimum(np.maximum(dist, cfg.min_range, out=dist), cfg.max_range, out=dist)
         if cfg.dropout > 0:
             dist[rng.random(dist.shape) < cfg.dropout] = cfg.max_range
         return dist

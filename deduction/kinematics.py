@@ -1,0 +1,195 @@
+"""Trajectory deduction from wheel speeds: the seed paper's model and better integrators.
+
+Pure functions on numpy arrays. Conventions (DESIGN section 2): world x, y in metres, heading
+theta in radians counter-clockwise from +x; wheel angular speeds (w_L, w_R) in rad/s; v_R > v_L
+turns left. Per control period of length dt:
+
+    v_L = w_L r_L,  v_R = w_R r_R,  s = (v_L + v_R) / 2 * dt,  dtheta = (v_R - v_L) * dt / L
+
+and, with theta' = theta + dtheta, the methods move the position by
+
+    paper     s (cos theta',            sin theta')             Shen (2020), eqs. 1-11
+    euler     s (cos theta,             sin theta)
+    midpoint  s (cos(theta + dtheta/2), sin(theta + dtheta/2))  ROS 2 diff_drive_controller
+    exact     (s/dtheta) (sin theta' - sin theta, cos theta - cos theta')   the arc itself
+
+``exact`` reproduces a constant-speed arc to rounding (it falls back to ``midpoint`` when
+``abs(dtheta) < 1e-9``); ``paper`` and ``euler`` are first order in dtheta, ``midpoint`` second.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+METHODS = ("paper", "euler", "midpoint", "exact")
+SMALL_TURN = 1e-9  # [rad] below this, exact uses the midpoint formula (0/0 otherwise)
+
+
+def _check_method(method: str) -> None:
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+
+
+def _radii(wheel_radius: Any) -> tuple[float, float]:
+    arr = np.asarray(wheel_radius, dtype=np.float64)
+    if arr.shape == ():
+        arr = np.array([arr, arr])
+    if arr.shape != (2,):
+        raise ValueError(
+            f"wheel_radius must be a number or a (left, right) pair, got shape {arr.shape}"
+        )
+    if not (np.isfinite(arr).all() and (arr > 0).all()):
+        raise ValueError(f"wheel_radius must be finite and > 0, got {arr.tolist()}")
+    return float(arr[0]), float(arr[1])
+
+
+def _track(track_width: Any) -> float:
+    try:
+        value = float(track_width)
+    except (TypeError, ValueError):
+        raise ValueError(f"track_width must be a number, got {track_width!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"track_width must be finite and > 0, got {track_width!r}")
+    return value
+
+
+def wrap_angle(theta: Any) -> Any:
+    """Wrap angles to (-pi, pi] (scalar or array)."""
+    wrapped = np.mod(np.asarray(theta, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
+    wrapped = np.where(wrapped == -np.pi, np.pi, wrapped)
+    return float(wrapped) if np.ndim(theta) == 0 else wrapped
+
+
+def wheel_to_twist(
+    wheel_speeds: Any, wheel_radius: Any, track_width: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """Forward speed v [m/s] and yaw rate w [rad/s] from wheel speeds (..., 2) [rad/s].
+
+    >>> wheel_to_twist([10.0, 10.0], 0.05, 0.2)
+    (array(0.5), array(0.))
+    """
+    ws = np.asarray(wheel_speeds, dtype=np.float64)
+    r_l, r_r = _radii(wheel_radius)
+    track = _track(track_width)
+    v_l, v_r = ws[..., 0] * r_l, ws[..., 1] * r_r
+    return (v_l + v_r) / 2, (v_r - v_l) / track
+
+
+def _increments(
+    s: np.ndarray, theta0: np.ndarray, dtheta: np.ndarray, method: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Position increments for step lengths s, start headings theta0 and turns dtheta."""
+    theta1 = theta0 + dtheta
+    if method == "paper":
+        return s * np.cos(theta1), s * np.sin(theta1)
+    if method == "euler":
+        return s * np.cos(theta0), s * np.sin(theta0)
+    mid = theta0 + dtheta / 2
+    dx, dy = s * np.cos(mid), s * np.sin(mid)
+    if method == "midpoint":
+        return dx, dy
+    turning = np.abs(dtheta) >= SMALL_TURN
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = s / dtheta
+        ex = ratio * (np.sin(theta1) - np.sin(theta0))
+        ey = ratio * (np.cos(theta0) - np.cos(theta1))
+    return np.where(turning, ex, dx), np.where(turning, ey, dy)
+
+
+def step_pose(
+    pose: Any,
+    wheel_speeds: Any,
+    dt: float,
+    wheel_radius: Any,
+    track_width: float,
+    method: str = "paper",
+) -> tuple[float, float, float]:
+    """One deduction step: the pose after one period of constant wheel speeds.
+
+    Scalar math (no arrays): this is what the ``DeadReckoning`` wrapper calls every env step.
+    The returned heading is not wrapped, so that steps compose exactly; wrap for display.
+
+    >>> step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 0.1, 0.05, 0.2)
+    (0.05, 0.0, 0.0)
+    """
+    r_l, r_r = wheel_radius if isinstance(wheel_radius, tuple) else (wheel_radius,) * 2
+    x, y, theta = pose
+    v_l, v_r = wheel_speeds[0] * r_l, wheel_speeds[1] * r_r
+    s = (v_l + v_r) / 2 * dt
+    dtheta = (v_r - v_l) * dt / track_width
+    theta1 = theta + dtheta
+    if method == "paper":
+        return x + s * math.cos(theta1), y + s * math.sin(theta1), theta1
+    if method == "euler":
+        return x + s * math.cos(theta), y + s * math.sin(theta), theta1
+    if method == "exact" and abs(dtheta) >= SMALL_TURN:
+        ratio = s / dtheta
+        return (
+            x + ratio * (math.sin(theta1) - math.sin(theta)),
+            y + ratio * (math.cos(theta) - math.cos(theta1)),
+            theta1,
+        )
+    if method in ("midpoint", "exact"):
+        mid = theta + dtheta / 2
+        return x + s * math.cos(mid), y + s * math.sin(mid), theta1
+    raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+
+
+def deduce(
+    wheel_speeds: Any,
+    dt: Any,
+    wheel_radius: Any,
+    track_width: Any,
+    method: str = "paper",
+    start: Any = (0.0, 0.0, 0.0),
+) -> np.ndarray:
+    """Deduce the trajectory (N+1, 3) from wheel speeds (N, 2) [rad/s].
+
+    Vectorised over the sequence: headings are a cumulative sum of the turns, positions a
+    cumulative sum of the increments.
+
+    Args:
+        wheel_speeds: (N, 2) left and right wheel angular speeds [rad/s], finite.
+        dt: control period [s], a positive scalar or one per step (N,).
+        wheel_radius: [m], a scalar or a (left, right) pair (calibrated models differ).
+        track_width: [m] distance between the wheel contact points.
+        method: ``paper`` (default), ``euler``, ``midpoint`` or ``exact``.
+        start: initial pose (x, y, theta).
+
+    Returns:
+        Poses (N+1, 3): the start, then the pose after each step; theta wrapped to (-pi, pi].
+
+    >>> deduce([[10.0, 10.0]] * 4, 0.1, 0.05, 0.2)[-1].tolist()
+    [0.2, 0.0, 0.0]
+    """
+    _check_method(method)
+    ws = np.asarray(wheel_speeds, dtype=np.float64)
+    if ws.ndim != 2 or ws.shape[1] != 2:
+        raise ValueError(f"wheel_speeds must have shape (N, 2), got {ws.shape}")
+    if not np.isfinite(ws).all():
+        raise ValueError("wheel_speeds must be finite; found NaN or inf")
+    n = ws.shape[0]
+    dts = np.asarray(dt, dtype=np.float64)
+    if dts.ndim == 0:
+        dts = np.full(n, float(dts))
+    if dts.shape != (n,):
+        raise ValueError(f"dt must be a scalar or have shape ({n},) like wheel_speeds, got {dts.shape}")
+    if not (np.isfinite(dts).all() and (dts > 0).all()):
+        raise ValueError("dt must be finite and > 0")
+    start_arr = np.asarray(start, dtype=np.float64)
+    if start_arr.shape != (3,) or not np.isfinite(start_arr).all():
+        raise ValueError(f"start must be 3 finite numbers (x, y, theta), got {start!r}")
+
+    v, w = wheel_to_twist(ws, wheel_radius, track_width)
+    s, dtheta = v * dts, w * dts
+    headings = start_arr[2] + np.concatenate([[0.0], np.cumsum(dtheta)])
+    dx, dy = _increments(s, headings[:-1], dtheta, method)
+    poses = np.empty((n + 1, 3))
+    poses[0, :2] = start_arr[:2]
+    poses[1:, 0] = start_arr[0] + np.cumsum(dx)
+    poses[1:, 1] = start_arr[1] + np.cumsum(dy)
+    poses[:, 2] = wrap_angle(headings)
+    return poses

@@ -1,0 +1,81 @@
+"""Speed benchmark: steps/s of DiffDrive-v0 against CartPole-v1 in the same process.
+
+Machines are noisy, so the environments run in interleaved rounds and the report gives medians
+and the median of the per-round ratios::
+
+    python -m diffdrive_env.bench            # default settings, 7 rounds of 5000 steps
+    python -m diffdrive_env.bench --scene clutter --rounds 11
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+import diffdrive_env  # noqa: F401  (registers the ids)
+
+
+def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> float:
+    """Step env with pre-drawn random actions, resetting when episodes end; return steps/s."""
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def compare(
+    makers: dict[str, Callable[[], gym.Env]], steps: int, rounds: int
+) -> dict[str, list[float]]:
+    """Interleaved rounds: steps/s of every env per round."""
+    envs = {name: make() for name, make in makers.items()}
+    for env in envs.values():  # warm-up: imports, caches, first reset
+        steps_per_second(env, min(steps, 200))
+    rates: dict[str, list[float]] = {name: [] for name in envs}
+    for r in range(rounds):
+        for name, env in envs.items():
+            rates[name].append(steps_per_second(env, steps, seed=r))
+    for env in envs.values():
+        env.close()
+    return rates
+
+
+def report(rates: dict[str, list[float]], reference: str) -> str:
+    """Median steps/s per env and the median per-round ratio to the reference env."""
+    lines = []
+    for name, values in rates.items():
+        line = f"{name:32s} median {statistics.median(values):9.0f} steps/s"
+        if name != reference:
+            ratios = [a / b for a, b in zip(values, rates[reference])]
+            line += f"   ratio to {reference}: {statistics.median(ratios):.3f}"
+            line += f" (rounds {min(ratios):.3f}-{max(ratios):.3f})"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=5000, help="steps per round")
+    parser.add_argument("--rounds", type=int, default=7, help="interleaved rounds")
+    parser.add_argument("--scene", default="paper", choices=["paper", "clutter", "empty"])
+    args = parser.parse_args(argv)
+    makers = {
+        "CartPole-v1": lambda: gym.make("CartPole-v1"),
+        f"DiffDrive-v0 ({args.scene})": lambda: gym.make("DiffDrive-v0", scene=args.scene),
+    }
+    rates = compare(makers, args.steps, args.rounds)
+    print(f"{args.rounds} rounds x {args.steps} steps, numpy {np.__version__}")
+    print(report(rates, "CartPole-v1"))
+
+
+if __name__ == "__main__":
+    main()
