@@ -68,8 +68,9 @@ def wheel_to_twist(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Forward speed v [m/s] and yaw rate w [rad/s] from wheel speeds (..., 2) [rad/s].
 
-    >>> wheel_to_twist([10.0, 10.0], 0.05, 0.2)
-    (array(0.5), array(0.))
+    >>> v, w = wheel_to_twist([[10.0, 10.0], [-2.0, 2.0]], 0.05, 0.2)
+    >>> v.tolist(), w.tolist()
+    ([0.5, 0.0], [0.0, 1.0])
     """
     ws = np.asarray(wheel_speeds, dtype=np.float64)
     r_l, r_r = _radii(wheel_radius)

@@ -140,7 +140,10 @@ def clutter_scene(rng: np.random.Generator, robot_radius: float) -> Scene:
         sx, sy = rng.uniform((x0 + margin, y0 + margin), (x1 - margin, y1 - margin))
         heading = float(rng.uniform(-math.pi, math.pi))
         obstacles: list[np.ndarray] = []
-        for _ in range(int(rng.integers(8, 15))):
+        wanted = int(rng.integers(8, 15))
+        for _ in range(20 * wanted):
+            if len(obstacles) == wanted:
+                break
             cx, cy = rng.uniform((x0, y0), (x1, y1))
             if rng.random() < 0.6:
                 w, h = rng.uniform(0.2, 0.7, size=2)

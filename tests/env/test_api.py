@@ -1,0 +1,231 @@
+"""The Gymnasium contract: checkers, spaces, info keys, determinism, copies, vector envs."""
+
+import copy
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.error import ResetNeeded
+from gymnasium.utils.env_checker import check_env
+
+import diffdrive_env
+from tests.helpers import rollout
+
+INFO_KEYS = {
+    "pose",
+    "wheel_speeds",
+    "wheel_speeds_cmd",
+    "encoder_ticks",
+    "collision",
+    "rewards",
+    "t",
+    "dt",
+}
+
+
+@pytest.mark.parametrize("env_id", diffdrive_env.ENV_IDS)
+@pytest.mark.parametrize("scene", ["paper", "clutter", "empty"])
+def test_gymnasium_check_env_without_warnings(env_id, scene):
+    env = gym.make(env_id, scene=scene)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("env_id", diffdrive_env.ENV_IDS)
+def test_sb3_check_env_without_warnings(env_id):
+    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_env_checker.check_env(env.unwrapped, warn=True)
+
+
+def test_info_contract_on_reset_and_step():
+    env = gym.make("DiffDrive-v0")
+    obs, info = env.reset(seed=0)
+    assert set(info) == INFO_KEYS
+    assert info["t"] == 0.0 and info["dt"] == 0.05
+    obs, reward, terminated, truncated, info = env.step(np.array([0.5, 0.5], np.float32))
+    assert set(info) == INFO_KEYS
+    assert obs.dtype == np.float32 and obs.shape == env.observation_space.shape
+    assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
+    assert info["pose"].dtype == np.float64 and info["pose"].shape == (3,)
+    assert info["encoder_ticks"].dtype == np.int64
+    assert type(info["collision"]) is bool and type(info["t"]) is float
+    assert set(info["rewards"]) == {"progress", "collision", "spin", "jerk"}
+    assert reward == pytest.approx(sum(info["rewards"].values()))
+    np.testing.assert_allclose(info["wheel_speeds_cmd"], [0.5 * 15.7, 0.5 * 15.7])
+    assert info["t"] == pytest.approx(0.05)
+
+
+def test_registered_time_limit_is_1000_steps():
+    env = gym.make("DiffDrive-v0", scene="empty")
+    env.reset(seed=0)
+    for i in range(1000):
+        _, _, terminated, truncated, _ = env.step(np.array([0.2, -0.2]))
+        assert not terminated
+        assert truncated == (i == 999)
+
+
+def test_nominal_parameters_and_arena_exposed():
+    env = gym.make("DiffDrive-v0", wheel_radius_error=(0.02, -0.01), track_width_error=0.05)
+    env.reset(seed=0)
+    robot = env.unwrapped.robot
+    assert robot.wheel_radius == 0.05 and robot.track_width == 0.2
+    assert robot.radius_l == pytest.approx(0.051) and robot.radius_r == pytest.approx(0.0495)
+    assert robot.actual_track == pytest.approx(0.21)
+    assert env.unwrapped.arena_bounds == (-3.0, -3.0, 3.0, 3.0)
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    np.testing.assert_array_equal(a["obs"], b["obs"])
+    np.testing.assert_array_equal(a["rewards"], b["rewards"])
+    for ia, ib in zip(a["infos"], b["infos"]):
+        for key in INFO_KEYS:
+            np.testing.assert_array_equal(ia[key], ib[key], err_msg=key)
+
+
+def test_same_seed_same_numbers_bit_for_bit():
+    actions = np.random.default_rng(7).uniform(-1, 1, (1000, 2))
+    a = rollout(gym.make("DiffDrive-v0", scene="clutter"), actions, seed=42)
+    b = rollout(gym.make("DiffDrive-v0", scene="clutter"), actions, seed=42)
+    _assert_same(a, b)
+    c = rollout(gym.make("DiffDrive-v0", scene="clutter"), actions, seed=43)
+    assert not np.array_equal(a["poses"], c["poses"])
+
+
+def _continue(env, actions):
+    out = []
+    for action in actions:
+        obs, reward, terminated, truncated, info = env.step(action)
+        out.append((obs, reward, info["pose"], info["wheel_speeds"], info["encoder_ticks"]))
+    return out
+
+
+@pytest.mark.parametrize("copier", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))])
+@pytest.mark.parametrize("against_wall", [False, True])
+def test_copy_mid_episode_continues_identically(copier, against_wall):
+    env = gym.make("DiffDrive-v0", scene="empty" if against_wall else "clutter")
+    options = {"start_pose": [2.3, 0.0, 0.0]} if against_wall else None
+    env.reset(seed=3, options=options)
+    rng = np.random.default_rng(0)
+    first = [np.array([1.0, 1.0])] * 60 if against_wall else rng.uniform(-1, 1, (200, 2))
+    for action in first:
+        _, _, _, _, info = env.step(action)
+    if against_wall:
+        assert info["collision"], "the robot should be pressed against the wall"
+    clone = copier(env)
+    later = rng.uniform(-1, 1, (100, 2)) * (0.3 if against_wall else 1.0) + (
+        0.7 if against_wall else 0.0
+    )
+    for (o1, r1, p1, w1, t1), (o2, r2, p2, w2, t2) in zip(
+        _continue(env, later), _continue(clone, later)
+    ):
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+        np.testing.assert_array_equal(p1, p2)
+        np.testing.assert_array_equal(w1, w2)
+        np.testing.assert_array_equal(t1, t2)
+
+
+def test_async_vector_env_with_spawn_runs():
+    envs = gym.make_vec(
+        "DiffDrive-v0",
+        num_envs=2,
+        vectorization_mode="async",
+        vector_kwargs={"context": "spawn"},
+        scene="empty",
+    )
+    try:
+        obs, info = envs.reset(seed=[0, 1])
+        assert obs.shape == (2, 34)
+        for _ in range(5):
+            obs, reward, terminated, truncated, info = envs.step(np.full((2, 2), 0.5))
+        assert obs.shape == (2, 34) and info["pose"].shape == (2, 3)
+        assert (info["pose"][:, 0] > 0).all()  # both drove forward from the centre
+    finally:
+        envs.close()
+
+
+# -- bad input ------------------------------------------------------------------------------
+@pytest.mark.parametrize("action", [np.zeros(3), np.zeros((2, 1)), 0.5, [[0.1, 0.2]]])
+def test_wrong_action_shape_is_a_clear_error(action):
+    env = gym.make("DiffDrive-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(action)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_action_is_a_clear_error(bad):
+    env = gym.make("DiffDrive-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0.1, bad]))
+
+
+def test_out_of_range_actions_are_clipped():
+    actions_big = [np.array([5.0, -7.0])] * 30
+    actions_one = [np.array([1.0, -1.0])] * 30
+    a = rollout(gym.make("DiffDrive-v0"), actions_big, seed=1)
+    b = rollout(gym.make("DiffDrive-v0"), actions_one, seed=1)
+    np.testing.assert_array_equal(a["poses"], b["poses"])
+    np.testing.assert_array_equal(a["obs"], b["obs"])
+
+
+def test_step_before_reset_is_a_clear_error():
+    env = gym.make("DiffDrive-v0").unwrapped
+    with pytest.raises(ResetNeeded, match="reset"):
+        env.step(np.zeros(2))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"frction": 0.5}, "unknown parameter 'frction'.*friction"),
+        ({"friction": -1.0}, "friction must be > 0"),
+        ({"friction": float("nan")}, "friction must be a finite number"),
+        ({"wheel_radius_error": 0.1}, "wheel_radius_error must be a pair"),
+        ({"num_rays": 0}, "num_rays"),
+        ({"ticks_per_rev": 1.5}, "ticks_per_rev"),
+        ({"dropout": 2.0}, r"dropout must be in \[0.0, 1.0\]"),
+        ({"scene": "mars"}, "unknown scene 'mars'"),
+        ({"preset": "fast"}, "unknown preset 'fast'"),
+        ({"dt": 0.5}, "too coarse"),
+        ({"min_range": 4.0}, "min_range"),
+        ({"terminate_on_collision": "yes"}, "terminate_on_collision"),
+    ],
+)
+def test_bad_construction_arguments_name_the_problem(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("DiffDrive-v0", **kwargs)
+
+
+@pytest.mark.parametrize(
+    "pose, match",
+    [
+        ([0.7, 0.8, 0.0], "into an obstacle"),  # the table in the paper scene
+        ([2.95, 0.0, 0.0], "into an obstacle or a wall"),
+        ([5.0, 0.0, 0.0], "outside the arena"),
+        ([0.0, 0.0], "3 finite numbers"),
+        ([0.0, np.nan, 0.0], "3 finite numbers"),
+    ],
+)
+def test_bad_start_pose_is_a_clear_error(pose, match):
+    env = gym.make("DiffDrive-v0")
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options={"start_pose": pose})
+
+
+def test_unknown_reset_option_is_an_error():
+    with pytest.raises(ValueError, match="unknown reset options"):
+        gym.make("DiffDrive-v0").reset(seed=0, options={"start": [0, 0, 0]})
+
+
+def test_start_pose_option_places_the_robot():
+    env = gym.make("DiffDrive-v0", scene="empty")
+    _, info = env.reset(seed=0, options={"start_pose": [1.0, -0.5, 2.0]})
+    np.testing.assert_array_equal(info["pose"], [1.0, -0.5, 2.0])
