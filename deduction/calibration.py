@@ -1,0 +1,273 @@
+"""Calibration of the deduction model's parameters: least squares and UMBmark.
+
+The paper "kept improving the model's important parameters"; these are the tools for that.
+
+``calibrate(traj)`` fits the effective wheel radii (r_L, r_R) and track width L to measured
+wheel speeds and true poses. Per step k (contact steps are left out: slip is not odometry):
+the true heading change dtheta_k and the arc length s_k = chord_k (dtheta_k / 2) /
+sin(dtheta_k / 2) (signed by the direction of travel) satisfy
+
+    s_k = (r_L w_L + r_R w_R) dt / 2,     L dtheta_k = (r_R w_R - r_L w_L) dt,
+
+linear in (r_L, r_R) and then in L. Turning in both directions is needed to tell the radii
+apart.
+
+``umbmark(env)`` is Borenstein & Feng's (1996) bidirectional square test: the robot drives a
+square by its own odometry (nominal parameters, ``exact`` method) five times clockwise and five
+times counter-clockwise in the empty scene, and the true end positions' offsets from the start
+give E_max,syst, the larger of the two clusters' centre-of-gravity distances. E_d (the ratio of
+the right to the left wheel diameter, mean diameter kept) and E_b (actual over nominal track
+width) are then fitted to the ten end offsets by Gauss-Newton least squares over the kinematic
+model of the runs (the odometry-driven wheel speeds are logged), which agrees with Borenstein
+& Feng's closed-form estimates to first order and stays exact for large errors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from deduction.kinematics import deduce, wrap_angle
+from deduction.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Effective parameters for deduction: use them as ``DeadReckoning(wheel_radius=...,
+    track_width=...)`` or in ``deduce``."""
+
+    wheel_radius: tuple[float, float]
+    track_width: float
+    steps_used: int = 0
+    rms_residual_m: float = 0.0
+
+
+def calibrate(traj: Trajectory, min_speed: float = 0.5) -> Calibration:
+    """Least-squares effective (r_L, r_R) and L from a Trajectory's wheel speeds and true poses.
+
+    Steps in contact and steps with both wheels slower than ``min_speed`` rad/s are left out.
+
+    Raises:
+        ValueError: if too few usable steps remain or they do not excite both wheels
+        independently (straight driving alone cannot separate r_L from r_R).
+    """
+    true, ws, dt = traj.true, traj.wheel_speeds, traj.dt
+    if len(ws) < 10:
+        raise ValueError(f"calibrate needs at least 10 steps, got {len(ws)}")
+    if not np.isfinite(ws).all():
+        raise ValueError("wheel speeds must be finite")
+    dtheta = wrap_angle(np.diff(true[:, 2]))
+    d = np.diff(true[:, :2], axis=0)
+    mid = true[:-1, 2] + dtheta / 2
+    forward = d[:, 0] * np.cos(mid) + d[:, 1] * np.sin(mid)
+    chord = np.linalg.norm(d, axis=1) * np.sign(forward)
+    half = dtheta / 2
+    safe = np.where(np.abs(half) < 1e-12, 1.0, half)
+    arc = np.where(np.abs(half) < 1e-12, chord, chord * safe / np.sin(safe))
+    use = ~traj.collision & (np.abs(ws).max(axis=1) >= min_speed)
+    if use.sum() < 10:
+        raise ValueError(f"only {int(use.sum())} usable steps (free motion, moving): need 10")
+    a = np.column_stack([ws[use, 0] * dt[use] / 2, ws[use, 1] * dt[use] / 2])
+    if np.linalg.cond(a) > 1e4:
+        raise ValueError(
+            "the wheel speeds do not separate the two wheels (straight driving only?): "
+            "calibrate needs turns"
+        )
+    radii, *_ = np.linalg.lstsq(a, arc[use], rcond=None)
+    r_l, r_r = float(radii[0]), float(radii[1])
+    b = (r_r * ws[use, 1] - r_l * ws[use, 0]) * dt[use]
+    th = dtheta[use]
+    if not np.any(np.abs(th) > 1e-9):
+        raise ValueError("the trajectory never turns: the track width cannot be fitted")
+    track = float(np.dot(b, th) / np.dot(th, th))
+    residual = np.concatenate([a @ radii - arc[use], track * th - b])
+    return Calibration(
+        wheel_radius=(r_l, r_r),
+        track_width=track,
+        steps_used=int(use.sum()),
+        rms_residual_m=float(np.sqrt(np.mean(residual**2))),
+    )
+
+
+class _TouchedWall(Exception):
+    """A UMBmark run touched a wall."""
+
+
+@dataclass(frozen=True)
+class UMBmarkResult:
+    """Borenstein & Feng's measures and the calibration they imply.
+
+    Attributes:
+        e_max_syst: max of the cw and ccw centre-of-gravity distances from the start [m].
+        e_d: fitted ratio of actual right to left wheel diameter.
+        e_b: fitted ratio of actual to nominal track width.
+        calibration: effective (r_L, r_R) and L implied by e_d and e_b.
+        cw_offsets, ccw_offsets: (runs, 2) true end offsets from the start [m].
+        side: square side [m].
+        trajectories: every run, clockwise first.
+    """
+
+    e_max_syst: float
+    e_d: float
+    e_b: float
+    calibration: Calibration
+    cw_offsets: np.ndarray
+    ccw_offsets: np.ndarray
+    side: float
+    trajectories: tuple[Trajectory, ...]
+
+
+def _drive_square(
+    env: gym.Env, start: tuple[float, float, float], side: float, turn: float, speed: float,
+    seed: int,
+) -> Trajectory:
+    """Drive a square by odometry (info["odometry"]["pose"]); ``turn`` is +1 ccw, -1 cw."""
+    obs, info = env.reset(seed=seed, options={"start_pose": list(start)})
+    max_steps = int(60 * side / speed) + 4000
+    steps = 0
+
+    def act(left: float, right: float) -> dict:
+        nonlocal info, steps
+        steps += 1
+        if steps > max_steps:
+            raise RuntimeError("UMBmark run did not finish: the robot is stuck")
+        if info["collision"]:
+            raise _TouchedWall
+        info = env.step(np.array([left, right], dtype=np.float32))[4]
+        return info
+
+    for leg in range(4):
+        heading = start[2] + turn * leg * math.pi / 2
+        origin = info["odometry"]["pose"][:2].copy()
+        direction = np.array([math.cos(heading), math.sin(heading)])
+        while True:  # drive the leg, holding the odometry heading
+            pose = info["odometry"]["pose"]
+            done = float((pose[:2] - origin) @ direction)
+            remaining = side - done
+            if remaining <= 0.0005:
+                break
+            v = min(speed, max(0.02, 2.0 * remaining))
+            w = float(np.clip(3.0 * wrap_angle(heading - pose[2]), -0.1, 0.1))
+            act(v - w, v + w)
+        target = heading + turn * math.pi / 2
+        while True:  # turn in place to the next leg's heading
+            err = wrap_angle(target - info["odometry"]["pose"][2])
+            # One encoder tick turns the odometry by about r (2 pi / ticks) / L (4 mrad at the
+            # defaults): stop within 2 mrad or on overshoot; the fit sees the logged speeds.
+            if abs(err) < 2e-3 or err * turn < 0:
+                break
+            w = float(np.clip(1.5 * err, -0.25, 0.25))
+            w = math.copysign(max(abs(w), 0.01), w)
+            act(-w, w)
+    for _ in range(10):  # come to rest
+        act(0.0, 0.0)
+    return env.trajectory()
+
+
+def _square_runs(
+    odo: gym.Env, side: float, runs: int, speed: float, seed: int,
+    bounds: tuple[float, float, float, float],
+) -> tuple[list[Trajectory], dict[str, np.ndarray]]:
+    """Both directions, ``runs`` each, on a square centred in the arena; ([], {}) if a run
+    touches a wall (UMBmark then retries a smaller square)."""
+    cx, cy = (bounds[0] + bounds[2]) / 2, (bounds[1] + bounds[3]) / 2
+    starts = {"cw": (cx - side / 2, cy + side / 2, 0.0), "ccw": (cx - side / 2, cy - side / 2, 0.0)}
+    trajs, offsets = [], {}
+    for name, turn in (("cw", -1.0), ("ccw", 1.0)):
+        ends = []
+        for i in range(runs):
+            try:
+                traj = _drive_square(odo, starts[name], side, turn, speed, seed + i)
+            except _TouchedWall:
+                return [], {}
+            trajs.append(traj)
+            ends.append(traj.true[-1, :2] - np.array(starts[name][:2]))
+        offsets[name] = np.array(ends)
+    return trajs, offsets
+
+
+def umbmark(
+    env: gym.Env, runs: int = 5, side: float | None = None, speed: float = 0.3, seed: int = 0
+) -> UMBmarkResult:
+    """Run UMBmark on a DiffDrive env (use ``scene="empty"``); see the module docstring.
+
+    Args:
+        env: a ``DiffDrive-v0`` env, e.g. ``gym.make("DiffDrive-v0", scene="empty",
+            wheel_radius_error=(0.01, -0.01))``; it is wrapped in ``DeadReckoning`` here.
+        runs: runs per direction (Borenstein & Feng: 5).
+        side: square side [m]. Default: as large as the arena allows: it starts with 0.6 m to
+            the walls and shrinks by 20 % whenever a run touches a wall.
+        speed: forward command (fraction of max wheel speed) on the legs.
+        seed: seed of the first run; run i uses seed + i.
+    """
+    from deduction.wrapper import DeadReckoning
+
+    if not (isinstance(runs, int) and runs >= 1):
+        raise ValueError(f"runs must be an int >= 1, got {runs!r}")
+    if not 0 < speed <= 1:
+        raise ValueError(f"speed must be in (0, 1], got {speed!r}")
+    base = env.unwrapped
+    x0, y0, x1, y1 = base.arena_bounds
+    margin = 0.6
+    largest = min(x1 - x0, y1 - y0) - 2 * margin
+    adaptive = side is None
+    side = largest if side is None else float(side)
+    if not 0 < side <= largest:
+        raise ValueError(f"side must be in (0, {largest:.2f}] m for this arena, got {side!r}")
+    if getattr(base, "scene_name", "empty") != "empty":
+        raise ValueError("UMBmark needs the empty scene: gym.make('DiffDrive-v0', scene='empty')")
+    odo = DeadReckoning(env, method="exact")
+    while True:
+        trajs, offsets = _square_runs(odo, side, runs, speed, seed, base.arena_bounds)
+        if trajs or not adaptive:
+            break
+        side *= 0.8  # a run touched a wall: the errors are too large for this square
+        if side < 0.5:
+            raise RuntimeError("UMBmark: even a 0.5 m square touches the walls")
+    if not trajs:
+        raise RuntimeError(f"UMBmark: a run of the {side:.2f} m square touched a wall")
+    r_cw = float(np.linalg.norm(offsets["cw"].mean(axis=0)))
+    r_ccw = float(np.linalg.norm(offsets["ccw"].mean(axis=0)))
+
+    r_nom, track_nom = odo.wheel_radius[0], odo.track_width
+    observed = np.concatenate([t.true[-1, :2] for t in trajs])
+
+    def params(p: np.ndarray) -> tuple[tuple[float, float], float]:
+        e_d, e_b = p
+        return (2 * r_nom / (e_d + 1), 2 * r_nom * e_d / (e_d + 1)), e_b * track_nom
+
+    def predict(p: np.ndarray) -> np.ndarray:
+        radii, track = params(p)
+        return np.concatenate([
+            deduce(t.wheel_speeds, t.dt, radii, track, "exact", t.true[0])[-1, :2] for t in trajs
+        ])
+
+    p = np.array([1.0, 1.0])
+    for _ in range(20):  # Gauss-Newton with a numerical Jacobian
+        residual = predict(p) - observed
+        jac = np.column_stack([
+            (predict(p + step) - predict(p - step)) / (2 * 1e-7)
+            for step in (np.array([1e-7, 0.0]), np.array([0.0, 1e-7]))
+        ])
+        delta = np.linalg.lstsq(jac, -residual, rcond=None)[0]
+        p = p + delta
+        if np.abs(delta).max() < 1e-12:
+            break
+    radii, track = params(p)
+    fit_rms = float(np.sqrt(np.mean((predict(p) - observed) ** 2)))
+    return UMBmarkResult(
+        e_max_syst=max(r_cw, r_ccw),
+        e_d=float(p[0]),
+        e_b=float(p[1]),
+        calibration=Calibration((float(radii[0]), float(radii[1])), float(track),
+                                steps_used=sum(len(t) for t in trajs),
+                                rms_residual_m=fit_rms),
+        cw_offsets=offsets["cw"],
+        ccw_offsets=offsets["ccw"],
+        side=side,
+        trajectories=tuple(trajs),
+    )

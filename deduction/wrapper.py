@@ -1,0 +1,189 @@
+"""``DeadReckoning``: deduce the pose from wheel speeds every step and report its drift."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from deduction.kinematics import METHODS, _radii, _track, step_pose, wrap_angle
+from deduction.trajectory import Trajectory
+
+SOURCES = ("measured", "commanded")
+TWO_PI = 2 * math.pi
+DEDUCED_TRAIL_COLOR = (200, 40, 200)
+
+
+class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Adds the trajectory deduced from wheel speeds, and its drift from the truth, to ``info``.
+
+    Every step it integrates the wheel speeds of ``info`` (``wheel_speeds`` measured by the
+    encoders, or ``wheel_speeds_cmd`` with ``source="commanded"``) with ``method`` and the
+    robot's nominal wheel radius and track width (or the given ones), starting each episode at
+    the true pose, and adds::
+
+        info["odometry"] = {"pose": [x, y, theta] deduced, "position_error": m,
+                            "heading_error": rad, "distance": true path length m,
+                            "drift_ratio": position_error / distance}
+        info["drift_m"] = info["odometry"]["position_error"]
+
+    It never changes observations, rewards, ``terminated`` or ``truncated``. ``trajectory()``
+    returns the episode so far; rendering draws the deduced path next to the true one.
+
+    Example:
+        >>> import gymnasium as gym, diffdrive_env
+        >>> from deduction import DeadReckoning
+        >>> env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty", preset="ideal"),
+        ...                     method="exact")
+        >>> _ = env.reset(seed=0)
+        >>> for _ in range(100):
+        ...     _, _, _, _, info = env.step([0.5, 0.6])
+        >>> bool(info["odometry"]["drift_ratio"] < 0.002)
+        True
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        method: str = "paper",
+        source: str = "measured",
+        wheel_radius: float | tuple[float, float] | None = None,
+        track_width: float | None = None,
+    ):
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+        if source not in SOURCES:
+            raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
+        self._radius_override = None if wheel_radius is None else _radii(wheel_radius)
+        self._track_override = None if track_width is None else _track(track_width)
+        gym.utils.RecordConstructorArgs.__init__(
+            self, method=method, source=source, wheel_radius=wheel_radius, track_width=track_width
+        )
+        gym.Wrapper.__init__(self, env)
+        self.method = method
+        self.source = source
+        self._speed_key = "wheel_speeds" if source == "measured" else "wheel_speeds_cmd"
+        self._history: dict[str, list] | None = None
+
+    @property
+    def wheel_radius(self) -> tuple[float, float]:
+        """(left, right) wheel radii the deduction uses [m]."""
+        if self._radius_override is not None:
+            return self._radius_override
+        r = self.env.unwrapped.robot.wheel_radius
+        return (r, r)
+
+    @property
+    def track_width(self) -> float:
+        """Track width the deduction uses [m]."""
+        if self._track_override is not None:
+            return self._track_override
+        return self.env.unwrapped.robot.track_width
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._radii = self.wheel_radius
+        self._track = self.track_width
+        pose = info["pose"]
+        self._pose = (float(pose[0]), float(pose[1]), float(pose[2]))
+        self._last_true = self._pose
+        self._distance = 0.0
+        self._history = {"start": (info["t"], self._pose), "steps": []}
+        return obs, self._add_odometry(info)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self._history is None:
+            raise gym.error.ResetNeeded("step() called before reset(): call env.reset() first")
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        # Scalar math only: this runs on every env step (see DESIGN: overhead under 5 %).
+        # Tuples of floats, not arrays or lists: the history then holds no GC-tracked objects.
+        measured = tuple(info["wheel_speeds"].tolist())
+        commanded = tuple(info["wheel_speeds_cmd"].tolist())
+        wl, wr = measured if self._speed_key == "wheel_speeds" else commanded
+        x, y, th = self._pose = step_pose(
+            self._pose, (wl, wr), info["dt"], self._radii, self._track, self.method
+        )
+        true = tuple(info["pose"].tolist())
+        tx, ty, tth = true
+        last = self._last_true
+        self._distance += math.hypot(tx - last[0], ty - last[1])
+        self._last_true = true
+        self._history["steps"].append(
+            (info["t"], true, self._pose, measured, commanded, info["collision"])
+        )
+        error = math.hypot(x - tx, y - ty)
+        info["odometry"] = {
+            "pose": np.array((x, y, _wrap(th))),
+            "position_error": error,
+            "heading_error": _wrap(th - tth),
+            "distance": self._distance,
+            "drift_ratio": error / self._distance if self._distance > 0 else 0.0,
+        }
+        info["drift_m"] = error
+        return obs, reward, terminated, truncated, info
+
+    def _add_odometry(self, info: dict[str, Any]) -> dict[str, Any]:
+        assert "odometry" not in info and "drift_m" not in info, "info already has odometry"
+        x, y, th = self._pose
+        info["odometry"] = {
+            "pose": np.array((x, y, _wrap(th))),
+            "position_error": 0.0,
+            "heading_error": 0.0,
+            "distance": 0.0,
+            "drift_ratio": 0.0,
+        }
+        info["drift_m"] = 0.0
+        return info
+
+    def trajectory(self) -> Trajectory:
+        """The episode so far (since the last reset)."""
+        if self._history is None:
+            raise gym.error.ResetNeeded("trajectory() needs an episode: call env.reset() first")
+        t0, start = self._history["start"]
+        steps = self._history["steps"]
+        n = len(steps)
+        t = np.array([t0] + [s[0] for s in steps], dtype=np.float64)
+        true = np.array([start] + [s[1] for s in steps], dtype=np.float64)
+        deduced = np.array([start] + [s[2] for s in steps], dtype=np.float64)
+        true[:, 2] = wrap_angle(true[:, 2])
+        deduced[:, 2] = wrap_angle(deduced[:, 2])
+        speeds = np.array([s[3] for s in steps], dtype=np.float64).reshape(n, 2)
+        cmd = np.array([s[4] for s in steps], dtype=np.float64).reshape(n, 2)
+        collision = np.array([s[5] for s in steps], dtype=bool).reshape(n)
+        unwrapped = self.env.unwrapped
+        scene = getattr(unwrapped, "scene", None)
+        return Trajectory(
+            t=t,
+            true=true,
+            deduced=deduced,
+            wheel_speeds=speeds,
+            wheel_speeds_cmd=cmd,
+            collision=collision,
+            wheel_radius=self._radii,
+            track_width=self._track,
+            method=self.method,
+            source=self.source,
+            bounds=getattr(unwrapped, "arena_bounds", None),
+            obstacles=tuple(scene.obstacles) if scene is not None else (),
+        )
+
+    def render(self) -> Any:
+        if self._history is not None and hasattr(self.env.unwrapped, "set_trail"):
+            self.env.unwrapped.set_trail(
+                f"deduced ({self.method})",
+                [self._history["start"][1]] + [s[2] for s in self._history["steps"]],
+                DEDUCED_TRAIL_COLOR,
+            )
+        return self.env.render()
+
+
+def _wrap(a: float) -> float:
+    """Scalar wrap to (-pi, pi] (the hot path: no numpy)."""
+    a = math.fmod(a + math.pi, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - math.pi
