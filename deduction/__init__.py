@@ -1,5 +1,47 @@
-"""Trajectory deduction: the seed paper's model, better integrators, the DeadReckoning wrapper."""
+"""Trajectory deduction: the seed paper's model, better integrators, the DeadReckoning wrapper,
+drift metrics, TUM export, calibration and pictures. The core needs only numpy (the wrapper
+needs gymnasium; pictures import matplotlib when called)."""
 
+from deduction.attribution import drift_attribution, integration_floor, one_step_errors
+from deduction.calibration import Calibration, UMBmarkResult, calibrate, umbmark
+from deduction.io import load_tum, save_tum
 from deduction.kinematics import METHODS, deduce, step_pose, wheel_to_twist, wrap_angle
+from deduction.metrics import (
+    ate,
+    drift_summary,
+    final_drift,
+    heading_drift,
+    path_length,
+    position_errors,
+    rpe,
+)
+from deduction.plot import plot_trajectory
+from deduction.trajectory import Trajectory
+from deduction.wrapper import DeadReckoning
 
-__all__ = ["METHODS", "deduce", "step_pose", "wheel_to_twist", "wrap_angle"]
+__all__ = [
+    "METHODS",
+    "Calibration",
+    "DeadReckoning",
+    "Trajectory",
+    "UMBmarkResult",
+    "ate",
+    "calibrate",
+    "deduce",
+    "drift_attribution",
+    "drift_summary",
+    "final_drift",
+    "heading_drift",
+    "integration_floor",
+    "load_tum",
+    "one_step_errors",
+    "path_length",
+    "plot_trajectory",
+    "position_errors",
+    "rpe",
+    "save_tum",
+    "step_pose",
+    "umbmark",
+    "wheel_to_twist",
+    "wrap_angle",
+]

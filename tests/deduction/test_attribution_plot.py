@@ -1,0 +1,61 @@
+"""Drift attribution (contact vs free), the integration floor, pictures and Trajectory files."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from deduction import (
+    DeadReckoning,
+    Trajectory,
+    drift_attribution,
+    integration_floor,
+    plot_trajectory,
+)
+
+
+def _wall_run():
+    env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty"), method="exact")
+    env.reset(seed=0, options={"start_pose": [1.5, 0.0, 0.0]})
+    for _ in range(120):
+        env.step(np.array([0.8, 0.8]))
+    return env.trajectory()
+
+
+def test_contact_dominates_attribution_when_pinned():
+    traj = _wall_run()
+    out = drift_attribution(traj)
+    assert out["contact_steps"] > 50 and out["free_steps"] > 20
+    assert out["contact_share"] > 0.95
+    assert out["contact_m"] > 1.0 and out["free_m"] < 0.05
+    assert out["contact_m"] + out["free_m"] >= traj.deduced[-1, 0] - traj.true[-1, 0] - 1e-6
+
+
+def test_integration_floor_is_zero_for_exact_and_ordered():
+    rng = np.random.default_rng(0)
+    ws = np.cumsum(rng.normal(0, 0.5, (2000, 2)), axis=0).clip(-15, 15)
+    floor = integration_floor(ws, 0.05, 0.05, 0.2)
+    assert floor["exact"] == {"final_m": 0.0, "ate_m": 0.0}
+    assert floor["midpoint"]["ate_m"] < floor["paper"]["ate_m"]
+    assert floor["midpoint"]["ate_m"] < floor["euler"]["ate_m"]
+
+
+def test_plot_writes_a_png(tmp_path):
+    pytest.importorskip("matplotlib")
+    traj = _wall_run()
+    out = tmp_path / "fig5.png"
+    fig = plot_trajectory(traj, out, title="wall")
+    assert out.stat().st_size > 20_000
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any("contact" in label for label in labels)
+
+
+def test_trajectory_save_load_round_trip(tmp_path):
+    traj = _wall_run()
+    traj.save(tmp_path / "run.npz")
+    back = Trajectory.load(tmp_path / "run.npz")
+    np.testing.assert_array_equal(back.true, traj.true)
+    np.testing.assert_array_equal(back.collision, traj.collision)
+    assert back.method == "exact" and back.bounds == traj.bounds
+    with pytest.raises(ValueError, match="shape"):
+        Trajectory(traj.t, traj.true[:-1], traj.deduced, traj.wheel_speeds,
+                   traj.wheel_speeds_cmd, traj.collision)

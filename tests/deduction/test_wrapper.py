@@ -1,0 +1,133 @@
+"""DeadReckoning: info contract, transparency, drift in ideal and pinned cases, vector envs."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from deduction import DeadReckoning, deduce
+
+
+def test_odometry_info_and_drift_definition():
+    env = DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"))
+    obs, info = env.reset(seed=2)
+    assert info["drift_m"] == 0.0
+    np.testing.assert_array_equal(info["odometry"]["pose"], info["pose"])
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2))
+        odo = info["odometry"]
+        expected = np.linalg.norm(odo["pose"][:2] - info["pose"][:2])
+        assert info["drift_m"] == odo["position_error"] == pytest.approx(expected, abs=1e-12)
+        assert odo["drift_ratio"] == pytest.approx(odo["position_error"] / odo["distance"])
+        assert -np.pi < odo["heading_error"] <= np.pi
+    traj = env.trajectory()
+    assert len(traj) == 300
+    assert odo["distance"] == pytest.approx(
+        np.linalg.norm(np.diff(traj.true[:, :2], axis=0), axis=1).sum()
+    )
+
+
+@pytest.mark.parametrize("method", ["paper", "euler", "midpoint", "exact"])
+def test_deduced_pose_equals_deduce_on_the_logged_speeds(method):
+    env = DeadReckoning(gym.make("DiffDrive-v0"), method=method)
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        env.step(rng.uniform(-1, 1, 2))
+    traj = env.trajectory()
+    poses = deduce(traj.wheel_speeds, traj.dt, 0.05, 0.2, method, traj.true[0])
+    np.testing.assert_allclose(traj.deduced[:, :2], poses[:, :2], atol=1e-9)
+
+
+def test_wrapper_leaves_every_transition_identical():
+    plain = gym.make("DiffDrive-v0", scene="clutter")
+    wrapped = DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"), method="exact")
+    a_obs, a_info = plain.reset(seed=9)
+    b_obs, b_info = wrapped.reset(seed=9)
+    np.testing.assert_array_equal(a_obs, b_obs)
+    rng = np.random.default_rng(2)
+    for action in rng.uniform(-1.2, 1.2, (500, 2)):
+        a = plain.step(action)
+        b = wrapped.step(action)
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1:4] == b[1:4]
+        for key, value in a[4].items():
+            np.testing.assert_array_equal(value, b[4][key])
+        assert set(b[4]) - set(a[4]) == {"odometry", "drift_m"}
+
+
+def test_ideal_constant_commands_exact_drift_under_0_2_percent():
+    env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty", preset="ideal"), method="exact")
+    env.reset(seed=0, options={"start_pose": [0.0, -1.5, 0.0]})
+    for _ in range(1000):
+        _, _, _, _, info = env.step(np.array([0.5, 0.6]))
+        assert info["odometry"]["position_error"] <= 0.002 * info["odometry"]["distance"] + 1e-9
+    assert info["odometry"]["distance"] > 20
+
+
+def test_pinned_against_a_wall_drift_grows_by_metres():
+    env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty"))
+    env.reset(seed=0, options={"start_pose": [2.0, 0.0, 0.0]})
+    for _ in range(400):
+        _, _, _, _, info = env.step(np.array([1.0, 1.0]))
+    assert info["collision"]
+    assert info["drift_m"] > 3.0
+    assert info["odometry"]["distance"] < 1.0
+
+
+def test_commanded_source_and_parameter_overrides():
+    env = DeadReckoning(
+        gym.make("DiffDrive-v0", scene="empty", preset="ideal"),
+        source="commanded", wheel_radius=(0.05, 0.05), track_width=0.2,
+    )
+    env.reset(seed=0)
+    for _ in range(10):
+        _, _, _, _, info = env.step(np.array([0.5, 0.5]))
+    # commands lead the motors: the deduced pose is ahead of the true one
+    assert info["odometry"]["pose"][0] > info["pose"][0] + 0.01
+    assert env.wheel_radius == (0.05, 0.05) and env.track_width == 0.2
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"method": "rk4"}, "unknown method"),
+        ({"source": "gps"}, "unknown source"),
+        ({"wheel_radius": -1.0}, "wheel_radius"),
+        ({"track_width": 0.0}, "track_width"),
+    ],
+)
+def test_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        DeadReckoning(gym.make("DiffDrive-v0"), **kwargs)
+
+
+def test_reset_passes_seed_and_options_through():
+    env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty"))
+    _, info = env.reset(seed=3, options={"start_pose": [1.0, 1.0, 1.0]})
+    np.testing.assert_array_equal(info["odometry"]["pose"], [1.0, 1.0, 1.0])
+    env.step(np.array([0.5, 0.5]))
+    _, info = env.reset(seed=3, options={"start_pose": [-1.0, 0.0, 0.0]})
+    assert info["drift_m"] == 0.0 and len(env.trajectory()) == 0
+
+
+def test_works_in_gymnasium_vector_env_and_sb3_monitor():
+    envs = gym.vector.SyncVectorEnv(
+        [lambda: DeadReckoning(gym.make("DiffDrive-v0", scene="empty")) for _ in range(2)]
+    )
+    envs.reset(seed=[0, 1])
+    for _ in range(5):
+        _, _, _, _, info = envs.step(np.full((2, 2), 0.5))
+    assert info["drift_m"].shape == (2,) and info["odometry"]["pose"].shape == (2, 3)
+    monitor = pytest.importorskip("stable_baselines3.common.monitor")
+    vec = pytest.importorskip("stable_baselines3.common.vec_env")
+    venv = vec.DummyVecEnv([
+        lambda: monitor.Monitor(
+            DeadReckoning(gym.make("DiffDrive-v0", scene="empty", max_episode_steps=20)),
+            info_keywords=("drift_m",),
+        )
+    ])
+    venv.reset()
+    for _ in range(20):
+        _, _, dones, infos = venv.step(np.array([[0.5, 0.6]]))
+    assert dones[0] and "drift_m" in infos[0]["episode"]
