@@ -1,0 +1,102 @@
+"""Control-quality metrics of one benchmark episode, and their aggregation over episodes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from deduction import Trajectory, drift_attribution, drift_summary
+from diffdrive_env.sim.scenes import ARENA_BOUNDS, free_space_grid
+
+COVERAGE_RESOLUTION = 0.1  # [m] grid cell
+COVERAGE_RADIUS = 0.15  # [m] a cell is covered when the robot's midpoint passed this close
+
+
+def coverage(traj: Trajectory, robot_radius: float) -> float:
+    """Fraction of the free area (cells where the robot fits) that the true path swept."""
+    centres, free = free_space_grid(traj.obstacles, robot_radius, COVERAGE_RESOLUTION)
+    x0, y0 = ARENA_BOUNDS[0], ARENA_BOUNDS[1]
+    res = COVERAGE_RESOLUTION
+    reach = int(np.ceil(COVERAGE_RADIUS / res))
+    offsets = np.array(
+        [(dy, dx) for dy in range(-reach, reach + 1) for dx in range(-reach, reach + 1)]
+    )
+    pos = traj.true[:, :2]
+    cells = np.floor((pos[:, ::-1] - (y0, x0)) / res).astype(int)  # (N, 2) row, column
+    cand = cells[:, None, :] + offsets[None]  # (N, K, 2) cells around each position
+    h, w = free.shape
+    valid = (cand[..., 0] >= 0) & (cand[..., 0] < h) & (cand[..., 1] >= 0) & (cand[..., 1] < w)
+    rows, cols = np.clip(cand[..., 0], 0, h - 1), np.clip(cand[..., 1], 0, w - 1)
+    dist = np.linalg.norm(centres[rows, cols] - pos[:, None, :], axis=-1)
+    hit = valid & (dist <= COVERAGE_RADIUS)
+    visited = np.zeros_like(free)
+    visited[rows[hit], cols[hit]] = True
+    return float((visited & free).sum() / max(free.sum(), 1))
+
+
+def episode_metrics(
+    traj: Trajectory,
+    total_reward: float,
+    actions: np.ndarray,
+    min_clearance: float,
+    robot_radius: float,
+    max_wheel_speed: float,
+) -> dict[str, float]:
+    """Every per-episode metric of the leaderboard (see the README's Benchmark section)."""
+    drift = drift_summary(traj.true, traj.deduced)
+    distance = drift["path_length_m"]
+    onsets = int(np.sum(traj.collision[1:] & ~traj.collision[:-1]) + (traj.collision[:1].sum()))
+    if len(actions) > 1:
+        smooth = float(np.mean(np.sum(np.diff(actions, axis=0) ** 2, axis=1)))
+    else:
+        smooth = 0.0
+    tracking = float(np.sqrt(np.mean((traj.wheel_speeds_cmd - traj.wheel_speeds) ** 2)))
+    return {
+        "return": float(total_reward),
+        "distance_m": distance,
+        "coverage": coverage(traj, robot_radius),
+        "collisions_per_100m": 100.0 * onsets / max(distance, 1.0),
+        "contact_fraction": float(traj.collision.mean()) if len(traj) else 0.0,
+        "min_clearance_m": float(min_clearance),
+        "command_jerk": smooth,
+        "tracking_rms_rad_s": tracking,
+        "tracking_rms_pct": 100.0 * tracking / max_wheel_speed,
+        "final_drift_pct": drift["final_drift_pct"],
+        "final_drift_m": drift["final_drift_m"],
+        "ate_m": drift["ate_m"],
+        "heading_drift_deg_per_m": drift["heading_drift_deg_per_m"],
+        "drift_contact_share": drift_attribution(traj)["contact_share"],
+    }
+
+
+def summarise(episodes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Median and interquartile range of each metric over the successful episodes."""
+    good = [e["metrics"] for e in episodes if e["status"] == "ok"]
+    if not good:
+        return {}
+    out = {}
+    for key in good[0]:
+        values = np.array([m[key] for m in good], dtype=np.float64)
+        q25, q50, q75 = np.percentile(values, [25, 50, 75])
+        out[key] = {"median": float(q50), "iqr": float(q75 - q25)}
+    return out
+
+
+def composite_score(summary: dict[str, dict[str, float]], success_fraction: float) -> float:
+    """The ranking score, documented in every leaderboard:
+
+    ``success x (100 x coverage x (1 - contact_fraction) - collisions_per_100m
+    - final_drift_pct)`` on the medians: reward covering the room without touching anything,
+    penalise collisions and a deduced trajectory that drifts from the truth (motor control that
+    the wheel speeds misrepresent).
+    """
+    if not summary:
+        return 0.0
+    med = {k: v["median"] for k, v in summary.items()}
+    value = (
+        100.0 * med["coverage"] * (1.0 - med["contact_fraction"])
+        - med["collisions_per_100m"]
+        - med["final_drift_pct"]
+    )
+    return float(success_fraction * value)

@@ -1,0 +1,196 @@
+"""Scripted controllers that play the black-box algorithm: an obstacle avoider and random.
+
+Both have stable-baselines3's ``predict(obs, state=None, episode_start=None,
+deterministic=True) -> (action, state)``, for single observations (D,) and batches (n, D), so
+``stable_baselines3.common.evaluation.evaluate_policy`` and the benchmark accept them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class AvoiderConfig:
+    """Parameters of ``ScriptedAvoider`` (SI units)."""
+
+    max_range: float = 3.0  # [m] the sensor's range, to undo the observation's normalisation
+    field_of_view: float = math.pi  # [rad] of the range fan
+    wheel_radius: float = 0.05  # [m] for the inverse kinematics
+    track_width: float = 0.2  # [m]
+    max_wheel_speed: float = 15.7  # [rad/s] a command of 1.0
+    cruise_speed: float = 0.45  # [m/s] in open space
+    free_distance: float = 0.7  # [m] a ray longer than this is free
+    slow_distance: float = 1.2  # [m] start slowing when the front is closer
+    stop_distance: float = 0.3  # [m] forward speed reaches 0 here
+    panic_distance: float = 0.22  # [m] closer than this in front: back off and turn
+    panic_steps: int = 12  # [-] control periods of backing off
+    turn_gain: float = 2.0  # [1/s] yaw rate per radian of heading error
+    max_yaw_rate: float = 2.0  # [rad/s]
+    front_half_angle: float = math.radians(30)  # [rad] cone that sets the speed
+    width_weight: float = 0.3  # [-] preference for wide gaps over gaps near the heading
+    min_gap_width: float = math.radians(25)  # [rad] narrower gaps do not fit the robot
+
+    def __post_init__(self) -> None:
+        for name in ("max_range", "wheel_radius", "track_width", "max_wheel_speed",
+                     "cruise_speed", "free_distance", "slow_distance", "stop_distance",
+                     "panic_distance", "turn_gain", "max_yaw_rate"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+        if not self.stop_distance < self.slow_distance:
+            raise ValueError("stop_distance must be smaller than slow_distance")
+        if not (isinstance(self.panic_steps, int) and self.panic_steps >= 0):
+            raise ValueError(f"panic_steps must be an int >= 0, got {self.panic_steps!r}")
+
+
+class ScriptedAvoider:
+    """A vector-field-histogram style obstacle avoider, the LabVIEW example's role.
+
+    From the range fan it finds the gaps (runs of rays longer than ``free_distance``), picks the
+    one whose centre is nearest the current heading (wide gaps preferred), steers toward it,
+    slows down as the front closes in, and when something is closer than ``panic_distance`` in
+    front it backs off while turning toward the freer side for ``panic_steps`` periods. Forward
+    speed and yaw rate become wheel commands through differential-drive inverse kinematics,
+    scaled together so that neither wheel exceeds its limit (the curvature is kept).
+    Deterministic.
+    """
+
+    def __init__(self, config: AvoiderConfig | None = None, **overrides: Any):
+        base = config or AvoiderConfig()
+        if overrides:
+            from dataclasses import replace
+
+            base = replace(base, **overrides)
+        self.config = base
+        self._panic: np.ndarray = np.zeros(0, dtype=int)
+        self._panic_turn: np.ndarray = np.zeros(0)
+        self._spin: np.ndarray = np.zeros(0)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the per-episode state (the benchmark calls this at each episode start)."""
+        self._panic = np.zeros(0, dtype=int)
+
+    def _act(self, obs: np.ndarray, i: int) -> np.ndarray:
+        cfg = self.config
+        ranges = np.asarray(obs[:-2], dtype=np.float64) * cfg.max_range
+        n = len(ranges)
+        angles = np.linspace(-cfg.field_of_view / 2, cfg.field_of_view / 2, n) if n > 1 else [0.0]
+        angles = np.asarray(angles)
+        front = np.abs(angles) <= cfg.front_half_angle
+        front_min = float(ranges[front].min()) if front.any() else float(ranges.min())
+        left_space = float(ranges[angles > 0].mean()) if (angles > 0).any() else 0.0
+        right_space = float(ranges[angles < 0].mean()) if (angles < 0).any() else 0.0
+
+        if self._panic[i] == 0 and self._spin[i] == 0 and front_min < cfg.panic_distance and cfg.panic_steps:
+            self._panic[i] = cfg.panic_steps
+            self._panic_turn[i] = 1.0 if left_space >= right_space else -1.0
+        if self._panic[i] > 0:
+            self._panic[i] -= 1
+            return self._wheels(-0.12, self._panic_turn[i] * cfg.max_yaw_rate * 0.8)
+
+        free = ranges > cfg.free_distance
+        target = None
+        if free.any():
+            best = None
+            k = 0
+            while k < n:  # scan the runs of free rays
+                if not free[k]:
+                    k += 1
+                    continue
+                start = k
+                while k < n and free[k]:
+                    k += 1
+                lo, hi = angles[start], angles[k - 1]
+                width = hi - lo
+                if width < cfg.min_gap_width:
+                    continue
+                # aim inside the gap, as near the heading as its edges allow
+                margin = min(width / 2, math.radians(20))
+                aim = float(np.clip(0.0, lo + margin, hi - margin))
+                score = abs(aim) - cfg.width_weight * width
+                if best is None or score < best[0]:
+                    best = (score, aim)
+            target = None if best is None else best[1]
+        if target is None:  # boxed in: turn on the spot, keeping the direction once chosen
+            if self._spin[i] == 0:
+                self._spin[i] = 1.0 if left_space >= right_space else -1.0
+            return self._wheels(0.0, self._spin[i] * cfg.max_yaw_rate)
+        self._spin[i] = 0.0
+        closeness = (front_min - cfg.stop_distance) / (cfg.slow_distance - cfg.stop_distance)
+        speed = cfg.cruise_speed * float(np.clip(closeness, 0.0, 1.0))
+        speed *= max(0.2, math.cos(target))  # slow in sharp turns
+        yaw = float(np.clip(cfg.turn_gain * target, -cfg.max_yaw_rate, cfg.max_yaw_rate))
+        return self._wheels(speed, yaw)
+
+    def _wheels(self, v: float, w: float) -> np.ndarray:
+        """Differential-drive inverse kinematics to normalised wheel commands."""
+        cfg = self.config
+        half = w * cfg.track_width / 2
+        cmd = np.array([(v - half), (v + half)]) / (cfg.wheel_radius * cfg.max_wheel_speed)
+        peak = np.abs(cmd).max()
+        if peak > 1.0:
+            cmd /= peak
+        return cmd.astype(np.float32)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        if len(self._panic) != len(batch):
+            self._panic = np.zeros(len(batch), dtype=int)
+            self._panic_turn = np.zeros(len(batch))
+            self._spin = np.zeros(len(batch))
+        if episode_start is not None:
+            starting = np.asarray(episode_start, dtype=bool).reshape(-1)
+            self._panic[starting] = 0
+            self._spin[starting] = 0.0
+        actions = np.stack([self._act(o, i) for i, o in enumerate(batch)])
+        return (actions[0] if single else actions), state
+
+
+class RandomController:
+    """Random wheel commands from its own seeded generator: the floor of the table.
+
+    A command is drawn uniformly from [-1, 1]^2 and held for ``hold_steps`` control periods
+    (1 s at the defaults), so the robot actually wanders (a fresh draw every period would only
+    jitter in place).
+    """
+
+    def __init__(self, seed: int = 0, hold_steps: int = 20):
+        if not (isinstance(hold_steps, int) and hold_steps >= 1):
+            raise ValueError(f"hold_steps must be an int >= 1, got {hold_steps!r}")
+        self.seed = seed
+        self.hold_steps = hold_steps
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reseed (the benchmark calls this with each episode's seed)."""
+        self._rng = np.random.default_rng(self.seed if seed is None else seed)
+        self._held: np.ndarray | None = None
+        self._age = 0
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)
+        n = 1 if obs.ndim == 1 else obs.shape[0]
+        if self._held is None or len(self._held) != n or self._age % self.hold_steps == 0:
+            self._held = self._rng.uniform(-1.0, 1.0, (n, 2)).astype(np.float32)
+        self._age += 1
+        action = self._held.copy()
+        return (action[0] if obs.ndim == 1 else action), state

@@ -1,0 +1,109 @@
+"""``diffdrive-train``: train the PPO baseline with stable-baselines3 and export it for numpy.
+
+    diffdrive-train --timesteps 1000000 --seed 0 --out runs/ppo
+
+writes checkpoints and evaluations under ``--out``, the SB3 model (``model.zip``), the numpy
+actor (``ppo_diffdrive.npz``) and a record (``ppo_diffdrive.json``: command, timesteps, seed,
+wall time, final scores). ``--ship`` copies the actor and its record into baselines/models.
+Needs the ``train`` extra (``pip install -e ".[train]"``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Every hyperparameter of the shipped policy, in one place (SB3 PPO names)."""
+
+    scene: str = "clutter"  # random layouts, so the policy cannot memorise one room
+    n_envs: int = 4
+    n_steps: int = 512  # per env and rollout: 2048 transitions per update
+    batch_size: int = 256
+    n_epochs: int = 10
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    net_arch: list[int] = field(default_factory=lambda: [64, 64])
+    eval_freq: int = 50_000  # transitions between evaluations
+    eval_episodes: int = 5
+    checkpoint_freq: int = 100_000
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--timesteps", type=int, default=1_000_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
+    parser.add_argument("--ship", action="store_true", help="copy the result to baselines/models")
+    args = parser.parse_args(argv)
+    try:
+        import torch
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+        from stable_baselines3.common.env_util import make_vec_env
+    except ImportError as e:
+        sys.exit(f"diffdrive-train needs the train extra: pip install -e '.[train]' ({e})")
+
+    import diffdrive_env  # noqa: F401
+    from baselines.ppo import export_actor
+    from baselines.evaluate import evaluate_controller
+
+    cfg = PPOConfig()
+    torch.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    env_kwargs = {"scene": cfg.scene}
+    venv = make_vec_env("DiffDrive-v0", n_envs=cfg.n_envs, seed=args.seed, env_kwargs=env_kwargs)
+    eval_env = make_vec_env("DiffDrive-v0", n_envs=1, seed=args.seed + 10_000,
+                            env_kwargs=env_kwargs)
+    model = PPO(
+        "MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
+        n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
+        policy_kwargs={"net_arch": list(cfg.net_arch)}, seed=args.seed, device="cpu", verbose=0,
+    )
+    callbacks = [
+        EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
+                     eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+                     log_path=str(args.out / "eval"), deterministic=True, verbose=1),
+        CheckpointCallback(save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1),
+                           save_path=str(args.out / "checkpoints"), name_prefix="ppo"),
+    ]
+    start = time.perf_counter()
+    model.learn(total_timesteps=args.timesteps, callback=callbacks, progress_bar=True)
+    wall = time.perf_counter() - start
+    model.save(args.out / "model.zip")
+    actor = export_actor(model, args.out / "ppo_diffdrive.npz")
+
+    scores = {scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000)
+              for scene in ("paper", "clutter")}
+    record = {
+        "command": "diffdrive-train " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "timesteps": args.timesteps,
+        "seed": args.seed,
+        "wall_time_s": round(wall, 1),
+        "config": asdict(cfg),
+        "final_scores": scores,
+        "versions": {"stable_baselines3": __import__("stable_baselines3").__version__,
+                     "torch": torch.__version__},
+    }
+    (args.out / "ppo_diffdrive.json").write_text(json.dumps(record, indent=2) + "\n")
+    print(json.dumps(record["final_scores"], indent=2))
+    if args.ship:
+        models = Path(__file__).parent / "models"
+        for name in ("ppo_diffdrive.npz", "ppo_diffdrive.json"):
+            shutil.copy(args.out / name, models / name)
+        print(f"shipped to {models}")
+
+
+if __name__ == "__main__":
+    main()
