@@ -125,6 +125,10 @@ class ScriptedAvoider:
         speed = cfg.cruise_speed * float(np.clip(closeness, 0.0, 1.0))
         speed *= max(0.2, math.cos(target))  # slow in sharp turns
         yaw = float(np.clip(cfg.turn_gain * target, -cfg.max_yaw_rate, cfg.max_yaw_rate))
+        if speed < 0.02 and abs(yaw) < 0.2 and cfg.panic_steps:
+            # Deadlock: the gap is ahead but something in the front cone blocks the way.
+            self._panic[i] = cfg.panic_steps
+            self._panic_turn[i] = 1.0 if left_space >= right_space else -1.0
         return self._wheels(speed, yaw)
 
     def _wheels(self, v: float, w: float) -> np.ndarray:

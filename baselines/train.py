@@ -2,8 +2,9 @@
 
     diffdrive-train --timesteps 1000000 --seed 0 --out runs/ppo
 
-writes checkpoints and evaluations under ``--out``, the SB3 model (``model.zip``), the numpy
-actor (``ppo_diffdrive.npz``) and a record (``ppo_diffdrive.json``: command, timesteps, seed,
+writes checkpoints and evaluations under ``--out``, the SB3 models (``final_model.zip`` and
+``best_model.zip``, the best periodic evaluation), the numpy actor of the best model
+(``ppo_diffdrive.npz``) and a record (``ppo_diffdrive.json``: command, timesteps, seed,
 wall time, final scores). ``--ship`` copies the actor and its record into baselines/models.
 Needs the ``train`` extra (``pip install -e ".[train]"``).
 """
@@ -35,7 +36,7 @@ class PPOConfig:
     ent_coef: float = 0.0
     net_arch: list[int] = field(default_factory=lambda: [64, 64])
     eval_freq: int = 50_000  # transitions between evaluations
-    eval_episodes: int = 5
+    eval_episodes: int = 10
     checkpoint_freq: int = 100_000
 
 
@@ -74,14 +75,19 @@ def main(argv: list[str] | None = None) -> None:
     callbacks = [
         EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
                      eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
-                     log_path=str(args.out / "eval"), deterministic=True, verbose=1),
+                     log_path=str(args.out / "eval"), best_model_save_path=str(args.out),
+                     deterministic=True, verbose=1),
         CheckpointCallback(save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1),
                            save_path=str(args.out / "checkpoints"), name_prefix="ppo"),
     ]
     start = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=callbacks, progress_bar=True)
     wall = time.perf_counter() - start
-    model.save(args.out / "model.zip")
+    model.save(args.out / "final_model.zip")
+    # Ship the best evaluated policy (PPO's return is not monotonic in training time).
+    best = args.out / "best_model.zip"
+    if best.exists():
+        model = PPO.load(best, device="cpu")
     actor = export_actor(model, args.out / "ppo_diffdrive.npz")
 
     scores = {scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000)
