@@ -41,8 +41,7 @@ PROTOCOL_V0: dict[str, Any] = {
     "deduction": {"wrapper": "DeadReckoning", "method": "paper", "source": "measured"},
     "representative_episode": {"scene": "paper", "seed": 0},
 }
-PROTOCOL_V0_QUICK = {**PROTOCOL_V0, "version": "v0-quick", "seeds": [0, 1, 2],
-                     "episode_steps": 600}
+PROTOCOL_V0_QUICK = {**PROTOCOL_V0, "version": "v0-quick", "seeds": [0, 1, 2], "episode_steps": 600}
 
 BUILTINS = {
     "scripted": "baselines.scripted:ScriptedAvoider",
@@ -88,7 +87,7 @@ def load_controller(spec: str) -> Any:
     try:
         module = importlib.import_module(module_name)
     except Exception as e:  # noqa: BLE001 - any import failure is the user's spec
-        raise ControllerSpecError(f"controller {spec!r}: cannot import {module_name!r}: {e}")
+        raise ControllerSpecError(f"controller {spec!r}: cannot import {module_name!r}: {e}") from e
     obj: Any = module
     for part in attr_path.split("."):
         if not hasattr(obj, part):
@@ -99,7 +98,7 @@ def load_controller(spec: str) -> Any:
     try:
         controller = obj()
     except Exception as e:  # noqa: BLE001
-        raise ControllerSpecError(f"controller {spec!r}: calling {attr_path}() failed: {e}")
+        raise ControllerSpecError(f"controller {spec!r}: calling {attr_path}() failed: {e}") from e
     if not callable(getattr(controller, "predict", None)):
         raise ControllerSpecError(
             f"controller {spec!r}: {attr_path}() returned {type(controller).__name__}, which "
@@ -123,7 +122,8 @@ def run_episode(task: dict[str, Any]) -> dict[str, Any]:
     controller = load_controller(spec)
     env = DeadReckoning(
         gym.make("DiffDrive-v0", scene=scene, max_episode_steps=steps),
-        method=task["method"], source=task["source"],
+        method=task["method"],
+        source=task["source"],
     )
     obs, info = env.reset(seed=seed)
     base = env.unwrapped
@@ -135,12 +135,12 @@ def run_episode(task: dict[str, Any]) -> dict[str, Any]:
     try:
         for _ in range(steps):
             try:
-                raw, state = controller.predict(obs, state=state, episode_start=start,
-                                                deterministic=True)
+                raw, state = controller.predict(
+                    obs, state=state, episode_start=start, deterministic=True
+                )
                 action = _checked_action(raw)
             except Exception as e:  # noqa: BLE001 - recorded, the run goes on
-                result.update(status="failed", reason=f"{type(e).__name__}: {e}",
-                              step=len(actions))
+                result.update(status="failed", reason=f"{type(e).__name__}: {e}", step=len(actions))
                 return result
             start = np.zeros((1,), dtype=bool)
             actions.append(np.clip(action, -1.0, 1.0))
@@ -151,10 +151,16 @@ def run_episode(task: dict[str, Any]) -> dict[str, Any]:
                 break
         traj = env.trajectory()
         result["status"] = "ok"
-        result["metrics"] = _rounded(episode_metrics(
-            traj, total, np.array(actions), clearance, base.robot.bounding_radius,
-            base.robot.max_wheel_speed,
-        ))
+        result["metrics"] = _rounded(
+            episode_metrics(
+                traj,
+                total,
+                np.array(actions),
+                clearance,
+                base.robot.bounding_radius,
+                base.robot.max_wheel_speed,
+            )
+        )
         if task.get("keep_trajectory"):
             result["trajectory"] = traj
         return result
@@ -187,25 +193,41 @@ def _map(fn: Callable, tasks: list, workers: int):
 
 
 def run_benchmark(
-    specs: list[str], protocol: dict[str, Any], out: Path, workers: int = 1,
+    specs: list[str],
+    protocol: dict[str, Any],
+    out: Path,
+    workers: int = 1,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Run every controller over the protocol; write the leaderboard files; return the JSON."""
     out.mkdir(parents=True, exist_ok=True)
     rep = protocol["representative_episode"]
     tasks = [
-        {"name": spec, "spec": spec, "scene": scene, "seed": seed,
-         "steps": protocol["episode_steps"], "method": protocol["deduction"]["method"],
-         "source": protocol["deduction"]["source"],
-         "keep_trajectory": scene == rep["scene"] and seed == rep["seed"]}
-        for spec in specs for scene in protocol["scenes"] for seed in protocol["seeds"]
+        {
+            "name": spec,
+            "spec": spec,
+            "scene": scene,
+            "seed": seed,
+            "steps": protocol["episode_steps"],
+            "method": protocol["deduction"]["method"],
+            "source": protocol["deduction"]["source"],
+            "keep_trajectory": scene == rep["scene"] and seed == rep["seed"],
+        }
+        for spec in specs
+        for scene in protocol["scenes"]
+        for seed in protocol["seeds"]
     ]
     from tqdm import tqdm
 
     episodes: dict[str, list[dict[str, Any]]] = {spec: [] for spec in specs}
     with open(out / "episodes.jsonl", "w") as log:
-        bar = tqdm(_map(run_episode, tasks, workers), total=len(tasks), unit="episode",
-                   disable=not progress, desc="diffdrive-bench")
+        bar = tqdm(
+            _map(run_episode, tasks, workers),
+            total=len(tasks),
+            unit="episode",
+            disable=not progress,
+            desc="diffdrive-bench",
+        )
         for result in bar:
             traj = result.pop("trajectory", None)
             if traj is not None:
@@ -228,7 +250,8 @@ def _write_representative(folder: Path, traj: Trajectory, result: dict[str, Any]
     save_tum(folder / "true.tum", traj.t, traj.true)
     save_tum(folder / "deduced.tum", traj.t, traj.deduced)
     plot_trajectory(
-        traj, folder / "trajectory.png",
+        traj,
+        folder / "trajectory.png",
         title=f"{result['controller']}: {result['scene']} scene, seed {result['seed']}",
     )
 
@@ -252,7 +275,8 @@ def _leaderboard(
             "success_fraction": ok / len(eps) if eps else 0.0,
             "failures": [
                 {"scene": e["scene"], "seed": e["seed"], "reason": e["reason"]}
-                for e in eps if e["status"] != "ok"
+                for e in eps
+                if e["status"] != "ok"
             ],
         }
         controllers[spec]["score"] = round(
@@ -285,8 +309,9 @@ def render_markdown(board: dict[str, Any]) -> str:
         cells = []
         for key, _, fmt in TABLE_COLUMNS:
             stat = entry["summary"].get(key)
-            cells.append("-" if stat is None else
-                         f"{fmt.format(stat['median'])} ({fmt.format(stat['iqr'])})")
+            cells.append(
+                "-" if stat is None else f"{fmt.format(stat['median'])} ({fmt.format(stat['iqr'])})"
+            )
         ok = entry["success_fraction"]
         label = f"`{name}`" + ("" if ok == 1 else f" ({100 * ok:.0f} % episodes ok)")
         lines.append(f"| {rank} | {label} | {entry['score']:.2f} | " + " | ".join(cells) + " |")
@@ -312,8 +337,9 @@ def run_paper(steps: int, out: Path, seed: int = 0) -> dict[str, Any]:
     from deduction import deduce, drift_attribution, drift_summary, integration_floor
 
     out.mkdir(parents=True, exist_ok=True)
-    env = DeadReckoning(gym.make("DiffDrive-v0", scene="paper", max_episode_steps=steps),
-                        method="paper")
+    env = DeadReckoning(
+        gym.make("DiffDrive-v0", scene="paper", max_episode_steps=steps), method="paper"
+    )
     controller = ScriptedAvoider()
     obs, _ = env.reset(seed=seed)
     from tqdm import tqdm
@@ -324,8 +350,9 @@ def run_paper(steps: int, out: Path, seed: int = 0) -> dict[str, Any]:
         if terminated or truncated:
             break
     traj = env.trajectory()
-    exact = deduce(traj.wheel_speeds, traj.dt, traj.wheel_radius, traj.track_width, "exact",
-                   traj.true[0])
+    exact = deduce(
+        traj.wheel_speeds, traj.dt, traj.wheel_radius, traj.track_width, "exact", traj.true[0]
+    )
     summary = drift_summary(traj.true, traj.deduced)
     result = {
         "steps": len(traj),
@@ -334,15 +361,17 @@ def run_paper(steps: int, out: Path, seed: int = 0) -> dict[str, Any]:
         "paper_method": summary,
         "drift_m_per_m": summary["final_drift_m"] / summary["path_length_m"],
         "exact_method": drift_summary(traj.true, exact),
-        "integration_floor_m": integration_floor(traj.wheel_speeds, traj.dt, traj.wheel_radius,
-                                                 traj.track_width, traj.true[0]),
+        "integration_floor_m": integration_floor(
+            traj.wheel_speeds, traj.dt, traj.wheel_radius, traj.track_width, traj.true[0]
+        ),
         "attribution": drift_attribution(traj),
         "contact_steps": int(traj.collision.sum()),
     }
     save_tum(out / "paper_true.tum", traj.t, traj.true)
     save_tum(out / "paper_deduced.tum", traj.t, traj.deduced)
     plot_trajectory(
-        traj, out / "paper_replication.png",
+        traj,
+        out / "paper_replication.png",
         title=f"Paper replication: scripted avoider, {len(traj)} control periods (Fig. 5)",
         extra={"deduced (exact)": exact},
     )
@@ -353,8 +382,9 @@ def run_paper(steps: int, out: Path, seed: int = 0) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["paper"]:
-        parser = argparse.ArgumentParser(prog="diffdrive-bench paper",
-                                         description="the seed paper's 21,000-period run")
+        parser = argparse.ArgumentParser(
+            prog="diffdrive-bench paper", description="the seed paper's 21,000-period run"
+        )
         parser.add_argument("--steps", type=int, default=21_000)
         parser.add_argument("--seed", type=int, default=0)
         parser.add_argument("--out", type=Path, default=Path("bench-out"))
@@ -363,24 +393,34 @@ def main(argv: list[str] | None = None) -> None:
             parser.error("--steps must be >= 1")
         res = run_paper(args.steps, args.out, args.seed)
         p = res["paper_method"]
-        print(f"paper method: {res['steps']} control periods ({res['simulated_s']:.0f} s), "
-              f"path {p['path_length_m']:.1f} m, final drift {p['final_drift_m']:.3f} m "
-              f"({p['final_drift_pct']:.2f} % of the path, {res['drift_m_per_m']:.4f} m/m), "
-              f"ATE {p['ate_m']:.3f} m, heading drift {p['heading_drift_deg_per_m']:.3f} deg/m")
+        print(
+            f"paper method: {res['steps']} control periods ({res['simulated_s']:.0f} s), "
+            f"path {p['path_length_m']:.1f} m, final drift {p['final_drift_m']:.3f} m "
+            f"({p['final_drift_pct']:.2f} % of the path, {res['drift_m_per_m']:.4f} m/m), "
+            f"ATE {p['ate_m']:.3f} m, heading drift {p['heading_drift_deg_per_m']:.3f} deg/m"
+        )
         e = res["exact_method"]
-        print(f"exact method: final drift {e['final_drift_m']:.3f} m "
-              f"({e['final_drift_pct']:.2f} %), ATE {e['ate_m']:.3f} m; "
-              f"{res['contact_steps']} periods in contact")
+        print(
+            f"exact method: final drift {e['final_drift_m']:.3f} m "
+            f"({e['final_drift_pct']:.2f} %), ATE {e['ate_m']:.3f} m; "
+            f"{res['contact_steps']} periods in contact"
+        )
         print(f"picture: {args.out / 'paper_replication.png'}")
         return
 
     parser = argparse.ArgumentParser(prog="diffdrive-bench", description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer seeds, shorter episodes")
     parser.add_argument("--workers", type=int, default=1, help="episodes in parallel processes")
-    parser.add_argument("--controller", action="append", default=[], metavar="SPEC",
-                        help="builtin name or package.module:Factory (repeatable)")
-    parser.add_argument("--no-builtins", action="store_true",
-                        help="rank only the --controller ones")
+    parser.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="builtin name or package.module:Factory (repeatable)",
+    )
+    parser.add_argument(
+        "--no-builtins", action="store_true", help="rank only the --controller ones"
+    )
     parser.add_argument("--out", type=Path, default=Path("bench-out"))
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
@@ -400,8 +440,10 @@ def main(argv: list[str] | None = None) -> None:
     start = time.perf_counter()
     board = run_benchmark(specs, protocol, args.out, args.workers, not args.no_progress)
     print(render_markdown(board))
-    print(f"wrote {args.out}/leaderboard.md, leaderboard.json and per-controller pictures "
-          f"in {time.perf_counter() - start:.0f} s")
+    print(
+        f"wrote {args.out}/leaderboard.md, leaderboard.json and per-controller pictures "
+        f"in {time.perf_counter() - start:.0f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -21,8 +21,14 @@ ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 class NumpyPolicy:
     """A deterministic MLP actor in numpy, with SB3's ``predict`` signature."""
 
-    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], activation: str,
-                 low: float = -1.0, high: float = 1.0):
+    def __init__(
+        self,
+        weights: list[np.ndarray],
+        biases: list[np.ndarray],
+        activation: str,
+        low: float = -1.0,
+        high: float = 1.0,
+    ):
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; allowed: {list(ACTIVATIONS)}")
         if len(weights) != len(biases) or not weights:
@@ -52,8 +58,14 @@ class NumpyPolicy:
     def save(self, path: str | Path) -> None:
         arrays = {f"w{i}": w for i, w in enumerate(self.weights)}
         arrays.update({f"b{i}": b for i, b in enumerate(self.biases)})
-        np.savez(path, layers=len(self.weights), activation=self.activation, low=self.low,
-                 high=self.high, **arrays)
+        np.savez(
+            path,
+            layers=len(self.weights),
+            activation=self.activation,
+            low=self.low,
+            high=self.high,
+            **arrays,
+        )
 
     def reset(self, seed: int | None = None) -> None:
         """Stateless: nothing to forget between episodes."""

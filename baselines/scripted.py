@@ -36,9 +36,19 @@ class AvoiderConfig:
     min_gap_width: float = math.radians(25)  # [rad] narrower gaps do not fit the robot
 
     def __post_init__(self) -> None:
-        for name in ("max_range", "wheel_radius", "track_width", "max_wheel_speed",
-                     "cruise_speed", "free_distance", "slow_distance", "stop_distance",
-                     "panic_distance", "turn_gain", "max_yaw_rate"):
+        for name in (
+            "max_range",
+            "wheel_radius",
+            "track_width",
+            "max_wheel_speed",
+            "cruise_speed",
+            "free_distance",
+            "slow_distance",
+            "stop_distance",
+            "panic_distance",
+            "turn_gain",
+            "max_yaw_rate",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
@@ -86,7 +96,8 @@ class ScriptedAvoider:
         left_space = float(ranges[angles > 0].mean()) if (angles > 0).any() else 0.0
         right_space = float(ranges[angles < 0].mean()) if (angles < 0).any() else 0.0
 
-        if self._panic[i] == 0 and self._spin[i] == 0 and front_min < cfg.panic_distance and cfg.panic_steps:
+        idle = self._panic[i] == 0 and self._spin[i] == 0
+        if idle and front_min < cfg.panic_distance and cfg.panic_steps:
             self._panic[i] = cfg.panic_steps
             self._panic_turn[i] = 1.0 if left_space >= right_space else -1.0
         if self._panic[i] > 0:

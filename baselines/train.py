@@ -56,29 +56,48 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(f"diffdrive-train needs the train extra: pip install -e '.[train]' ({e})")
 
     import diffdrive_env  # noqa: F401
-    from baselines.ppo import export_actor
     from baselines.evaluate import evaluate_controller
+    from baselines.ppo import export_actor
 
     cfg = PPOConfig()
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
     env_kwargs = {"scene": cfg.scene}
     venv = make_vec_env("DiffDrive-v0", n_envs=cfg.n_envs, seed=args.seed, env_kwargs=env_kwargs)
-    eval_env = make_vec_env("DiffDrive-v0", n_envs=1, seed=args.seed + 10_000,
-                            env_kwargs=env_kwargs)
+    eval_env = make_vec_env(
+        "DiffDrive-v0", n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs
+    )
     model = PPO(
-        "MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
-        n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma,
-        gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range, ent_coef=cfg.ent_coef,
-        policy_kwargs={"net_arch": list(cfg.net_arch)}, seed=args.seed, device="cpu", verbose=0,
+        "MlpPolicy",
+        venv,
+        n_steps=cfg.n_steps,
+        batch_size=cfg.batch_size,
+        n_epochs=cfg.n_epochs,
+        learning_rate=cfg.learning_rate,
+        gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range,
+        ent_coef=cfg.ent_coef,
+        policy_kwargs={"net_arch": list(cfg.net_arch)},
+        seed=args.seed,
+        device="cpu",
+        verbose=0,
     )
     callbacks = [
-        EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
-                     eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
-                     log_path=str(args.out / "eval"), best_model_save_path=str(args.out),
-                     deterministic=True, verbose=1),
-        CheckpointCallback(save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1),
-                           save_path=str(args.out / "checkpoints"), name_prefix="ppo"),
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=cfg.eval_episodes,
+            eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+            log_path=str(args.out / "eval"),
+            best_model_save_path=str(args.out),
+            deterministic=True,
+            verbose=1,
+        ),
+        CheckpointCallback(
+            save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1),
+            save_path=str(args.out / "checkpoints"),
+            name_prefix="ppo",
+        ),
     ]
     start = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=callbacks, progress_bar=True)
@@ -90,8 +109,10 @@ def main(argv: list[str] | None = None) -> None:
         model = PPO.load(best, device="cpu")
     actor = export_actor(model, args.out / "ppo_diffdrive.npz")
 
-    scores = {scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000)
-              for scene in ("paper", "clutter")}
+    scores = {
+        scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000)
+        for scene in ("paper", "clutter")
+    }
     record = {
         "command": "diffdrive-train " + " ".join(argv if argv is not None else sys.argv[1:]),
         "timesteps": args.timesteps,
@@ -99,8 +120,10 @@ def main(argv: list[str] | None = None) -> None:
         "wall_time_s": round(wall, 1),
         "config": asdict(cfg),
         "final_scores": scores,
-        "versions": {"stable_baselines3": __import__("stable_baselines3").__version__,
-                     "torch": torch.__version__},
+        "versions": {
+            "stable_baselines3": __import__("stable_baselines3").__version__,
+            "torch": torch.__version__,
+        },
     }
     (args.out / "ppo_diffdrive.json").write_text(json.dumps(record, indent=2) + "\n")
     print(json.dumps(record["final_scores"], indent=2))

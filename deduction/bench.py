@@ -1,6 +1,6 @@
 """Overhead of the ``DeadReckoning`` wrapper, measured like ``diffdrive_env.bench``::
 
-    python -m deduction.bench            # DiffDrive-v0 with and without the wrapper, + CartPole
+python -m deduction.bench            # DiffDrive-v0 with and without the wrapper, + CartPole
 """
 
 from __future__ import annotations

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -122,7 +121,11 @@ class UMBmarkResult:
 
 
 def _drive_square(
-    env: gym.Env, start: tuple[float, float, float], side: float, turn: float, speed: float,
+    env: gym.Env,
+    start: tuple[float, float, float],
+    side: float,
+    turn: float,
+    speed: float,
     seed: int,
 ) -> Trajectory:
     """Drive a square by odometry (info["odometry"]["pose"]); ``turn`` is +1 ccw, -1 cw."""
@@ -169,7 +172,11 @@ def _drive_square(
 
 
 def _square_runs(
-    odo: gym.Env, side: float, runs: int, speed: float, seed: int,
+    odo: gym.Env,
+    side: float,
+    runs: int,
+    speed: float,
+    seed: int,
     bounds: tuple[float, float, float, float],
 ) -> tuple[list[Trajectory], dict[str, np.ndarray]]:
     """Both directions, ``runs`` each, on a square centred in the arena; ([], {}) if a run
@@ -242,17 +249,19 @@ def umbmark(
 
     def predict(p: np.ndarray) -> np.ndarray:
         radii, track = params(p)
-        return np.concatenate([
-            deduce(t.wheel_speeds, t.dt, radii, track, "exact", t.true[0])[-1, :2] for t in trajs
-        ])
+        return np.concatenate(
+            [deduce(t.wheel_speeds, t.dt, radii, track, "exact", t.true[0])[-1, :2] for t in trajs]
+        )
 
     p = np.array([1.0, 1.0])
     for _ in range(20):  # Gauss-Newton with a numerical Jacobian
         residual = predict(p) - observed
-        jac = np.column_stack([
-            (predict(p + step) - predict(p - step)) / (2 * 1e-7)
-            for step in (np.array([1e-7, 0.0]), np.array([0.0, 1e-7]))
-        ])
+        jac = np.column_stack(
+            [
+                (predict(p + step) - predict(p - step)) / (2 * 1e-7)
+                for step in (np.array([1e-7, 0.0]), np.array([0.0, 1e-7]))
+            ]
+        )
         delta = np.linalg.lstsq(jac, -residual, rcond=None)[0]
         p = p + delta
         if np.abs(delta).max() < 1e-12:
@@ -263,9 +272,12 @@ def umbmark(
         e_max_syst=max(r_cw, r_ccw),
         e_d=float(p[0]),
         e_b=float(p[1]),
-        calibration=Calibration((float(radii[0]), float(radii[1])), float(track),
-                                steps_used=sum(len(t) for t in trajs),
-                                rms_residual_m=fit_rms),
+        calibration=Calibration(
+            (float(radii[0]), float(radii[1])),
+            float(track),
+            steps_used=sum(len(t) for t in trajs),
+            rms_residual_m=fit_rms,
+        ),
         cw_offsets=offsets["cw"],
         ccw_offsets=offsets["ccw"],
         side=side,

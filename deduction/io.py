@@ -26,8 +26,9 @@ def save_tum(path: str | Path, t: Any, poses: Any) -> None:
         raise ValueError("t and poses must be finite")
     half = p[:, 2] / 2
     zeros = np.zeros(len(p))
-    table = np.column_stack([times, p[:, 0], p[:, 1], zeros, zeros, zeros, np.sin(half),
-                             np.cos(half)])
+    table = np.column_stack(
+        [times, p[:, 0], p[:, 1], zeros, zeros, zeros, np.sin(half), np.cos(half)]
+    )
     np.savetxt(path, table, fmt="%.9f", header="timestamp tx ty tz qx qy qz qw")
 
 

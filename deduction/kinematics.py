@@ -177,7 +177,9 @@ def deduce(
     if dts.ndim == 0:
         dts = np.full(n, float(dts))
     if dts.shape != (n,):
-        raise ValueError(f"dt must be a scalar or have shape ({n},) like wheel_speeds, got {dts.shape}")
+        raise ValueError(
+            f"dt must be a scalar or have shape ({n},) like wheel_speeds, got {dts.shape}"
+        )
     if not (np.isfinite(dts).all() and (dts > 0).all()):
         raise ValueError("dt must be finite and > 0")
     start_arr = np.asarray(start, dtype=np.float64)

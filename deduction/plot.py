@@ -62,19 +62,28 @@ def plot_trajectory(
     true, ded = traj.true, traj.deduced
     ax.plot(true[:, 0], true[:, 1], color=TRUE_COLOR, lw=2, label="true (physics)")
     ax.plot(
-        ded[:, 0], ded[:, 1], color=DEDUCED_COLOR, lw=1.6, ls="--",
+        ded[:, 0],
+        ded[:, 1],
+        color=DEDUCED_COLOR,
+        lw=1.6,
+        ls="--",
         label=f"deduced ({traj.method}, {traj.source} wheel speeds)",
     )
     for name, poses in (extra or {}).items():
         ax.plot(poses[:, 0], poses[:, 1], lw=1.2, ls=":", label=name)
     hits = np.flatnonzero(traj.collision) + 1
     if len(hits):
-        ax.scatter(true[hits, 0], true[hits, 1], s=10, color=CONTACT_COLOR, zorder=5,
-                   label=f"contact ({len(hits)} steps)")
+        ax.scatter(
+            true[hits, 0],
+            true[hits, 1],
+            s=10,
+            color=CONTACT_COLOR,
+            zorder=5,
+            label=f"contact ({len(hits)} steps)",
+        )
     ax.scatter(*true[0, :2], marker="o", s=60, color="black", zorder=6, label="start")
     ax.scatter(*true[-1, :2], marker="s", s=50, color=TRUE_COLOR, zorder=6, label="true end")
-    ax.scatter(*ded[-1, :2], marker="s", s=50, color=DEDUCED_COLOR, zorder=6,
-               label="deduced end")
+    ax.scatter(*ded[-1, :2], marker="s", s=50, color=DEDUCED_COLOR, zorder=6, label="deduced end")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -106,8 +115,15 @@ def plot_trajectory(
     ax_err.set_ylim(bottom=0)
     ax_err.grid(alpha=0.3)
     if traj.collision.any():
-        ax_err.text(0.01, 0.92, "shaded: in contact with an obstacle", transform=ax_err.transAxes,
-                    fontsize=8, color=CONTACT_COLOR, va="top")
+        ax_err.text(
+            0.01,
+            0.92,
+            "shaded: in contact with an obstacle",
+            transform=ax_err.transAxes,
+            fontsize=8,
+            color=CONTACT_COLOR,
+            va="top",
+        )
     if path is not None:
         fig.savefig(path, dpi=110)
         plt.close(fig)

@@ -85,8 +85,11 @@ class Trajectory:
         """Read a file written by ``save``."""
         with np.load(path) as data:
             obstacles = tuple(
-                data[k] for k in sorted((k for k in data if k.startswith("obstacle_")),
-                                        key=lambda k: int(k.split("_")[1]))
+                data[k]
+                for k in sorted(
+                    (k for k in data if k.startswith("obstacle_")),
+                    key=lambda k: int(k.split("_")[1]),
+                )
             )
             return cls(
                 t=data["t"],

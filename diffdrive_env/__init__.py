@@ -1,4 +1,5 @@
-"""DiffDrive: a Gymnasium environment for judging wheeled-robot motor control by trajectory deduction.
+"""DiffDrive: a Gymnasium environment that judges wheeled-robot motor control by trajectory
+deduction (dead reckoning from wheel speeds).
 
 Importing this package registers the environment ids listed in ``ENV_IDS``.
 """

@@ -1,6 +1,6 @@
 """A user's controller for diffdrive-bench: any object with SB3's predict works.
 
-    diffdrive-bench --controller examples.wall_follower:WallFollower
+diffdrive-bench --controller examples.wall_follower:WallFollower
 """
 
 import numpy as np

@@ -60,9 +60,8 @@ class Robot:
         self.chassis.position = pose[0], pose[1]
         self.chassis.angle = pose[2]
         half_l, half_w = cfg.chassis_length / 2, cfg.chassis_width / 2
-        self.shape = pymunk.Poly(
-            self.chassis, [(-half_l, -half_w), (half_l, -half_w), (half_l, half_w), (-half_l, half_w)]
-        )
+        corners = [(-half_l, -half_w), (half_l, -half_w), (half_l, half_w), (-half_l, half_w)]
+        self.shape = pymunk.Poly(self.chassis, corners)
         self.shape.friction = 0.3
         self.shape.elasticity = 0.0
         self.shape.collision_type = ROBOT_COLLISION_TYPE

@@ -35,9 +35,7 @@ class RangeSensor:
     missing echo.
     """
 
-    def __init__(
-        self, cfg: RangeSensorConfig, edges: tuple[np.ndarray, np.ndarray], offset: float
-    ):
+    def __init__(self, cfg: RangeSensorConfig, edges: tuple[np.ndarray, np.ndarray], offset: float):
         self.cfg = cfg
         self.offset = offset  # [m] forward of the axle midpoint
         self.angles = (

@@ -78,8 +78,7 @@ def test_bad_controller_spec_is_a_clear_error_before_anything_runs(tmp_path, cap
 
 
 def test_user_controller_plugs_in(tmp_path):
-    board = run_benchmark(["examples.wall_follower:WallFollower"], SMALL, tmp_path,
-                          progress=False)
+    board = run_benchmark(["examples.wall_follower:WallFollower"], SMALL, tmp_path, progress=False)
     entry = board["controllers"]["examples.wall_follower:WallFollower"]
     assert entry["success_fraction"] == 1.0 and entry["summary"]["distance_m"]["median"] > 1
 
@@ -111,7 +110,10 @@ def test_full_benchmark_and_paper_replication_from_the_cli(tmp_path, capsys):
     main(["--out", str(tmp_path), "--no-progress"])
     board = json.loads((tmp_path / "leaderboard.json").read_text())
     assert board["protocol"]["version"] == "v0" and set(board["ranking"]) == {
-        "scripted", "ppo", "random"}
+        "scripted",
+        "ppo",
+        "random",
+    }
     main(["paper", "--out", str(tmp_path)])
     printed = capsys.readouterr().out
     assert "21000 control periods" in printed

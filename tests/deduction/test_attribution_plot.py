@@ -57,5 +57,11 @@ def test_trajectory_save_load_round_trip(tmp_path):
     np.testing.assert_array_equal(back.collision, traj.collision)
     assert back.method == "exact" and back.bounds == traj.bounds
     with pytest.raises(ValueError, match="shape"):
-        Trajectory(traj.t, traj.true[:-1], traj.deduced, traj.wheel_speeds,
-                   traj.wheel_speeds_cmd, traj.collision)
+        Trajectory(
+            traj.t,
+            traj.true[:-1],
+            traj.deduced,
+            traj.wheel_speeds,
+            traj.wheel_speeds_cmd,
+            traj.collision,
+        )

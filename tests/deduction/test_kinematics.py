@@ -90,8 +90,11 @@ def test_step_pose_equals_deduce(method):
         assert pose[1] == pytest.approx(poses[k + 1, 1], abs=1e-12)
 
 
-speeds = arrays(np.float64, st.tuples(st.integers(1, 40), st.just(2)),
-                elements=st.floats(-15.7, 15.7, allow_nan=False))
+speeds = arrays(
+    np.float64,
+    st.tuples(st.integers(1, 40), st.just(2)),
+    elements=st.floats(-15.7, 15.7, allow_nan=False),
+)
 
 
 @settings(max_examples=60, deadline=None)

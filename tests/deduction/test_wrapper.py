@@ -78,7 +78,9 @@ def test_pinned_against_a_wall_drift_grows_by_metres():
 def test_commanded_source_and_parameter_overrides():
     env = DeadReckoning(
         gym.make("DiffDrive-v0", scene="empty", preset="ideal"),
-        source="commanded", wheel_radius=(0.05, 0.05), track_width=0.2,
+        source="commanded",
+        wheel_radius=(0.05, 0.05),
+        track_width=0.2,
     )
     env.reset(seed=0)
     for _ in range(10):
@@ -121,12 +123,14 @@ def test_works_in_gymnasium_vector_env_and_sb3_monitor():
     assert info["drift_m"].shape == (2,) and info["odometry"]["pose"].shape == (2, 3)
     monitor = pytest.importorskip("stable_baselines3.common.monitor")
     vec = pytest.importorskip("stable_baselines3.common.vec_env")
-    venv = vec.DummyVecEnv([
-        lambda: monitor.Monitor(
-            DeadReckoning(gym.make("DiffDrive-v0", scene="empty", max_episode_steps=20)),
-            info_keywords=("drift_m",),
-        )
-    ])
+    venv = vec.DummyVecEnv(
+        [
+            lambda: monitor.Monitor(
+                DeadReckoning(gym.make("DiffDrive-v0", scene="empty", max_episode_steps=20)),
+                info_keywords=("drift_m",),
+            )
+        ]
+    )
     venv.reset()
     for _ in range(20):
         _, _, dones, infos = venv.step(np.array([[0.5, 0.6]]))

@@ -35,6 +35,15 @@ def test_gymnasium_check_env_without_warnings(env_id, scene):
 
 
 @pytest.mark.parametrize("env_id", diffdrive_env.ENV_IDS)
+def test_check_env_with_rgb_array_rendering(env_id):
+    pytest.importorskip("pygame")
+    env = gym.make(env_id, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+
+
+@pytest.mark.parametrize("env_id", diffdrive_env.ENV_IDS)
 def test_sb3_check_env_without_warnings(env_id):
     sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     env = gym.make(env_id)

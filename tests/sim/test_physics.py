@@ -83,7 +83,8 @@ def test_pinned_against_a_wall_stays_out_and_wheels_keep_turning():
     assert collisions > 300
     assert obs[16] == pytest.approx(0.02 / 3.0, abs=0.01)  # the front ray reads the wall
     ticks = info["encoder_ticks"] - ticks0
-    wheel_travel = ticks.mean() / env.unwrapped.config.encoder.ticks_per_rev * 2 * math.pi * robot.wheel_radius
+    ticks_per_rev = env.unwrapped.config.encoder.ticks_per_rev
+    wheel_travel = ticks.mean() / ticks_per_rev * 2 * math.pi * robot.wheel_radius
     assert wheel_travel >= 5 * path_length(np.array(poses))[-1]
     assert np.all(info["wheel_speeds"] > 5.0)  # still turning at the end
 
