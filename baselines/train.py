@@ -19,13 +19,20 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
+
+import diffdrive_env  # noqa: F401  (registers the ids)
+from diffdrive_env.sim.scenes import free_space_grid
+
 
 @dataclass(frozen=True)
 class PPOConfig:
     """Every hyperparameter of the shipped policy, in one place (SB3 PPO names)."""
 
-    scene: str = "clutter"  # random layouts, so the policy cannot memorise one room
-    n_envs: int = 4
+    # One scene per training env: random clutter layouts, and the paper room from random start
+    # poses (the benchmark's paper episodes start from the room's fixed start instead).
+    scenes: tuple[str, ...] = ("clutter", "clutter", "clutter", "paper")
     n_steps: int = 512  # per env and rollout: 2048 transitions per update
     batch_size: int = 256
     n_epochs: int = 10
@@ -40,6 +47,34 @@ class PPOConfig:
     checkpoint_freq: int = 100_000
 
 
+class RandomStartPose(gym.Wrapper):
+    """Training only: start each episode at a random free pose of the scene (from the seed)."""
+
+    def __init__(self, env: gym.Env, clearance: float = 0.4):
+        super().__init__(env)
+        env.reset(seed=0)
+        centres, free = free_space_grid(env.unwrapped.scene.obstacles, clearance)
+        self._cells = centres[free]
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        x, y = self._cells[self._rng.integers(len(self._cells))]
+        start = [float(x), float(y), float(self._rng.uniform(-np.pi, np.pi))]
+        return self.env.reset(seed=seed, options={**(options or {}), "start_pose": start})
+
+
+def _env_factory(scene: str):
+    from stable_baselines3.common.monitor import Monitor
+
+    def make() -> gym.Env:
+        env = gym.make("DiffDrive-v0", scene=scene)
+        return Monitor(RandomStartPose(env) if scene == "paper" else env)
+
+    return make
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--timesteps", type=int, default=1_000_000)
@@ -51,22 +86,21 @@ def main(argv: list[str] | None = None) -> None:
         import torch
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import DummyVecEnv
     except ImportError as e:
         sys.exit(f"diffdrive-train needs the train extra: pip install -e '.[train]' ({e})")
 
-    import diffdrive_env  # noqa: F401
     from baselines.evaluate import evaluate_controller
     from baselines.ppo import export_actor
 
     cfg = PPOConfig()
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
-    env_kwargs = {"scene": cfg.scene}
-    venv = make_vec_env("DiffDrive-v0", n_envs=cfg.n_envs, seed=args.seed, env_kwargs=env_kwargs)
-    eval_env = make_vec_env(
-        "DiffDrive-v0", n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs
-    )
+    venv = DummyVecEnv([_env_factory(scene) for scene in cfg.scenes])
+    venv.seed(args.seed)
+    eval_env = DummyVecEnv([_env_factory(scene) for scene in ("clutter", "paper")])
+    eval_env.seed(args.seed + 10_000)
+    n_envs = len(cfg.scenes)
     model = PPO(
         "MlpPolicy",
         venv,
@@ -87,14 +121,14 @@ def main(argv: list[str] | None = None) -> None:
         EvalCallback(
             eval_env,
             n_eval_episodes=cfg.eval_episodes,
-            eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+            eval_freq=max(cfg.eval_freq // n_envs, 1),
             log_path=str(args.out / "eval"),
             best_model_save_path=str(args.out),
             deterministic=True,
             verbose=1,
         ),
         CheckpointCallback(
-            save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1),
+            save_freq=max(cfg.checkpoint_freq // n_envs, 1),
             save_path=str(args.out / "checkpoints"),
             name_prefix="ppo",
         ),

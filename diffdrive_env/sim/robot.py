@@ -174,8 +174,8 @@ class Robot:
     @property
     def pose(self) -> tuple[float, float, float]:
         """True (x, y, theta) of the axle midpoint, theta wrapped to (-pi, pi]."""
-        x, y = self.chassis.position
-        return x, y, wrap_angle(self.chassis.angle)
+        pos = _lib.cpBodyGetPosition(self._chassis_ptr)  # skips pymunk's Vec2d layer
+        return pos.x, pos.y, wrap_angle(_lib.cpBodyGetAngle(self._chassis_ptr))
 
     @property
     def bounding_radius(self) -> float:
