@@ -8,7 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from deduction.kinematics import METHODS, _radii, _track, step_pose, wrap_angle
+from deduction.kinematics import METHODS, SMALL_TURN, _radii, _track, wrap_angle
 from deduction.trajectory import Trajectory
 
 SOURCES = ("measured", "commanded")
@@ -63,6 +63,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
         gym.Wrapper.__init__(self, env)
         self.method = method
+        self._method_code = METHODS.index(method)  # paper, euler, midpoint, exact
         self.source = source
         self._speed_key = "wheel_speeds" if source == "measured" else "wheel_speeds_cmd"
         self._history: dict[str, list] | None = None
@@ -88,9 +89,10 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, info = self.env.reset(seed=seed, options=options)
         self._radii = self.wheel_radius
         self._track = self.track_width
+        self._set_step_constants(info["dt"])
         pose = info["pose"]
         self._pose = (float(pose[0]), float(pose[1]), float(pose[2]))
-        self._last_true = self._pose
+        self._last_true = self._pose[:2]
         self._distance = 0.0
         self._history = {"start": (info["t"], self._pose), "steps": []}
         return obs, self._add_odometry(info)
@@ -99,32 +101,64 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self._history is None:
             raise gym.error.ResetNeeded("step() called before reset(): call env.reset() first")
         obs, reward, terminated, truncated, info = self.env.step(action)
-        # Scalar math only: this runs on every env step (see DESIGN: overhead under 5 %).
-        # Tuples of floats, not arrays or lists: the history then holds no GC-tracked objects.
-        measured = tuple(info["wheel_speeds"].tolist())
-        commanded = tuple(info["wheel_speeds_cmd"].tolist())
-        wl, wr = measured if self._speed_key == "wheel_speeds" else commanded
-        x, y, th = self._pose = step_pose(
-            self._pose, (wl, wr), info["dt"], self._radii, self._track, self.method
-        )
-        true = tuple(info["pose"].tolist())
-        tx, ty, tth = true
+        # The hot path, so the integration step is inlined here (kinematics.step_pose is the
+        # same math, tested equal): plain floats, and only the one array the contract asks for.
+        speeds = info[self._speed_key]
+        if info["dt"] != self._dt:
+            self._set_step_constants(info["dt"])
+        d_l = float(speeds[0]) * self._k_left  # wheel travel [m]
+        d_r = float(speeds[1]) * self._k_right
+        s = (d_l + d_r) * 0.5
+        dtheta = (d_r - d_l) * self._inv_track
+        x, y, th = self._pose
+        th1 = th + dtheta
+        method = self._method_code
+        if method == 0:  # paper
+            x += s * math.cos(th1)
+            y += s * math.sin(th1)
+        elif method == 1:  # euler
+            x += s * math.cos(th)
+            y += s * math.sin(th)
+        elif method == 3 and abs(dtheta) >= SMALL_TURN:  # exact
+            ratio = s / dtheta
+            x += ratio * (math.sin(th1) - math.sin(th))
+            y += ratio * (math.cos(th) - math.cos(th1))
+        else:  # midpoint, and exact for tiny turns
+            mid = th + 0.5 * dtheta
+            x += s * math.cos(mid)
+            y += s * math.sin(mid)
+        self._pose = (x, y, th1)
+        pose = info["pose"]
+        tx, ty = float(pose[0]), float(pose[1])
         last = self._last_true
-        self._distance += math.hypot(tx - last[0], ty - last[1])
-        self._last_true = true
+        distance = self._distance = self._distance + math.hypot(tx - last[0], ty - last[1])
+        self._last_true = (tx, ty)
         self._history["steps"].append(
-            (info["t"], true, self._pose, measured, commanded, info["collision"])
+            (
+                info["t"],
+                pose,
+                self._pose,
+                info["wheel_speeds"],
+                info["wheel_speeds_cmd"],
+                info["collision"],
+            )
         )
         error = math.hypot(x - tx, y - ty)
         info["odometry"] = {
-            "pose": np.array((x, y, _wrap(th))),
+            "pose": np.array((x, y, _wrap(th1))),
             "position_error": error,
-            "heading_error": _wrap(th - tth),
-            "distance": self._distance,
-            "drift_ratio": error / self._distance if self._distance > 0 else 0.0,
+            "heading_error": _wrap(th1 - float(pose[2])),
+            "distance": distance,
+            "drift_ratio": error / distance if distance > 0 else 0.0,
         }
         info["drift_m"] = error
         return obs, reward, terminated, truncated, info
+
+    def _set_step_constants(self, dt: float) -> None:
+        self._dt = dt
+        self._k_left = self._radii[0] * dt
+        self._k_right = self._radii[1] * dt
+        self._inv_track = 1.0 / self._track
 
     def _add_odometry(self, info: dict[str, Any]) -> dict[str, Any]:
         assert "odometry" not in info and "drift_m" not in info, "info already has odometry"

@@ -62,11 +62,36 @@ def report(rates: dict[str, list[float]], reference: str) -> str:
     return "\n".join(lines)
 
 
+def breakdown(scene: str, steps: int = 5000) -> str:
+    """Median time per call of the step's parts: physics, ray cast, and the whole step."""
+    import timeit
+
+    env = gym.make("DiffDrive-v0", scene=scene)
+    env.reset(seed=0)
+    base = env.unwrapped
+    world = base.world
+    pose = base.robot.pose
+    action = np.array([0.4, 0.5], dtype=np.float32)
+
+    def per_call(fn: Callable[[], object]) -> float:
+        return 1e6 * statistics.median(timeit.repeat(fn, number=steps // 5, repeat=5)) / (
+            steps // 5
+        )
+
+    parts = {
+        "physics (world.step, 4 substeps)": per_call(lambda: world.step(3.0, 4.0)),
+        "range sensor (32-ray cast)": per_call(lambda: world.sensor.cast(*pose)),
+        "whole env.step": per_call(lambda: env.step(action)),
+    }
+    return "\n".join(f"{name:34s} {us:6.1f} us" for name, us in parts.items())
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="steps per round")
     parser.add_argument("--rounds", type=int, default=7, help="interleaved rounds")
     parser.add_argument("--scene", default="paper", choices=["paper", "clutter", "empty"])
+    parser.add_argument("--breakdown", action="store_true", help="also time the step's parts")
     args = parser.parse_args(argv)
     makers = {
         "CartPole-v1": lambda: gym.make("CartPole-v1"),
@@ -75,6 +100,8 @@ def main(argv: list[str] | None = None) -> None:
     rates = compare(makers, args.steps, args.rounds)
     print(f"{args.rounds} rounds x {args.steps} steps, numpy {np.__version__}")
     print(report(rates, "CartPole-v1"))
+    if args.breakdown:
+        print(breakdown(args.scene))
 
 
 if __name__ == "__main__":

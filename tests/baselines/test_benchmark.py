@@ -1,6 +1,7 @@
 """diffdrive-bench: determinism, workers, failures recorded, bad specs, the control ranking."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -106,17 +107,20 @@ def test_shipped_ppo_beats_random_on_return_and_collisions(quick_board):
 
 
 @pytest.mark.slow
-def test_full_benchmark_and_paper_replication_from_the_cli(tmp_path, capsys):
+def test_full_benchmark_and_paper_replication_reproduce_the_readme(tmp_path, capsys):
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
     main(["--out", str(tmp_path), "--no-progress"])
     board = json.loads((tmp_path / "leaderboard.json").read_text())
-    assert board["protocol"]["version"] == "v0" and set(board["ranking"]) == {
-        "scripted",
-        "ppo",
-        "random",
-    }
+    assert board["protocol"]["version"] == "v0"
+    assert set(board["ranking"]) == {"scripted", "ppo", "random"}
+    rows = [r for r in (tmp_path / "leaderboard.md").read_text().splitlines() if r.startswith("|")]
+    for row in rows:
+        assert row in readme, f"README's leaderboard is stale: {row}"
+    capsys.readouterr()
     main(["paper", "--out", str(tmp_path)])
-    printed = capsys.readouterr().out
-    assert "21000 control periods" in printed
+    printed = capsys.readouterr().out.splitlines()
+    for line in printed[:2]:
+        assert line in readme, f"README's paper numbers are stale: {line}"
     result = json.loads((tmp_path / "paper_replication.json").read_text())
     assert result["steps"] == 21000 and result["paper_method"]["path_length_m"] > 100
     assert (tmp_path / "paper_replication.png").stat().st_size > 50_000
