@@ -17,7 +17,16 @@ from deduction.metrics import (
 )
 from deduction.plot import plot_trajectory
 from deduction.trajectory import Trajectory
-from deduction.wrapper import DeadReckoning
+
+
+def __getattr__(name: str):
+    # The wrapper needs gymnasium; everything else here needs only numpy.
+    if name == "DeadReckoning":
+        from deduction.wrapper import DeadReckoning
+
+        return DeadReckoning
+    raise AttributeError(f"module 'deduction' has no attribute {name!r}")
+
 
 __all__ = [
     "METHODS",

@@ -26,12 +26,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import gymnasium as gym
 import numpy as np
 
 from deduction.kinematics import deduce, wrap_angle
 from deduction.trajectory import Trajectory
+
+if TYPE_CHECKING:  # the fitting needs numpy only; running UMBmark needs an env
+    import gymnasium as gym
 
 
 @dataclass(frozen=True)

@@ -42,3 +42,13 @@ def test_render_without_mode_warns_and_returns_none():
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="render_mode"):
         assert env.render() is None
+
+
+def test_human_mode_opens_a_window_headless(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    env = gym.make("DiffDrive-v0", render_mode="human")
+    env.reset(seed=0)
+    assert env.unwrapped._renderer is not None and env.unwrapped._renderer.window is not None
+    env.step(np.array([0.5, 0.5]))
+    env.close()
+    assert env.unwrapped._renderer is None
