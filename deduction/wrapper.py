@@ -92,9 +92,10 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._set_step_constants(info["dt"])
         pose = info["pose"]
         self._pose = (float(pose[0]), float(pose[1]), float(pose[2]))
-        self._last_true = self._pose[:2]
+        self._tx, self._ty = self._pose[0], self._pose[1]
         self._distance = 0.0
         self._history = {"start": (info["t"], self._pose), "steps": []}
+        self._append = self._history["steps"].append
         return obs, self._add_odometry(info)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -103,11 +104,9 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, reward, terminated, truncated, info = self.env.step(action)
         # The hot path, so the integration step is inlined here (kinematics.step_pose is the
         # same math, tested equal): plain floats, and only the one array the contract asks for.
-        speeds = info[self._speed_key]
-        if info["dt"] != self._dt:
-            self._set_step_constants(info["dt"])
-        d_l = float(speeds[0]) * self._k_left  # wheel travel [m]
-        d_r = float(speeds[1]) * self._k_right
+        w_l, w_r = info[self._speed_key].tolist()
+        d_l = w_l * self._k_left  # wheel travel [m]; dt is the env's fixed control period
+        d_r = w_r * self._k_right
         s = (d_l + d_r) * 0.5
         dtheta = (d_r - d_l) * self._inv_track
         x, y, th = self._pose
@@ -129,11 +128,10 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
             y += s * math.sin(mid)
         self._pose = (x, y, th1)
         pose = info["pose"]
-        tx, ty = float(pose[0]), float(pose[1])
-        last = self._last_true
-        distance = self._distance = self._distance + math.hypot(tx - last[0], ty - last[1])
-        self._last_true = (tx, ty)
-        self._history["steps"].append(
+        tx, ty, tth = pose.tolist()
+        distance = self._distance = self._distance + math.hypot(tx - self._tx, ty - self._ty)
+        self._tx, self._ty = tx, ty
+        self._append(
             (
                 info["t"],
                 pose,
@@ -144,10 +142,12 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         )
         error = math.hypot(x - tx, y - ty)
+        heading = math.remainder(th1, TWO_PI)  # in [-pi, pi]; the contract wants (-pi, pi]
+        heading_error = math.remainder(th1 - tth, TWO_PI)
         info["odometry"] = {
-            "pose": np.array((x, y, _wrap(th1))),
+            "pose": np.array((x, y, math.pi if heading == -math.pi else heading)),
             "position_error": error,
-            "heading_error": _wrap(th1 - float(pose[2])),
+            "heading_error": math.pi if heading_error == -math.pi else heading_error,
             "distance": distance,
             "drift_ratio": error / distance if distance > 0 else 0.0,
         }
@@ -155,7 +155,6 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, reward, terminated, truncated, info
 
     def _set_step_constants(self, dt: float) -> None:
-        self._dt = dt
         self._k_left = self._radii[0] * dt
         self._k_right = self._radii[1] * dt
         self._inv_track = 1.0 / self._track
