@@ -74,8 +74,8 @@ def breakdown(scene: str, steps: int = 5000) -> str:
     action = np.array([0.4, 0.5], dtype=np.float32)
 
     def per_call(fn: Callable[[], object]) -> float:
-        return 1e6 * statistics.median(timeit.repeat(fn, number=steps // 5, repeat=5)) / (
-            steps // 5
+        return (
+            1e6 * statistics.median(timeit.repeat(fn, number=steps // 5, repeat=5)) / (steps // 5)
         )
 
     parts = {
