@@ -124,6 +124,12 @@ class Robot:
         al, ar = self.angle_l, self.angle_r
         slip_force, slip_torque = self._slip_force, self._slip_torque
         pivot_slides, gear_slides = self._pivot_slides, self._gear_slides
+        inv_slide, inv_lin, inv_ang = 1 / self._slide, 1 / self._lin_stick, 1 / self._ang_stick
+        pivot, gear = self._pivot_ptr, self._gear_ptr
+        cos, sin, hypot = math.cos, math.sin, math.hypot
+        get_angle, get_spin = _lib.cpBodyGetAngle, _lib.cpBodyGetAngularVelocity
+        set_velocity, set_spin = _lib.cpBodySetVelocity, _lib.cpBodySetAngularVelocity
+        get_impulse, space_step = _lib.cpConstraintGetImpulse, _lib.cpSpaceStep
         for _ in range(substeps):
             # Chipmunk first moves the chassis with the velocity solved last substep, which the
             # current wheel speeds produced: the wheel angles advance with those speeds.
@@ -132,13 +138,13 @@ class Robot:
             tl = min(max(gain * (cmd_l - wl), -tmax), tmax)
             tr = min(max(gain * (cmd_r - wr), -tmax), tmax)
             if pivot_slides:
-                du = (tl + tr - rmean * slip_force) / self._slide
+                du = (tl + tr - rmean * slip_force) * inv_slide
             else:
-                du = (tl + tr) / self._lin_stick
+                du = (tl + tr) * inv_lin
             if gear_slides:
-                dd = (tr - tl - 2 * rmean * slip_torque / track) / self._slide
+                dd = (tr - tl - 2 * rmean * slip_torque / track) * inv_slide
             else:
-                dd = (tr - tl) / self._ang_stick
+                dd = (tr - tl) * inv_ang
             wl += (du - dd) * h
             wr += (du + dd) * h
 
@@ -147,24 +153,23 @@ class Robot:
             # The velocity solved now moves the chassis in the *next* substep, while it turns
             # from angle + w_now h to that + w h: aim it at the middle of that turn, so that
             # the substep integration is time-centred (second order) rather than lagging.
-            angle = _lib.cpBodyGetAngle(chassis)
-            angle += (_lib.cpBodyGetAngularVelocity(chassis) + 0.5 * w) * h
-            c, s = math.cos(angle), math.sin(angle)
-            _lib.cpBodySetVelocity(control, (v * c, v * s))
-            _lib.cpBodySetAngularVelocity(control, w)
-            _lib.cpSpaceStep(space, h)
+            angle = get_angle(chassis) + (get_spin(chassis) + 0.5 * w) * h
+            c, s = cos(angle), sin(angle)
+            set_velocity(control, (v * c, v * s))
+            set_spin(control, w)
+            space_step(space, h)
 
-            pivot_slides = _lib.cpConstraintGetImpulse(self._pivot_ptr) >= f_lim
+            pivot_slides = get_impulse(pivot) >= f_lim
             if pivot_slides:
                 # Sliding friction pulls the chassis toward the wheels' velocity: its direction
                 # is that of the remaining velocity error, its magnitude the friction limit.
                 vel = _lib.cpBodyGetVelocity(chassis)
                 ex, ey = v * c - vel.x, v * s - vel.y
-                norm = math.hypot(ex, ey)
+                norm = hypot(ex, ey)
                 slip_force = f_max * (ex * c + ey * s) / norm if norm else 0.0
-            gear_slides = _lib.cpConstraintGetImpulse(self._gear_ptr) >= t_lim
+            gear_slides = get_impulse(gear) >= t_lim
             if gear_slides:
-                err = w - _lib.cpBodyGetAngularVelocity(chassis)
+                err = w - get_spin(chassis)
                 slip_torque = math.copysign(t_max, err) if err else 0.0
         self.omega_l, self.omega_r = wl, wr
         self.angle_l, self.angle_r = al, ar
