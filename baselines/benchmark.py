@@ -231,7 +231,11 @@ def run_benchmark(
         for result in bar:
             traj = result.pop("trajectory", None)
             if traj is not None:
-                _write_representative(out / _slug(result["controller"]), traj, result)
+                _write_episode_files(
+                    out / _slug(result["controller"]),
+                    traj,
+                    f"{result['controller']}: {result['scene']} scene, seed {result['seed']}",
+                )
             episodes[result["controller"]].append(result)
             log.write(json.dumps(result, sort_keys=True) + "\n")
             log.flush()
@@ -245,15 +249,15 @@ def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
 
-def _write_representative(folder: Path, traj: Trajectory, result: dict[str, Any]) -> None:
+def _write_episode_files(
+    folder: Path, traj: Trajectory, title: str, prefix: str = "", extra: dict | None = None
+) -> None:
+    """TUM files of the true and deduced trajectory, and the true-vs-deduced picture."""
     folder.mkdir(parents=True, exist_ok=True)
-    save_tum(folder / "true.tum", traj.t, traj.true)
-    save_tum(folder / "deduced.tum", traj.t, traj.deduced)
-    plot_trajectory(
-        traj,
-        folder / "trajectory.png",
-        title=f"{result['controller']}: {result['scene']} scene, seed {result['seed']}",
-    )
+    save_tum(folder / f"{prefix}true.tum", traj.t, traj.true)
+    save_tum(folder / f"{prefix}deduced.tum", traj.t, traj.deduced)
+    name = f"{prefix}replication.png" if prefix else "trajectory.png"
+    plot_trajectory(traj, folder / name, title=title, extra=extra)
 
 
 def _leaderboard(
@@ -367,12 +371,11 @@ def run_paper(steps: int, out: Path, seed: int = 0) -> dict[str, Any]:
         "attribution": drift_attribution(traj),
         "contact_steps": int(traj.collision.sum()),
     }
-    save_tum(out / "paper_true.tum", traj.t, traj.true)
-    save_tum(out / "paper_deduced.tum", traj.t, traj.deduced)
-    plot_trajectory(
+    _write_episode_files(
+        out,
         traj,
-        out / "paper_replication.png",
-        title=f"Paper replication: scripted avoider, {len(traj)} control periods (Fig. 5)",
+        f"Paper replication: scripted avoider, {len(traj)} control periods (Fig. 5)",
+        prefix="paper_",
         extra={"deduced (exact)": exact},
     )
     (out / "paper_replication.json").write_text(json.dumps(result, indent=2) + "\n")

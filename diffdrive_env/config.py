@@ -94,6 +94,11 @@ class RobotConfig:
         return self.wheel_radius * (1 + e_l), self.wheel_radius * (1 + e_r)
 
     @property
+    def bounding_radius(self) -> float:
+        """Radius [m] of the circle about the axle midpoint that holds the chassis."""
+        return math.hypot(self.chassis_length / 2, self.chassis_width / 2)
+
+    @property
     def actual_track_width(self) -> float:
         """Physical track width [m], including the systematic error."""
         return self.track_width * (1 + self.track_width_error)

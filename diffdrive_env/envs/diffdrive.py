@@ -167,10 +167,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._start_episode(options)
 
     def _start_episode(self, options: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
-        robot_radius = math.hypot(
-            self.config.robot.chassis_length / 2, self.config.robot.chassis_width / 2
-        )
-        scene = build_scene(self.scene_name, self.np_random, robot_radius)
+        scene = build_scene(self.scene_name, self.np_random, self.config.robot.bounding_radius)
         start = scene.start_pose
         if "start_pose" in options:
             start = _validate_pose(options["start_pose"])

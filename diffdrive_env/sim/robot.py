@@ -185,7 +185,7 @@ class Robot:
     @property
     def bounding_radius(self) -> float:
         """Radius of the circle around the axle midpoint that holds the chassis [m]."""
-        return math.hypot(self.cfg.chassis_length / 2, self.cfg.chassis_width / 2)
+        return self.cfg.bounding_radius
 
 
 def wrap_angle(a: float) -> float:
