@@ -290,10 +290,22 @@ def _leaderboard(
     return {
         "protocol": protocol,
         "protocol_text": protocol_text(protocol),
+        "versions": _versions(),
         "score_formula": SCORE_FORMULA,
         "ranking": ranking,
         "controllers": controllers,
     }
+
+
+def _versions() -> dict[str, str]:
+    """Versions that the numbers depend on (a long physics rollout is sensitive to the last
+    bit of floating-point results)."""
+    from importlib.metadata import version
+
+    import diffdrive_env as pkg
+
+    names = ("numpy", "pymunk", "gymnasium")
+    return {"diffdrive": pkg.__version__, **{name: version(name) for name in names}}
 
 
 def render_markdown(board: dict[str, Any]) -> str:
@@ -302,6 +314,8 @@ def render_markdown(board: dict[str, Any]) -> str:
         "# DiffDrive leaderboard",
         "",
         f"**Protocol.** {board['protocol_text']}.",
+        "",
+        "**Versions.** " + ", ".join(f"{k} {v}" for k, v in board["versions"].items()) + ".",
         "",
         f"**Ranking.** {board['score_formula']}. Cells: median (IQR) over episodes.",
         "",

@@ -79,7 +79,9 @@ def breakdown(scene: str, steps: int = 5000) -> str:
         )
 
     parts = {
-        f"physics (world.step, {base.config.sim.substeps} substeps)": per_call(lambda: world.step(3.0, 4.0)),
+        f"physics (world.step, {base.config.sim.substeps} substeps)": per_call(
+            lambda: world.step(3.0, 4.0)
+        ),
         "range sensor (32-ray cast)": per_call(lambda: world.sensor.cast(*pose)),
         "whole env.step": per_call(lambda: env.step(action)),
     }

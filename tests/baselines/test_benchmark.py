@@ -106,8 +106,21 @@ def test_shipped_ppo_beats_random_on_return_and_collisions(quick_board):
     assert p["collisions_per_100m"]["median"] < r["collisions_per_100m"]["median"]
 
 
+# The README's numbers were generated with these versions; floating-point results of a long
+# physics rollout may change in the last bits with others, and then the numbers with them.
+README_VERSIONS = {"numpy": "2.4.6", "pymunk": "7.4.0", "gymnasium": "1.4.0"}
+
+
 @pytest.mark.slow
 def test_full_benchmark_and_paper_replication_reproduce_the_readme(tmp_path, capsys):
+    from importlib.metadata import version
+
+    installed = {name: version(name) for name in README_VERSIONS}
+    if installed != README_VERSIONS:
+        pytest.skip(
+            f"README numbers come from {README_VERSIONS}, installed {installed}: "
+            "regenerate them with diffdrive-bench and diffdrive-bench paper"
+        )
     readme = (Path(__file__).parents[2] / "README.md").read_text()
     main(["--out", str(tmp_path), "--no-progress"])
     board = json.loads((tmp_path / "leaderboard.json").read_text())
