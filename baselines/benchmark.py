@@ -116,10 +116,15 @@ def _checked_action(action: Any) -> np.ndarray:
     return arr
 
 
-def run_episode(task: dict[str, Any]) -> dict[str, Any]:
-    """One seeded episode of one controller; never raises for the controller's faults."""
-    spec, scene, seed, steps = task["spec"], task["scene"], task["seed"], task["steps"]
-    controller = load_controller(spec)
+def run_episode(task: dict[str, Any], controller: Any = None) -> dict[str, Any]:
+    """One seeded episode of one controller; never raises for the controller's faults.
+
+    The controller is built from ``task["spec"]`` (so that worker processes can rebuild it)
+    unless one is given.
+    """
+    scene, seed, steps = task["scene"], task["seed"], task["steps"]
+    if controller is None:
+        controller = load_controller(task["spec"])
     env = DeadReckoning(
         gym.make("DiffDrive-v0", scene=scene, max_episode_steps=steps),
         method=task["method"],
@@ -171,6 +176,28 @@ def run_episode(task: dict[str, Any]) -> dict[str, Any]:
 def _rounded(metrics: dict[str, float]) -> dict[str, float]:
     """Round for stable, readable JSON (the values are deterministic anyway)."""
     return {k: float(f"{v:.9g}") for k, v in metrics.items()}
+
+
+def evaluate_controller(
+    controller: Any, scene: str, seeds: Any, steps: int, name: str = "controller"
+) -> dict[str, dict[str, float]]:
+    """Median and IQR of the benchmark metrics of an in-memory controller (used by training)."""
+    deduction = PROTOCOL_V0["deduction"]
+    episodes = [
+        run_episode(
+            {
+                "name": name,
+                "scene": scene,
+                "seed": seed,
+                "steps": steps,
+                "method": deduction["method"],
+                "source": deduction["source"],
+            },
+            controller,
+        )
+        for seed in seeds
+    ]
+    return summarise(episodes)
 
 
 def protocol_text(protocol: dict[str, Any]) -> str:

@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> None:
     except ImportError as e:
         sys.exit(f"diffdrive-train needs the train extra: pip install -e '.[train]' ({e})")
 
-    from baselines.evaluate import evaluate_controller
+    from baselines.benchmark import evaluate_controller
     from baselines.ppo import export_actor
 
     cfg = PPOConfig()
@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> None:
     actor = export_actor(model, args.out / "ppo_diffdrive.npz")
 
     scores = {
-        scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000)
+        scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000, name="ppo")
         for scene in ("paper", "clutter")
     }
     record = {

@@ -116,7 +116,10 @@ def step_pose(
     >>> step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 0.1, 0.05, 0.2)
     (0.05, 0.0, 0.0)
     """
-    r_l, r_r = wheel_radius if isinstance(wheel_radius, tuple) else (wheel_radius,) * 2
+    if isinstance(wheel_radius, (int, float)):
+        r_l = r_r = wheel_radius
+    else:
+        r_l, r_r = wheel_radius
     x, y, theta = pose
     v_l, v_r = wheel_speeds[0] * r_l, wheel_speeds[1] * r_r
     s = (v_l + v_r) / 2 * dt

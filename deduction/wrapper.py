@@ -12,7 +12,7 @@ from deduction.kinematics import METHODS, SMALL_TURN, _radii, _track, wrap_angle
 from deduction.trajectory import Trajectory
 
 SOURCES = ("measured", "commanded")
-TWO_PI = 2 * math.pi
+TWO_PI = 2 * math.pi  # for the hot path's math.remainder
 DEDUCED_TRAIL_COLOR = (200, 40, 200)
 
 
@@ -163,7 +163,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         assert "odometry" not in info and "drift_m" not in info, "info already has odometry"
         x, y, th = self._pose
         info["odometry"] = {
-            "pose": np.array((x, y, _wrap(th))),
+            "pose": np.array((x, y, wrap_angle(th))),
             "position_error": 0.0,
             "heading_error": 0.0,
             "distance": 0.0,
@@ -212,11 +212,3 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 DEDUCED_TRAIL_COLOR,
             )
         return self.env.render()
-
-
-def _wrap(a: float) -> float:
-    """Scalar wrap to (-pi, pi] (the hot path: no numpy)."""
-    a = math.fmod(a + math.pi, TWO_PI)
-    if a <= 0.0:
-        a += TWO_PI
-    return a - math.pi

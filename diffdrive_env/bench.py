@@ -62,6 +62,29 @@ def report(rates: dict[str, list[float]], reference: str) -> str:
     return "\n".join(lines)
 
 
+def _pymunk_rays(world, pose: tuple[float, float, float]) -> list:
+    """The range fan as one pymunk segment query per ray: what the batched cast replaces."""
+    import math
+
+    import pymunk
+
+    from diffdrive_env.sim.world import STATIC_CATEGORY
+
+    sensor = world.sensor
+    px, py = sensor.origin(*pose)
+    only_static = pymunk.ShapeFilter(mask=STATIC_CATEGORY)
+    reach = sensor.cfg.max_range
+    return [
+        world.space.segment_query_first(
+            (px, py),
+            (px + reach * math.cos(pose[2] + a), py + reach * math.sin(pose[2] + a)),
+            0.0,
+            only_static,
+        )
+        for a in sensor.angles
+    ]
+
+
 def breakdown(scene: str, steps: int = 5000) -> str:
     """Median time per call of the step's parts: physics, ray cast, and the whole step."""
     import timeit
@@ -82,7 +105,8 @@ def breakdown(scene: str, steps: int = 5000) -> str:
         f"physics (world.step, {base.config.sim.substeps} substeps)": per_call(
             lambda: world.step(3.0, 4.0)
         ),
-        "range sensor (32-ray cast)": per_call(lambda: world.sensor.cast(*pose)),
+        "range sensor (batched ray cast)": per_call(lambda: world.sensor.cast(*pose)),
+        "same rays, one pymunk query each": per_call(lambda: _pymunk_rays(world, pose)),
         "whole env.step": per_call(lambda: env.step(action)),
     }
     return "\n".join(f"{name:34s} {us:6.1f} us" for name, us in parts.items())

@@ -139,6 +139,7 @@ def clutter_scene(rng: np.random.Generator, robot_radius: float) -> Scene:
     for _ in range(100):
         sx, sy = rng.uniform((x0 + margin, y0 + margin), (x1 - margin, y1 - margin))
         heading = float(rng.uniform(-math.pi, math.pi))
+        start = np.array([[sx, sy]])
         obstacles: list[np.ndarray] = []
         wanted = int(rng.integers(8, 15))
         for _ in range(20 * wanted):
@@ -150,7 +151,6 @@ def clutter_scene(rng: np.random.Generator, robot_radius: float) -> Scene:
                 poly = box(cx, cy, w, h, float(rng.uniform(0, math.pi)))
             else:
                 poly = regular_polygon(cx, cy, float(rng.uniform(0.1, 0.35)))
-            start = np.array([[sx, sy]])
             if _distance_to_polygon(start, poly)[0] >= robot_radius + 0.4:
                 obstacles.append(poly)
         centres, free = free_space_grid(tuple(obstacles), robot_radius)

@@ -140,3 +140,9 @@ def test_twist():
     v, w = wheel_to_twist([[10.0, 10.0], [-2.0, 2.0]], R, L)
     np.testing.assert_allclose(v, [0.5, 0.0])
     np.testing.assert_allclose(w, [0.0, 1.0])
+
+
+def test_step_pose_takes_any_radius_pair():
+    as_list = step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 1.0, [0.05, 0.06], L, "exact")
+    as_tuple = step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 1.0, (0.05, 0.06), L, "exact")
+    assert as_list == as_tuple and as_list[2] == pytest.approx(0.5)
