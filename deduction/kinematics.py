@@ -58,6 +58,9 @@ def _track(track_width: Any) -> float:
 
 def wrap_angle(theta: Any) -> Any:
     """Wrap angles to (-pi, pi] (scalar or array)."""
+    if type(theta) is float:  # the wrapper's per-step case: no numpy round trip
+        wrapped = math.remainder(theta, 2 * math.pi)
+        return math.pi if wrapped == -math.pi else wrapped
     wrapped = np.mod(np.asarray(theta, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
     wrapped = np.where(wrapped == -np.pi, np.pi, wrapped)
     return float(wrapped) if np.ndim(theta) == 0 else wrapped

@@ -12,7 +12,11 @@ from deduction.kinematics import METHODS, SMALL_TURN, _radii, _track, wrap_angle
 from deduction.trajectory import Trajectory
 
 SOURCES = ("measured", "commanded")
-TWO_PI = 2 * math.pi  # for the hot path's math.remainder
+PI = math.pi
+# a step record: t, true x y theta, deduced x y theta, measured L R, commanded L R, collision
+_RECORD = 12
+# bound once: module globals are cheaper than attribute lookups on the hot path
+array, cos, sin, hypot = np.array, math.cos, math.sin, math.hypot
 DEDUCED_TRAIL_COLOR = (200, 40, 200)
 
 
@@ -65,8 +69,8 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.method = method
         self._method_code = METHODS.index(method)  # paper, euler, midpoint, exact
         self.source = source
-        self._speed_key = "wheel_speeds" if source == "measured" else "wheel_speeds_cmd"
-        self._history: dict[str, list] | None = None
+        self._commanded = source == "commanded"
+        self._log: list[float] | None = None
 
     @property
     def wheel_radius(self) -> tuple[float, float]:
@@ -90,64 +94,61 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._radii = self.wheel_radius
         self._track = self.track_width
         self._set_step_constants(info["dt"])
-        pose = info["pose"]
-        self._pose = (float(pose[0]), float(pose[1]), float(pose[2]))
-        self._tx, self._ty = self._pose[0], self._pose[1]
+        x, y, th = info["pose"].tolist()
+        self._pose = (x, y, wrap_angle(th))
+        self._tx, self._ty = x, y
         self._distance = 0.0
-        self._history = {"start": (info["t"], self._pose), "steps": []}
-        self._append = self._history["steps"].append
+        self._start = (info["t"], self._pose)
+        # One flat list of plain floats, _RECORD values a step: retaining the info arrays
+        # instead costs about 1.5 us a step (measured with deduction.bench).
+        self._log: list[float] | None = []
         return obs, self._add_odometry(info)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        if self._history is None:
+        if self._log is None:
             raise gym.error.ResetNeeded("step() called before reset(): call env.reset() first")
         obs, reward, terminated, truncated, info = self.env.step(action)
         # The hot path, so the integration step is inlined here (kinematics.step_pose is the
         # same math, tested equal): plain floats, and only the one array the contract asks for.
-        w_l, w_r = info[self._speed_key].tolist()
+        m_l, m_r = info["wheel_speeds"].tolist()
+        c_l, c_r = info["wheel_speeds_cmd"].tolist()
+        w_l, w_r = (c_l, c_r) if self._commanded else (m_l, m_r)
         d_l = w_l * self._k_left  # wheel travel [m]; dt is the env's fixed control period
         d_r = w_r * self._k_right
         s = (d_l + d_r) * 0.5
         dtheta = (d_r - d_l) * self._inv_track
-        x, y, th = self._pose
+        x, y, th = self._pose  # th is kept in (-pi, pi]
         th1 = th + dtheta
         method = self._method_code
         if method == 0:  # paper
-            x += s * math.cos(th1)
-            y += s * math.sin(th1)
+            x += s * cos(th1)
+            y += s * sin(th1)
         elif method == 1:  # euler
-            x += s * math.cos(th)
-            y += s * math.sin(th)
+            x += s * cos(th)
+            y += s * sin(th)
         elif method == 3 and abs(dtheta) >= SMALL_TURN:  # exact
             ratio = s / dtheta
-            x += ratio * (math.sin(th1) - math.sin(th))
-            y += ratio * (math.cos(th) - math.cos(th1))
+            x += ratio * (sin(th1) - sin(th))
+            y += ratio * (cos(th) - cos(th1))
         else:  # midpoint, and exact for tiny turns
             mid = th + 0.5 * dtheta
-            x += s * math.cos(mid)
-            y += s * math.sin(mid)
+            x += s * cos(mid)
+            y += s * sin(mid)
+        if not -PI < th1 <= PI:  # comparisons instead of a call: a step turns far less than pi
+            th1 = wrap_angle(th1)
         self._pose = (x, y, th1)
-        pose = info["pose"]
-        tx, ty, tth = pose.tolist()
-        distance = self._distance = self._distance + math.hypot(tx - self._tx, ty - self._ty)
+        tx, ty, tth = info["pose"].tolist()
+        distance = self._distance = self._distance + hypot(tx - self._tx, ty - self._ty)
         self._tx, self._ty = tx, ty
-        self._append(
-            (
-                info["t"],
-                pose,
-                self._pose,
-                info["wheel_speeds"],
-                info["wheel_speeds_cmd"],
-                info["collision"],
-            )
-        )
-        error = math.hypot(x - tx, y - ty)
-        heading = math.remainder(th1, TWO_PI)  # in [-pi, pi]; the contract wants (-pi, pi]
-        heading_error = math.remainder(th1 - tth, TWO_PI)
+        self._log += (info["t"], tx, ty, tth, x, y, th1, m_l, m_r, c_l, c_r, info["collision"])
+        error = hypot(x - tx, y - ty)
+        heading_error = th1 - tth
+        if not -PI < heading_error <= PI:
+            heading_error = wrap_angle(heading_error)
         info["odometry"] = {
-            "pose": np.array((x, y, math.pi if heading == -math.pi else heading)),
+            "pose": array((x, y, th1)),
             "position_error": error,
-            "heading_error": math.pi if heading_error == -math.pi else heading_error,
+            "heading_error": heading_error,
             "distance": distance,
             "drift_ratio": error / distance if distance > 0 else 0.0,
         }
@@ -161,9 +162,8 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _add_odometry(self, info: dict[str, Any]) -> dict[str, Any]:
         assert "odometry" not in info and "drift_m" not in info, "info already has odometry"
-        x, y, th = self._pose
         info["odometry"] = {
-            "pose": np.array((x, y, wrap_angle(th))),
+            "pose": np.array(self._pose),
             "position_error": 0.0,
             "heading_error": 0.0,
             "distance": 0.0,
@@ -172,30 +172,29 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["drift_m"] = 0.0
         return info
 
+    def _records(self) -> np.ndarray:
+        """The episode's step records as an (N, _RECORD) float64 array."""
+        if self._log is None:
+            raise gym.error.ResetNeeded("trajectory() needs an episode: call env.reset() first")
+        return np.array(self._log, dtype=np.float64).reshape(-1, _RECORD)
+
     def trajectory(self) -> Trajectory:
         """The episode so far (since the last reset)."""
-        if self._history is None:
-            raise gym.error.ResetNeeded("trajectory() needs an episode: call env.reset() first")
-        t0, start = self._history["start"]
-        steps = self._history["steps"]
-        n = len(steps)
-        t = np.array([t0] + [s[0] for s in steps], dtype=np.float64)
-        true = np.array([start] + [s[1] for s in steps], dtype=np.float64)
-        deduced = np.array([start] + [s[2] for s in steps], dtype=np.float64)
+        records = self._records()
+        t0, start = self._start
+        t = np.concatenate(([t0], records[:, 0]))
+        true = np.vstack((start, records[:, 1:4]))  # the episode starts at the true pose
+        deduced = np.vstack((start, records[:, 4:7]))
         true[:, 2] = wrap_angle(true[:, 2])
-        deduced[:, 2] = wrap_angle(deduced[:, 2])
-        speeds = np.array([s[3] for s in steps], dtype=np.float64).reshape(n, 2)
-        cmd = np.array([s[4] for s in steps], dtype=np.float64).reshape(n, 2)
-        collision = np.array([s[5] for s in steps], dtype=bool).reshape(n)
         unwrapped = self.env.unwrapped
         scene = getattr(unwrapped, "scene", None)
         return Trajectory(
             t=t,
             true=true,
             deduced=deduced,
-            wheel_speeds=speeds,
-            wheel_speeds_cmd=cmd,
-            collision=collision,
+            wheel_speeds=records[:, 7:9].copy(),
+            wheel_speeds_cmd=records[:, 9:11].copy(),
+            collision=records[:, 11].astype(bool),
             wheel_radius=self._radii,
             track_width=self._track,
             method=self.method,
@@ -205,10 +204,11 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
 
     def render(self) -> Any:
-        if self._history is not None and hasattr(self.env.unwrapped, "set_trail"):
+        if self._log is not None and hasattr(self.env.unwrapped, "set_trail"):
+            deduced = self._records()[:, 4:6]
             self.env.unwrapped.set_trail(
                 f"deduced ({self.method})",
-                [self._history["start"][1]] + [s[2] for s in self._history["steps"]],
+                [self._start[1][:2], *deduced.tolist()],
                 DEDUCED_TRAIL_COLOR,
             )
         return self.env.render()
