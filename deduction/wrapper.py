@@ -99,8 +99,8 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._tx, self._ty = x, y
         self._distance = 0.0
         self._start = (info["t"], self._pose)
-        # One flat list of plain floats, _RECORD values a step: retaining the info arrays
-        # instead costs about 1.5 us a step (measured with deduction.bench).
+        # One flat list of plain floats, _RECORD values a step: keeping the info arrays alive
+        # instead made every step measurably slower.
         self._log: list[float] | None = []
         return obs, self._add_odometry(info)
 
