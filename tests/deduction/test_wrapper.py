@@ -39,6 +39,24 @@ def test_deduced_pose_equals_deduce_on_the_logged_speeds(method):
     np.testing.assert_allclose(traj.deduced[:, :2], poses[:, :2], atol=1e-9)
 
 
+def test_heading_stays_wrapped_over_many_turns_and_trajectory_repeats_info():
+    env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty"), method="exact")
+    env.reset(seed=0, options={"start_pose": [0.0, 0.0, 3.0]})
+    reported = []
+    for _ in range(300):  # spin in place: about 4.5 turns, crossing +-pi each time
+        *_, info = env.step([-1.0, 1.0])
+        reported.append(info["odometry"]["pose"])
+    traj = env.trajectory()
+    headings = traj.deduced[:, 2]
+    assert np.all((headings > -np.pi) & (headings <= np.pi))
+    assert np.count_nonzero(np.abs(np.diff(headings)) > np.pi) >= 4  # it did wrap, repeatedly
+    np.testing.assert_array_equal(traj.deduced[1:], np.array(reported))
+    poses = deduce(traj.wheel_speeds, traj.dt, 0.05, 0.2, "exact", traj.deduced[0])
+    np.testing.assert_allclose(traj.deduced[:, :2], poses[:, :2], atol=1e-12)
+    turn = np.angle(np.exp(1j * (traj.deduced[:, 2] - poses[:, 2])))
+    np.testing.assert_allclose(turn, 0.0, atol=1e-9)
+
+
 def test_wrapper_leaves_every_transition_identical():
     plain = gym.make("DiffDrive-v0", scene="clutter")
     wrapped = DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"), method="exact")
