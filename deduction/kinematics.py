@@ -113,7 +113,7 @@ def step_pose(
 ) -> tuple[float, float, float]:
     """One deduction step: the pose after one period of constant wheel speeds.
 
-    Scalar math (no arrays): this is what the ``DeadReckoning`` wrapper calls every env step.
+    Scalar math (no arrays): the ``DeadReckoning`` wrapper inlines this math every env step.
     The returned heading is not wrapped, so that steps compose exactly; wrap for display.
 
     >>> step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 0.1, 0.05, 0.2)
