@@ -183,9 +183,8 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         records = self._records()
         t0, start = self._start
         t = np.concatenate(([t0], records[:, 0]))
-        true = np.vstack((start, records[:, 1:4]))  # the episode starts at the true pose
+        true = np.vstack((start, records[:, 1:4]))  # env poses are wrapped already
         deduced = np.vstack((start, records[:, 4:7]))
-        true[:, 2] = wrap_angle(true[:, 2])
         unwrapped = self.env.unwrapped
         scene = getattr(unwrapped, "scene", None)
         return Trajectory(
