@@ -10,31 +10,79 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+import numpy as np
+
 GRAVITY = 9.81  # [m/s^2]
 
+# Ranges of the robot parameters where the physics is tested (and so accepted).
+MASS_RANGE = (0.5, 200.0)  # [kg]
+CHASSIS_SIZE_RANGE = (0.05, 1.0)  # [m] length and width of the collision box
+FRICTION_RANGE = (0.01, 1e6)  # [-] finite mu; math.inf is accepted too (no slip)
+MOTOR_TORQUE_RANGE = (0.01, 100.0)  # [N m] per wheel
+MOTOR_TIME_CONSTANT_RANGE = (0.001, 10.0)  # [s]
+WHEEL_MASS_RATIO_RANGE = (0.002, 10.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+MAX_SUBSTEP_TRAVEL = 0.025  # [m] top speed x physics step: keeps contacts from tunnelling
 
-def _positive(name: str, value: Any) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+
+def _real(obj: Any, name: str, *, allow_inf: bool = False) -> float:
+    """Check that field ``name`` of ``obj`` is a real number and store it as a Python float.
+
+    Python and numpy numbers are accepted alike (``np.float32(0.5)``); bools, strings, None and
+    arrays are a ``ValueError`` naming the field.
+    """
+    value = getattr(obj, name)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a number, got {value!r} ({type(value).__name__})")
+    value = float(value)
+    if math.isnan(value) or (math.isinf(value) and not (allow_inf and value > 0)):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if value <= 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+    object.__setattr__(obj, name, value)
+    return value
 
 
-def _non_negative(name: str, value: Any) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-
-
-def _in_range(name: str, value: Any, low: float, high: float) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
+def _integer(obj: Any, name: str, low: int, high: int) -> int:
+    """Check that field ``name`` is an integer in [low, high] and store it as a Python int."""
+    value = getattr(obj, name)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise ValueError(
+            f"{name} must be an int in [{low}, {high}], got {value!r} ({type(value).__name__})"
+        )
+    value = int(value)
     if not low <= value <= high:
-        raise ValueError(f"{name} must be in [{low}, {high}], got {value!r}")
+        raise ValueError(f"{name} must be an int in [{low}, {high}], got {value!r}")
+    object.__setattr__(obj, name, value)
+    return value
+
+
+def _positive(obj: Any, name: str) -> None:
+    if _real(obj, name) <= 0:
+        raise ValueError(f"{name} must be > 0, got {getattr(obj, name)!r}")
+
+
+def _non_negative(obj: Any, name: str) -> None:
+    if _real(obj, name) < 0:
+        raise ValueError(f"{name} must be >= 0, got {getattr(obj, name)!r}")
+
+
+def _in_range(obj: Any, name: str, low: float, high: float, *, allow_inf: bool = False) -> None:
+    value = _real(obj, name, allow_inf=allow_inf)
+    if not (low <= value <= high or (allow_inf and value == math.inf)):
+        also = " or math.inf" if allow_inf else ""
+        raise ValueError(f"{name} must be in [{low}, {high}]{also}, got {value!r}")
+
+
+def _error(value: Any, name: str) -> float:
+    """One systematic error e (actual = nominal * (1 + e)), a number in (-0.5, 0.5)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a number in (-0.5, 0.5), got {value!r}")
+    value = float(value)
+    if not -0.5 < value < 0.5:  # also refuses nan and inf
+        raise ValueError(f"{name} must be in (-0.5, 0.5), got {value!r}")
+    return value
 
 
 @dataclass(frozen=True)
@@ -48,7 +96,7 @@ class RobotConfig:
     track_width: float = 0.2  # [m] nominal distance between the wheel contact points
     wheel_radius_error: tuple[float, float] = (0.0, 0.0)  # actual r = nominal * (1 + e)
     track_width_error: float = 0.0  # actual L = nominal * (1 + e)
-    friction: float = 0.6  # [-] tyre-floor Coulomb coefficient mu
+    friction: float = 0.6  # [-] tyre-floor Coulomb coefficient mu; math.inf: wheels never slip
     drive_load_fraction: float = 0.8  # [-] share of the weight on the two drive wheels
     wheel_inertia: float = 2e-3  # [kg m^2] per wheel, gear-motor rotor reflected through gears
     motor_max_torque: float = 1.0  # [N m] per wheel at the wheel shaft
@@ -56,31 +104,35 @@ class RobotConfig:
     max_wheel_speed: float = 15.7  # [rad/s] command of 1.0 (about 0.79 m/s at r = 0.05)
 
     def __post_init__(self) -> None:
-        for name in (
-            "mass",
-            "chassis_length",
-            "chassis_width",
-            "wheel_radius",
-            "track_width",
-            "friction",
-            "wheel_inertia",
-            "motor_max_torque",
-            "motor_time_constant",
-            "max_wheel_speed",
-        ):
-            _positive(name, getattr(self, name))
-        _in_range("drive_load_fraction", self.drive_load_fraction, 0.05, 1.0)
-        err = self.wheel_radius_error
-        if not (isinstance(err, (tuple, list)) and len(err) == 2):
-            raise ValueError(f"wheel_radius_error must be a pair (e_L, e_R), got {err!r}")
-        object.__setattr__(self, "wheel_radius_error", (float(err[0]), float(err[1])))
-        for side, e in zip(("e_L", "e_R"), self.wheel_radius_error):
-            if not math.isfinite(e) or not -0.5 < e < 0.5:
-                raise ValueError(f"wheel_radius_error {side} must be in (-0.5, 0.5), got {e!r}")
-        if not math.isfinite(self.track_width_error) or not -0.5 < self.track_width_error < 0.5:
+        # The ranges the physics is tested over (tests/sim/test_stability.py sweeps their ends);
+        # outside them the model is not known to be honest, so they are refused.
+        _in_range(self, "mass", *MASS_RANGE)
+        _in_range(self, "chassis_length", *CHASSIS_SIZE_RANGE)
+        _in_range(self, "chassis_width", *CHASSIS_SIZE_RANGE)
+        for name in ("wheel_radius", "track_width", "wheel_inertia", "max_wheel_speed"):
+            _positive(self, name)
+        _in_range(self, "friction", *FRICTION_RANGE, allow_inf=True)
+        _in_range(self, "motor_max_torque", *MOTOR_TORQUE_RANGE)
+        _in_range(self, "motor_time_constant", *MOTOR_TIME_CONSTANT_RANGE)
+        _in_range(self, "drive_load_fraction", 0.05, 1.0)
+        # The wheels' inertia seen at the tyre against the chassis mass: Chipmunk's iterative
+        # solver couples the two, and converges only while neither is negligible next to the other.
+        ratio = self.wheel_inertia / self.wheel_radius**2 / self.mass
+        low, high = WHEEL_MASS_RATIO_RANGE
+        if not low <= ratio <= high:
             raise ValueError(
-                f"track_width_error must be in (-0.5, 0.5), got {self.track_width_error!r}"
+                f"wheel_inertia / wheel_radius**2 (the wheels' inertia at the tyre, "
+                f"{self.wheel_inertia / self.wheel_radius**2:.4g} kg) must be {low} to {high} "
+                f"times mass ({self.mass} kg), got {ratio:.4g} times: change wheel_inertia"
             )
+        err = self.wheel_radius_error
+        if isinstance(err, (str, bytes)) or not hasattr(err, "__len__") or len(err) != 2:
+            raise ValueError(f"wheel_radius_error must be a pair (e_L, e_R), got {err!r}")
+        pair = (_error(err[0], "wheel_radius_error e_L"), _error(err[1], "wheel_radius_error e_R"))
+        object.__setattr__(self, "wheel_radius_error", pair)
+        object.__setattr__(
+            self, "track_width_error", _error(self.track_width_error, "track_width_error")
+        )
         if self.track_width * (1 + self.track_width_error) >= self.chassis_width:
             raise ValueError(
                 f"track_width {self.track_width} (actual, with error) must be smaller than "
@@ -112,10 +164,8 @@ class EncoderConfig:
     encoder_noise_std: float = 0.0  # [rad/s] Gaussian noise on each measured wheel speed
 
     def __post_init__(self) -> None:
-        t = self.ticks_per_rev
-        if not isinstance(t, int) or isinstance(t, bool) or t < 0:
-            raise ValueError(f"ticks_per_rev must be an int >= 0 (0 = ideal), got {t!r}")
-        _non_negative("encoder_noise_std", self.encoder_noise_std)
+        _integer(self, "ticks_per_rev", 0, 10**9)  # 0 = ideal (no quantization)
+        _non_negative(self, "encoder_noise_std")
 
 
 @dataclass(frozen=True)
@@ -130,18 +180,16 @@ class RangeSensorConfig:
     dropout: float = 0.0  # [-] probability that a reading is lost (reads max_range)
 
     def __post_init__(self) -> None:
-        n = self.num_rays
-        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 360:
-            raise ValueError(f"num_rays must be an int in [1, 360], got {n!r}")
-        _in_range("field_of_view", self.field_of_view, 0.0, 2 * math.pi)
-        _positive("min_range", self.min_range)
-        _positive("max_range", self.max_range)
+        _integer(self, "num_rays", 1, 360)
+        _in_range(self, "field_of_view", 0.0, 2 * math.pi)
+        _positive(self, "min_range")
+        _positive(self, "max_range")
         if self.min_range >= self.max_range:
             raise ValueError(
                 f"min_range {self.min_range} must be smaller than max_range {self.max_range}"
             )
-        _non_negative("range_noise_std", self.range_noise_std)
-        _in_range("dropout", self.dropout, 0.0, 1.0)
+        _non_negative(self, "range_noise_std")
+        _in_range(self, "dropout", 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -152,10 +200,8 @@ class SimConfig:
     substeps: int = 4  # [-] physics steps per control period (12.5 ms at the defaults)
 
     def __post_init__(self) -> None:
-        _positive("dt", self.dt)
-        s = self.substeps
-        if not isinstance(s, int) or isinstance(s, bool) or not 1 <= s <= 1000:
-            raise ValueError(f"substeps must be an int in [1, 1000], got {s!r}")
+        _positive(self, "dt")
+        _integer(self, "substeps", 1, 1000)
         if self.dt / self.substeps > 0.02:
             raise ValueError(
                 f"physics step dt/substeps = {self.dt / self.substeps:.4f} s is too coarse: "
@@ -175,7 +221,9 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         for name in ("progress_weight", "collision_penalty", "spin_penalty", "jerk_penalty"):
-            _non_negative(name, getattr(self, name))
+            _non_negative(self, name)
+        if isinstance(self.terminate_on_collision, np.bool_):
+            object.__setattr__(self, "terminate_on_collision", bool(self.terminate_on_collision))
         if not isinstance(self.terminate_on_collision, bool):
             raise ValueError(
                 f"terminate_on_collision must be a bool, got {self.terminate_on_collision!r}"
@@ -192,6 +240,19 @@ class EnvConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
 
+    def __post_init__(self) -> None:
+        robot, sim = self.robot, self.sim
+        top_speed = robot.max_wheel_speed * max(robot.actual_wheel_radii)
+        travel = top_speed * sim.dt / sim.substeps
+        if travel > MAX_SUBSTEP_TRAVEL:
+            raise ValueError(
+                f"at top speed (max_wheel_speed x wheel radius = {top_speed:.3g} m/s) the robot "
+                f"moves {travel:.3g} m in one physics step (dt / substeps); keep it <= "
+                f"{MAX_SUBSTEP_TRAVEL} m so that contacts cannot tunnel: raise substeps to at "
+                f"least {math.ceil(top_speed * sim.dt / MAX_SUBSTEP_TRAVEL)} or lower "
+                "max_wheel_speed"
+            )
+
 
 _GROUP_CLASSES = {
     "robot": RobotConfig,
@@ -205,9 +266,9 @@ FIELD_GROUP = {f.name: g for g, cls in _GROUP_CLASSES.items() for f in fields(cl
 PRESETS: dict[str, dict[str, Any]] = {
     # DaNI-like: finite friction, motor lag, encoder quantization, a little sensor noise.
     "default": {},
-    # Nothing slips under normal commands, no noise, no quantization: odometry's best case.
+    # No noise, no quantization, wheels that never slip: rigid traction joints (friction = inf), not a large number.
     "ideal": {
-        "friction": 50.0,
+        "friction": math.inf,
         "ticks_per_rev": 0,
         "encoder_noise_std": 0.0,
         "range_noise_std": 0.0,
@@ -226,7 +287,7 @@ def make_config(preset: str = "default", **overrides: Any) -> EnvConfig:
     ...
     ValueError: unknown parameter 'frction' (did you mean 'friction'?); ...
     """
-    if preset not in PRESETS:
+    if not isinstance(preset, str) or preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; allowed: {sorted(PRESETS)}")
     values = {**PRESETS[preset], **overrides}
     per_group: dict[str, dict[str, Any]] = {g: {} for g in _GROUP_CLASSES}

@@ -107,7 +107,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         preset: str = "default",
         **overrides: Any,
     ):
-        if scene not in SCENES:
+        if not isinstance(scene, str) or scene not in SCENES:
             raise ValueError(f"unknown scene {scene!r}; allowed: {list(SCENES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(

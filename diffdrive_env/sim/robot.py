@@ -1,28 +1,34 @@
 """The differential-drive robot: a dynamic chassis, two motored wheels, friction-limited traction.
 
-Physics model (top-down, pymunk):
+Physics model (top-down, pymunk), everything solved together in Chipmunk's C solver:
 
-- The chassis is a dynamic body whose position is the midpoint between the wheel contact
-  points (the point odometry tracks); its centre of mass sits there too.
-- Traction is solved in Chipmunk's C solver, as in pymunk's tank example: a kinematic *control
-  body* moves with the velocity the wheels' surface speeds imply (forward ``(r_L w_L + r_R w_R)/2``,
-  no sideways motion, yaw rate ``(r_R w_R - r_L w_L)/L``). A ``PivotJoint`` at the axle midpoint
-  drives the chassis toward that velocity with at most ``mu * N`` of force (``N`` is the load on the
-  drive wheels), and a ``GearJoint`` drives its yaw rate with at most ``mu * N * L / 2`` of torque.
-  Both have ``max_bias = 0``: they act on velocities only, like friction. When the wheels demand
-  more than friction gives, the joints saturate and the chassis slides (longitudinal and lateral
-  slip); when the chassis is pinned against an obstacle, the wheels spin on.
-- Each wheel is a gear motor with a proportional speed loop: torque ``K (w_cmd - w)`` limited to
+- The **chassis** is a dynamic body whose position is the midpoint between the wheel contact
+  points (the point odometry tracks); its centre of mass sits there too. It collides with the
+  walls and obstacles.
+- Each **wheel** is a dynamic body with one degree of freedom: its contact-patch surface speed
+  ``r w`` along the heading. Its mass is the wheel's rotational inertia seen at the tyre,
+  ``wheel_inertia / r**2``, so a wheel stores the kinetic energy ``J w**2 / 2`` a spinning gear
+  motor does. A rigid groove joint to the ground frame keeps its sideways velocity at zero (a
+  wheel rolls, it does not translate sideways).
+- **Traction** is Coulomb friction at each contact patch: a ``PivotJoint`` between the wheel and
+  the chassis at the contact point, with ``max_force = mu * N / 2`` (``N`` the load on both drive
+  wheels) and ``max_bias = 0`` (velocities only, like friction). The solver finds the impulse that
+  removes the slip and clamps it to the friction circle, so friction can stop a slip within a
+  substep but never reverse it, and the wheel and the chassis exchange exactly opposite impulses:
+  the wheel slows by what the chassis gains. ``friction=inf`` makes the joints rigid: no slip.
+- Each **motor** is a proportional speed loop, ``T = K (w_cmd - w)`` limited to
   ``motor_max_torque``, with ``K`` chosen so that the loop has ``motor_time_constant`` while the
-  wheels carry the robot. While a joint sticks, the wheels accelerate the whole robot (the
-  chassis mass and inertia reflected onto the wheels); while it slides, each wheel only feels the
-  saturated friction force, so it spins up as fast as the motor allows. The default motors can
-  out-accelerate traction, as a real DaNI's can.
+  wheels carry the robot. It acts as a velocity constraint toward the commanded surface speed with
+  at most ``|T| / r`` of force, so a free-spinning wheel reaches the command and stops there
+  instead of overshooting, at any wheel inertia; the force the motors put into the chassis never
+  exceeds ``motor_max_torque / r`` per wheel.
 - The passive caster carries ``1 - drive_load_fraction`` of the weight and swivels freely: it
   lowers the traction of the drive wheels and adds no friction of its own.
 - Chipmunk moves bodies with the velocities of the previous solve before it solves the new
   ones, so the wheel angles (what the encoders count) advance with the wheel speeds that produced
-  those velocities, one substep behind the motor update. Encoder counts and motion stay in step.
+  those velocities. The wheels' rolling direction (the ground frame) is aimed at the heading
+  half-way through the substep that the solved velocity moves the chassis in, so that the
+  integration is time-centred (second order) rather than lagging.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from diffdrive_env.config import GRAVITY, RobotConfig
 
 ROBOT_COLLISION_TYPE = 1
 ROBOT_CATEGORY = 0b10
+_GROOVE = 1e3  # [m] half-length of the wheel grooves; positions are re-centred every period
 
 
 class Robot:
@@ -68,113 +75,123 @@ class Robot:
         self.shape.filter = pymunk.ShapeFilter(
             categories=ROBOT_CATEGORY, mask=pymunk.ShapeFilter.ALL_MASKS() ^ ROBOT_CATEGORY
         )
+        space.add(self.chassis, self.shape)
 
-        normal_load = cfg.drive_load_fraction * m * GRAVITY  # [N] on both drive wheels
-        self.max_friction_force = cfg.friction * normal_load
-        self.max_friction_torque = cfg.friction * normal_load * self.actual_track / 2
-        self.control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        self.control.position = self.chassis.position
-        self.control.angle = self.chassis.angle
-        self.pivot = pymunk.PivotJoint(self.control, self.chassis, (0, 0), (0, 0))
-        self.pivot.max_bias = 0.0
-        self.pivot.max_force = self.max_friction_force
-        self.gear = pymunk.GearJoint(self.control, self.chassis, 0.0, 1.0)
-        self.gear.max_bias = 0.0
-        self.gear.max_force = self.max_friction_torque
-        space.add(self.chassis, self.shape, self.control, self.pivot, self.gear)
+        # [N] friction per wheel: the drive wheels share drive_load_fraction of the weight.
+        self.max_friction_force = cfg.friction * cfg.drive_load_fraction * m * GRAVITY / 2
+        half_track = self.actual_track / 2
+        self.wheels: list[pymunk.Body] = []
+        self.grounds: list[pymunk.Body] = []
+        self.traction: list[pymunk.PivotJoint] = []
+        self.motors: list[pymunk.GrooveJoint] = []
+        for radius, side in ((self.radius_l, 1.0), (self.radius_r, -1.0)):
+            wheel = pymunk.Body(cfg.wheel_inertia / radius**2, math.inf)
+            ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            for body in (wheel, ground):
+                body.position = self.chassis.position
+                body.angle = self.chassis.angle
+            contact = (0.0, side * half_track)
+            friction = pymunk.PivotJoint(wheel, self.chassis, (0, 0), contact)
+            friction.max_bias = 0.0
+            if math.isfinite(self.max_friction_force):
+                friction.max_force = self.max_friction_force
+            # Ground frame along the rolling direction: no sideways motion (rigid), and the
+            # motor as a force-limited velocity constraint along the heading.
+            rolls = pymunk.GrooveJoint(ground, wheel, (-_GROOVE, 0), (_GROOVE, 0), (0, 0))
+            motor = pymunk.GrooveJoint(ground, wheel, (0, -_GROOVE), (0, _GROOVE), (0, 0))
+            for joint in (rolls, motor):
+                joint.max_bias = 0.0
+            motor.max_force = 0.0
+            # Chipmunk applies the constraints in the order they were added, every iteration: the
+            # traction joint last, so that a wheel and the chassis leave every solve coupled (no
+            # slip the friction limit does not allow) even where a light wheel meets a heavy
+            # chassis and the motor's push has not fully spread through them yet.
+            space.add(wheel, ground, rolls, motor, friction)
+            self.wheels.append(wheel)
+            self.grounds.append(ground)
+            self.traction.append(friction)
+            self.motors.append(motor)
         space.step(0.0)  # lets pymunk validate the bodies once; later steps go straight to C
         self._space_ptr = space._space
         self._chassis_ptr = self.chassis._body
-        self._control_ptr = self.control._body
-        self._pivot_ptr = self.pivot._constraint
-        self._gear_ptr = self.gear._constraint
+        self._wheel_ptrs = tuple(w._body for w in self.wheels)
+        self._ground_ptrs = tuple(g._body for g in self.grounds)
+        self._traction_ptrs = tuple(j._constraint for j in self.traction)
+        self._motor_ptrs = tuple(j._constraint for j in self.motors)
 
-        # Wheel-space inertias: u = (w_L + w_R)/2 drives forward motion, d = (w_R - w_L)/2 yaw.
         r = (self.radius_l + self.radius_r) / 2
-        jw = cfg.wheel_inertia
-        self._r_mean = r
-        self._lin_stick = 2 * jw + m * r * r
-        self._ang_stick = 2 * jw + 4 * inertia * r * r / self.actual_track**2
-        self._slide = 2 * jw
-        self._gain = (jw + m * r * r / 2) / cfg.motor_time_constant  # [N m s/rad]
+        self._gain = (cfg.wheel_inertia + m * r * r / 2) / cfg.motor_time_constant  # [N m s/rad]
         self._max_torque = cfg.motor_max_torque
 
         self.omega_l = self.omega_r = 0.0  # [rad/s] actual wheel speeds
         self.angle_l = self.angle_r = 0.0  # [rad] wheel angles, what the encoders count
-        self._slip_force = 0.0  # [N] friction along the heading while the pivot slides, else 0
-        self._slip_torque = 0.0  # [N m] friction yaw torque while the gear slides, else 0
-        self._pivot_slides = self._gear_slides = False
+        self._rolling_angle = pose[2]  # [rad] direction the wheels rolled in at the last solve
+        self._last_spin = 0.0  # [rad/s] chassis spin before the last solve
 
     def drive(self, cmd_l: float, cmd_r: float, h: float, substeps: int) -> None:
         """Run ``substeps`` physics steps of ``h`` seconds with wheel speed commands [rad/s].
 
-        Per substep: advance the wheel angles with the speeds the chassis is moving with, update
-        the motors, aim the traction joints, let Chipmunk step, and read whether traction
-        saturated (and with which force) for the next motor update. This is the hot path of the
-        environment: it talks to Chipmunk through pymunk's cffi handles to skip the Python
-        property layers (a documented choice, see the README's Performance section).
+        Per substep: advance the wheel angles with the speeds the chassis is moving with, set the
+        motors' force limits from the speed loop, aim the rolling direction, let Chipmunk solve
+        chassis, wheels, traction and contacts together, and read the wheel speeds back. This is
+        the hot path of the environment: it talks to Chipmunk through pymunk's cffi handles to
+        skip the Python property layers (a documented choice, see the README's Performance
+        section).
         """
-        chassis, control = self._chassis_ptr, self._control_ptr
-        space = self._space_ptr
-        rl, rr, track, rmean = self.radius_l, self.radius_r, self.actual_track, self._r_mean
+        chassis, space = self._chassis_ptr, self._space_ptr
+        wheel_l, wheel_r = self._wheel_ptrs
+        ground_l, ground_r = self._ground_ptrs
+        traction_l, traction_r = self._traction_ptrs
+        motor_l, motor_r = self._motor_ptrs
+        rl, rr, half_track = self.radius_l, self.radius_r, self.actual_track / 2
         gain, tmax = self._gain, self._max_torque
-        f_max, t_max = self.max_friction_force, self.max_friction_torque
-        f_lim, t_lim = 0.999 * f_max * h, 0.999 * t_max * h
         wl, wr = self.omega_l, self.omega_r
         al, ar = self.angle_l, self.angle_r
-        slip_force, slip_torque = self._slip_force, self._slip_torque
-        pivot_slides, gear_slides = self._pivot_slides, self._gear_slides
-        inv_slide, inv_lin, inv_ang = 1 / self._slide, 1 / self._lin_stick, 1 / self._ang_stick
-        pivot, gear = self._pivot_ptr, self._gear_ptr
-        cos, sin, hypot = math.cos, math.sin, math.hypot
+        rolling, last_spin = self._rolling_angle, self._last_spin
+        cos, sin = math.cos, math.sin
         get_angle, get_spin = _lib.cpBodyGetAngle, _lib.cpBodyGetAngularVelocity
-        set_velocity, set_spin = _lib.cpBodySetVelocity, _lib.cpBodySetAngularVelocity
-        get_impulse, space_step = _lib.cpConstraintGetImpulse, _lib.cpSpaceStep
+        get_velocity, set_velocity = _lib.cpBodyGetVelocity, _lib.cpBodySetVelocity
+        set_angle, set_position = _lib.cpBodySetAngle, _lib.cpBodySetPosition
+        set_max_force, set_anchor = _lib.cpConstraintSetMaxForce, _lib.cpPivotJointSetAnchorB
+        space_step = _lib.cpSpaceStep
+        # Re-centre the force-free bodies on the chassis once a period, so that their grooves
+        # never run out however long the wheels slip.
+        centre = _lib.cpBodyGetPosition(chassis)
+        for body in (*self._wheel_ptrs, *self._ground_ptrs):
+            set_position(body, centre)
+        vl, vr = cmd_l * rl, cmd_r * rr  # [m/s] commanded surface speeds
         for _ in range(substeps):
-            # Chipmunk first moves the chassis with the velocity solved last substep, which the
+            # Chipmunk first moves the bodies with the velocities solved last substep, which the
             # current wheel speeds produced: the wheel angles advance with those speeds.
             al += wl * h
             ar += wr * h
-            tl = min(max(gain * (cmd_l - wl), -tmax), tmax)
-            tr = min(max(gain * (cmd_r - wr), -tmax), tmax)
-            if pivot_slides:
-                du = (tl + tr - rmean * slip_force) * inv_slide
-            else:
-                du = (tl + tr) * inv_lin
-            if gear_slides:
-                dd = (tr - tl - 2 * rmean * slip_torque / track) * inv_slide
-            else:
-                dd = (tr - tl) * inv_ang
-            wl += (du - dd) * h
-            wr += (du + dd) * h
-
-            v = (rl * wl + rr * wr) / 2
-            w = (rr * wr - rl * wl) / track
+            tl = gain * (cmd_l - wl)
+            tr = gain * (cmd_r - wr)
+            set_max_force(motor_l, min(abs(tl), tmax) / rl)
+            set_max_force(motor_r, min(abs(tr), tmax) / rr)
             # The velocity solved now moves the chassis in the *next* substep, while it turns
-            # from angle + w_now h to that + w h: aim it at the middle of that turn, so that
-            # the substep integration is time-centred (second order) rather than lagging.
-            angle = get_angle(chassis) + (get_spin(chassis) + 0.5 * w) * h
-            c, s = cos(angle), sin(angle)
-            set_velocity(control, (v * c, v * s))
-            set_spin(control, w)
+            # from angle + spin h to about that + spin h: roll the wheels along the middle of
+            # that turn, and put the contact points on that rolling axis.
+            spin = get_spin(chassis)
+            ahead = (spin - 0.5 * last_spin) * h  # half of the next spin, extrapolated linearly
+            last_spin = spin
+            rolling = get_angle(chassis) + spin * h + ahead
+            c, s = cos(rolling), sin(rolling)
+            ca, sa = cos(ahead), sin(ahead)
+            set_anchor(traction_l, (-sa * half_track, ca * half_track))
+            set_anchor(traction_r, (sa * half_track, -ca * half_track))
+            set_angle(ground_l, rolling)
+            set_angle(ground_r, rolling)
+            set_velocity(ground_l, (vl * c, vl * s))
+            set_velocity(ground_r, (vr * c, vr * s))
             space_step(space, h)
-
-            pivot_slides = get_impulse(pivot) >= f_lim
-            if pivot_slides:
-                # Sliding friction pulls the chassis toward the wheels' velocity: its direction
-                # is that of the remaining velocity error, its magnitude the friction limit.
-                vel = _lib.cpBodyGetVelocity(chassis)
-                ex, ey = v * c - vel.x, v * s - vel.y
-                norm = hypot(ex, ey)
-                slip_force = f_max * (ex * c + ey * s) / norm if norm else 0.0
-            gear_slides = get_impulse(gear) >= t_lim
-            if gear_slides:
-                err = w - get_spin(chassis)
-                slip_torque = math.copysign(t_max, err) if err else 0.0
+            vel = get_velocity(wheel_l)
+            wl = (vel.x * c + vel.y * s) / rl
+            vel = get_velocity(wheel_r)
+            wr = (vel.x * c + vel.y * s) / rr
         self.omega_l, self.omega_r = wl, wr
         self.angle_l, self.angle_r = al, ar
-        self._slip_force, self._slip_torque = slip_force, slip_torque
-        self._pivot_slides, self._gear_slides = pivot_slides, gear_slides
+        self._rolling_angle, self._last_spin = rolling, last_spin
 
     @property
     def pose(self) -> tuple[float, float, float]:

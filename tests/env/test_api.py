@@ -195,14 +195,28 @@ def test_step_before_reset_is_a_clear_error():
     "kwargs, match",
     [
         ({"frction": 0.5}, "unknown parameter 'frction'.*friction"),
-        ({"friction": -1.0}, "friction must be > 0"),
+        ({"friction": -1.0}, r"friction must be in \[0.01, .*\] or math.inf, got -1.0"),
         ({"friction": float("nan")}, "friction must be a finite number"),
+        ({"friction": "x"}, "friction must be a number, got 'x'"),
+        ({"mass": 1000.0}, r"mass must be in \[0.5, 200.0\], got 1000.0"),
+        ({"mass": 0.1}, r"mass must be in \[0.5, 200.0\]"),
+        ({"wheel_inertia": 1e-7}, "wheel_inertia / wheel_radius.*must be 0.002 to 10.0 times mass"),
+        ({"motor_time_constant": 0.0}, "motor_time_constant must be in"),
+        ({"motor_max_torque": 1e4}, "motor_max_torque must be in"),
+        ({"max_wheel_speed": 100.0}, "raise substeps to at least 10"),
+        ({"chassis_length": 5.0}, "chassis_length must be in"),
+        ({"wheel_radius_error": (None, 0.0)}, "wheel_radius_error e_L must be a number"),
+        ({"wheel_radius_error": "ab"}, "wheel_radius_error must be a pair"),
+        ({"track_width_error": "x"}, "track_width_error must be a number"),
+        ({"num_rays": 2.0}, "num_rays must be an int"),
         ({"wheel_radius_error": 0.1}, "wheel_radius_error must be a pair"),
         ({"num_rays": 0}, "num_rays"),
         ({"ticks_per_rev": 1.5}, "ticks_per_rev"),
         ({"dropout": 2.0}, r"dropout must be in \[0.0, 1.0\]"),
         ({"scene": "mars"}, "unknown scene 'mars'"),
         ({"preset": "fast"}, "unknown preset 'fast'"),
+        ({"preset": ["x"]}, r"unknown preset \['x'\]"),
+        ({"scene": ["x"]}, r"unknown scene \['x'\]"),
         ({"dt": 0.5}, "too coarse"),
         ({"min_range": 4.0}, "min_range"),
         ({"terminate_on_collision": "yes"}, "terminate_on_collision"),
@@ -211,6 +225,23 @@ def test_step_before_reset_is_a_clear_error():
 def test_bad_construction_arguments_name_the_problem(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("DiffDrive-v0", **kwargs)
+
+
+def test_numpy_scalars_are_accepted_as_python_numbers():
+    env = gym.make(
+        "DiffDrive-v0",
+        friction=np.float32(0.5),
+        num_rays=np.int64(16),
+        mass=np.int32(5),
+        wheel_radius_error=np.array([0.01, -0.01]),
+        terminate_on_collision=np.bool_(True),
+    )
+    robot = env.unwrapped.config.robot
+    assert type(robot.friction) is float and robot.friction == 0.5
+    assert type(env.unwrapped.config.sensor.num_rays) is int
+    assert robot.wheel_radius_error == (0.01, -0.01)
+    assert env.unwrapped.config.reward.terminate_on_collision is True
+    assert env.observation_space.shape == (18,)
 
 
 @pytest.mark.parametrize(

@@ -57,8 +57,9 @@ def test_default_preset_slips_on_reversal_and_respects_friction():
     assert ground == pytest.approx(robot.chassis.position.x - x0)
     assert abs(wheel_travel - ground) >= 0.03  # the wheels slip over the reversal
     accel = np.abs(np.diff(velocities)) / h
-    assert accel.max() <= 1.1 * cfg.friction * GRAVITY
-    assert accel.max() > 0.5 * cfg.friction * GRAVITY  # traction, not the motors, limits it
+    peak = cfg.friction * cfg.drive_load_fraction * GRAVITY  # mu N / m, N = 80 % of the weight
+    assert accel.max() <= 1.001 * peak
+    assert accel.max() > 0.95 * peak  # traction, not the motors, limits it
 
 
 def test_pinned_against_a_wall_stays_out_and_wheels_keep_turning():

@@ -1,0 +1,83 @@
+"""Substep-level measurements of the robot for the stability tests: energy, motor work, contact
+forces, overlap. They read the pymunk objects directly, never the env's hot path."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+import diffdrive_env  # noqa: F401
+
+
+def kinetic_energy(robot) -> float:
+    """Chassis translation and rotation plus the spinning wheels (their bodies move at r w)."""
+    ch = robot.chassis
+    energy = 0.5 * ch.mass * ch.velocity.length_squared + 0.5 * ch.moment * ch.angular_velocity**2
+    return energy + sum(0.5 * w.mass * w.velocity.length_squared for w in robot.wheels)
+
+
+def overlap(world) -> float:
+    """Deepest penetration of the chassis into anything static [m] (0 when apart)."""
+    depth = 0.0
+    for hit in world.space.shape_query(world.robot.shape):
+        for point in hit.contact_point_set.points:
+            depth = max(depth, -point.distance)
+    return depth
+
+
+def contact_force(robot, h: float) -> float:
+    """Magnitude of the total contact force on the chassis over the last substep [N]."""
+    total = [0.0, 0.0]
+
+    def add(arbiter):
+        impulse = arbiter.total_impulse
+        total[0] += impulse.x
+        total[1] += impulse.y
+
+    robot.chassis.each_arbiter(add)
+    return math.hypot(*total) / h
+
+
+@dataclass
+class Record:
+    """Per-substep series of one run."""
+
+    speed: list[float] = field(default_factory=list)  # chassis |v| [m/s]
+    wheel: list[float] = field(default_factory=list)  # max |w| of the two wheels [rad/s]
+    energy_gain: list[float] = field(default_factory=list)  # KE change minus motor work [J]
+    in_contact: list[bool] = field(default_factory=list)
+    force: list[float] = field(default_factory=list)  # contact force [N]
+    overlap: list[float] = field(default_factory=list)  # [m]
+    pose: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+def drive_substeps(env: gym.Env, commands, seed: int = 0, start=None) -> Record:
+    """Reset, then run each (left, right) command in [-1, 1] for one control period, substep by
+    substep, recording energy balance, contact and overlap after every substep."""
+    env.reset(seed=seed, options=None if start is None else {"start_pose": list(start)})
+    world = env.unwrapped.world
+    robot = world.robot
+    h, n = world.substep_dt, world.cfg.sim.substeps
+    top = robot.max_wheel_speed
+    rec = Record()
+    for cmd_l, cmd_r in commands:
+        for _ in range(n):
+            before = kinetic_energy(robot)
+            speeds_before = [w.velocity.length for w in robot.wheels]
+            robot.drive(cmd_l * top, cmd_r * top, h, 1)
+            work = sum(
+                motor.impulse * max(v0, w.velocity.length)
+                for motor, w, v0 in zip(robot.motors, robot.wheels, speeds_before)
+            )
+            rec.energy_gain.append(kinetic_energy(robot) - before - work)
+            rec.speed.append(robot.chassis.velocity.length)
+            rec.wheel.append(max(abs(robot.omega_l), abs(robot.omega_r)))
+            force = contact_force(robot, h)
+            rec.force.append(force)
+            rec.in_contact.append(force > 0 or bool(world.space.shape_query(robot.shape)))
+            rec.overlap.append(overlap(world))
+            rec.pose.append(robot.pose)
+    return rec

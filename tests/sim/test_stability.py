@@ -1,0 +1,165 @@
+"""Traction and motors stay stable and energy-honest over every parameter the config accepts.
+
+Each sweep runs the ends of the accepted ranges (``diffdrive_env.config``): friction from the
+smallest accepted mu to "never slips" (``math.inf``), mass from 0.5 to 200 kg, and, in the fuzz,
+the wheel inertia, motor torque and time constant, substeps and control period at their limits.
+"""
+
+import math
+import zlib
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from diffdrive_env.config import (
+    FRICTION_RANGE,
+    GRAVITY,
+    MASS_RANGE,
+    MOTOR_TIME_CONSTANT_RANGE,
+    MOTOR_TORQUE_RANGE,
+    WHEEL_MASS_RATIO_RANGE,
+)
+from tests.sim.physics_probe import drive_substeps
+
+FRICTIONS = (FRICTION_RANGE[0], 0.05, 0.6, 1.5, 50.0, FRICTION_RANGE[1], math.inf)
+MASSES = (MASS_RANGE[0], 4.0, MASS_RANGE[1])
+IMPACTS = {
+    "head-on": ("empty", (2.0, 0.0, 0.0)),  # into the +x wall
+    "corner": ("empty", (2.0, 2.0, math.pi / 4)),  # into the (+x, +y) corner
+    "obstacle-45deg": ("paper", (-0.5, -0.3, math.pi / 4)),  # into the table's lower face
+}
+
+
+def _inside(pose, bounds) -> bool:
+    x0, y0, x1, y1 = bounds
+    return x0 < pose[0] < x1 and y0 < pose[1] < y1
+
+
+@pytest.mark.parametrize("mass", MASSES, ids=lambda m: f"m={m}")
+@pytest.mark.parametrize("friction", FRICTIONS, ids=lambda mu: f"mu={mu}")
+@pytest.mark.parametrize("impact", list(IMPACTS))
+def test_full_throttle_impact_adds_no_energy_and_stays_out(impact, friction, mass):
+    scene, start = IMPACTS[impact]
+    env = gym.make("DiffDrive-v0", scene=scene, friction=friction, mass=mass)
+    rec = drive_substeps(env, [(1.0, 1.0)] * 150, start=start)  # 7.5 s at full command
+    robot = env.unwrapped.robot
+    top_speed = robot.max_wheel_speed * max(robot.radius_l, robot.radius_r)
+    contact = np.array(rec.in_contact)
+    assert contact.any(), "the robot never reached the obstacle"
+    assert max(rec.wheel) <= 1.02 * robot.max_wheel_speed
+    assert np.array(rec.speed)[~contact].max() <= 1.02 * top_speed
+    # Per substep: kinetic energy (chassis and wheels) never grows by more than the motors'
+    # work; friction and contacts only take energy out.
+    assert max(rec.energy_gain) <= 1e-9
+    assert max(rec.overlap) < 0.01
+    assert all(_inside(p, env.unwrapped.arena_bounds) for p in rec.pose)
+
+
+PINNED = [
+    (0.05, 4.0),
+    (0.6, 4.0),  # the default robot: mu N = 18.8 N below the motors' 40 N, the wheels spin
+    (1.5, 4.0),
+    (50.0, 4.0),
+    (math.inf, 4.0),
+    (0.6, 0.5),
+    (5.0, 0.5),  # the speed loop's push (K w_cmd) stays below the torque limit
+    (0.6, 200.0),
+    (math.inf, 200.0),
+]
+
+
+@pytest.mark.parametrize("friction, mass", PINNED, ids=[f"mu={f}-m={m}" for f, m in PINNED])
+def test_pinned_against_a_wall_pushes_steadily_with_what_traction_and_motors_allow(
+    friction, mass
+):
+    env = gym.make("DiffDrive-v0", scene="empty", friction=friction, mass=mass)
+    rec = drive_substeps(env, [(1.0, 1.0)] * 40, start=(2.84, 0.0, 0.0))  # 1 cm from the wall
+    robot = env.unwrapped.robot
+    cfg = robot.cfg
+    h = env.unwrapped.world.substep_dt
+    traction = friction * cfg.drive_load_fraction * mass * GRAVITY  # mu N on both wheels [N]
+    motor_torque = min(cfg.motor_max_torque, robot._gain * cfg.max_wheel_speed)  # at stall
+    motors = 2 * motor_torque / cfg.wheel_radius  # [N]
+    contact = np.array(rec.in_contact)
+    first = int(np.argmax(contact))
+    settled = first + math.ceil(0.2 / h)
+    assert contact[settled:].all()  # in contact every substep: no chatter
+    force = np.array(rec.force[settled:])
+    assert force == pytest.approx(min(traction, motors), rel=0.05)
+    wheel_speed = np.array(rec.wheel[settled:])
+    if traction < motors:  # the wheels slip and spin on: the encoders count
+        assert wheel_speed.min() > 1.0
+    else:  # traction holds: the motors stall, as real ones would
+        assert wheel_speed.max() < 0.02 * cfg.max_wheel_speed
+
+
+def _ratio_inertia(ratio: float, mass: float = 4.0, radius: float = 0.05) -> float:
+    return ratio * mass * radius**2
+
+
+FUZZ_CONFIGS = {
+    "default": {},
+    "ideal": {"preset": "ideal"},
+    "ice": {"friction": FRICTION_RANGE[0]},
+    "heavy-no-slip": {"friction": math.inf, "mass": MASS_RANGE[1]},
+    "light-grippy": {"friction": FRICTION_RANGE[1], "mass": MASS_RANGE[0]},
+    "light-wheels": {"wheel_inertia": _ratio_inertia(WHEEL_MASS_RATIO_RANGE[0])},
+    "heavy-wheels": {"wheel_inertia": _ratio_inertia(WHEEL_MASS_RATIO_RANGE[1])},
+    "stiff-strong-motors": {
+        "motor_time_constant": MOTOR_TIME_CONSTANT_RANGE[0],
+        "motor_max_torque": MOTOR_TORQUE_RANGE[1],
+        "friction": 5.0,
+    },
+    "lazy-weak-motors": {
+        "motor_time_constant": MOTOR_TIME_CONSTANT_RANGE[1],
+        "motor_max_torque": MOTOR_TORQUE_RANGE[0],
+    },
+    "one-substep": {"dt": 0.02, "substeps": 1},
+    "coarse-period": {"dt": 0.2, "substeps": 10, "preset": "ideal"},
+    "fast-robot": {"max_wheel_speed": 30.0, "substeps": 8, "friction": 2.0},
+    "crooked": {"wheel_radius_error": (0.3, -0.3), "track_width_error": 0.2},
+    "caster-heavy": {"drive_load_fraction": 0.05},
+}
+
+
+def _commands(rng: np.random.Generator, steps: int) -> np.ndarray:
+    """Random commands held for 1-40 periods, mixed with bursts that reverse every period."""
+    out = []
+    while len(out) < steps:
+        if rng.random() < 0.3:
+            a = rng.choice([-1.0, 1.0], size=2)
+            out += [a * (-1) ** k for k in range(int(rng.integers(4, 30)))]
+        else:
+            out += [rng.uniform(-1.2, 1.2, size=2)] * int(rng.integers(1, 41))
+    return np.array(out[:steps])
+
+
+@pytest.mark.parametrize("scene", ["clutter", "paper"])
+@pytest.mark.parametrize("name", list(FUZZ_CONFIGS))
+def test_fuzzed_commands_stay_finite_bounded_and_inside(name, scene):
+    # 14 configurations x 2 scenes x 3600 steps: about 100,000 fuzzed steps in all.
+    kwargs = dict(FUZZ_CONFIGS[name])
+    env = gym.make("DiffDrive-v0", scene=scene, max_episode_steps=None, **kwargs)
+    rng = np.random.default_rng(zlib.crc32(f"{name}/{scene}".encode()))
+    env.reset(seed=int(rng.integers(1000)))
+    cfg = env.unwrapped.config
+    robot = env.unwrapped.robot
+    dt = cfg.sim.dt
+    top_step = 1.02 * robot.max_wheel_speed * max(robot.radius_l, robot.radius_r) * dt
+    ticks = cfg.encoder.ticks_per_rev
+    quantum = 2 * math.pi / ticks / dt if ticks else 0.0  # one tick per period [rad/s]
+    # A skidding chassis can back-drive a wheel through friction a little past its command (the
+    # speed loop brakes with only K times the excess); never by more than 10 %.
+    wheel_bound = 1.1 * robot.max_wheel_speed + quantum + 6 * cfg.encoder.encoder_noise_std
+    bounds = env.unwrapped.arena_bounds
+    pose = env.unwrapped.robot.pose
+    for action in _commands(rng, 3600):
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert np.isfinite(obs).all() and math.isfinite(reward)
+        assert np.isfinite(info["pose"]).all() and np.isfinite(info["wheel_speeds"]).all()
+        assert _inside(info["pose"], bounds)
+        assert np.abs(info["wheel_speeds"]).max() <= wheel_bound
+        if not info["collision"]:
+            assert math.dist(info["pose"][:2], pose[:2]) <= top_step
+        pose = info["pose"]
