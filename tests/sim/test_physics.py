@@ -11,8 +11,13 @@ from diffdrive_env.config import GRAVITY
 from tests.helpers import path_length, rollout
 
 
-def test_ideal_preset_true_pose_matches_exact_odometry_of_measured_speeds():
-    env = gym.make("DiffDrive-v0", scene="empty", preset="ideal")
+@pytest.mark.parametrize(
+    "overrides, bound",
+    [({}, 0.00004), ({"mass": 200.0}, 0.0003)],  # README: 0.004 % and, at 200 kg, 0.03 %
+    ids=["default-mass", "200kg"],
+)
+def test_ideal_preset_true_pose_matches_exact_odometry_of_measured_speeds(overrides, bound):
+    env = gym.make("DiffDrive-v0", scene="empty", preset="ideal", **overrides)
     run = rollout(env, [np.array([0.5, 0.6])] * 1000, options={"start_pose": [0.0, -1.5, 0.0]})
     robot = env.unwrapped.robot
     poses = run["poses"]
@@ -22,7 +27,7 @@ def test_ideal_preset_true_pose_matches_exact_odometry_of_measured_speeds():
     dist = path_length(poses)
     assert dist[-1] > 20.0  # circles of radius 1.1 m, about three laps
     err = np.linalg.norm(deduced[:, :2] - poses[:, :2], axis=1)
-    assert (err[1:] / dist[1:]).max() < 0.0005  # 0.05 % of the distance at every step
+    assert (err[1:] / dist[1:]).max() < bound  # of the distance, at every step
 
 
 def test_ideal_straight_command_drives_straight():
@@ -146,3 +151,25 @@ def test_random_full_scale_actions_stay_finite_and_inside():
         x, y, _ = info["pose"]
         assert x0 < x < x1 and y0 < y < y1
     assert np.isfinite(info["wheel_speeds"]).all()
+
+
+def test_zero_command_brakes_actively_from_top_speed_in_about_9_cm():
+    env = gym.make("DiffDrive-v0", scene="empty")
+    run = rollout(env, [[1.0, 1.0]] * 60 + [[0.0, 0.0]] * 40, options={"start_pose": [-2.5, 0, 0]})
+    x = run["poses"][:, 0]
+    assert np.diff(x[50:61]) / 0.05 == pytest.approx(0.785, abs=0.002)  # at top speed
+    assert x[-1] - x[60] == pytest.approx(0.09, abs=0.005)
+    assert abs(x[-1] - x[-2]) < 1e-9  # stopped, and held by the motors
+
+
+def test_skidding_turn_settles_on_a_smaller_circle_at_the_commanded_yaw_rate():
+    # mu = 0.1 gives 0.78 m/s^2 of grip; the commanded arc (radius 0.15 m at 3.14 rad/s) needs 1.5.
+    env = gym.make("DiffDrive-v0", scene="empty", friction=0.1, ticks_per_rev=0)
+    run = rollout(env, [[0.2, 1.0]] * 400, options={"start_pose": [0.0, -0.5, 0.0]})
+    poses = run["poses"][200:]  # settled
+    a = np.c_[2 * poses[:, :2], np.ones(len(poses))]
+    cx, cy, c = np.linalg.lstsq(a, (poses[:, :2] ** 2).sum(axis=1), rcond=None)[0]
+    radius = math.sqrt(c + cx * cx + cy * cy)
+    yaw_rate = np.diff(np.unwrap(poses[:, 2])).mean() / 0.05
+    assert radius == pytest.approx(0.08, abs=0.005)  # commanded: 0.15 m
+    assert yaw_rate == pytest.approx(3.13, abs=0.01)  # commanded: 3.14 rad/s
