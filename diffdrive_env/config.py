@@ -266,7 +266,7 @@ FIELD_GROUP = {f.name: g for g, cls in _GROUP_CLASSES.items() for f in fields(cl
 PRESETS: dict[str, dict[str, Any]] = {
     # DaNI-like: finite friction, motor lag, encoder quantization, a little sensor noise.
     "default": {},
-    # No noise, no quantization, wheels that never slip: rigid traction joints (friction = inf), not a large number.
+    # No noise, no quantization, wheels that never slip (rigid traction, not a large mu).
     "ideal": {
         "friction": math.inf,
         "ticks_per_rev": 0,

@@ -7,7 +7,6 @@ import math
 from dataclasses import dataclass, field
 
 import gymnasium as gym
-import numpy as np
 
 import diffdrive_env  # noqa: F401
 

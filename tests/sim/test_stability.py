@@ -70,9 +70,7 @@ PINNED = [
 
 
 @pytest.mark.parametrize("friction, mass", PINNED, ids=[f"mu={f}-m={m}" for f, m in PINNED])
-def test_pinned_against_a_wall_pushes_steadily_with_what_traction_and_motors_allow(
-    friction, mass
-):
+def test_pinned_against_a_wall_pushes_steadily_with_what_traction_and_motors_allow(friction, mass):
     env = gym.make("DiffDrive-v0", scene="empty", friction=friction, mass=mass)
     rec = drive_substeps(env, [(1.0, 1.0)] * 40, start=(2.84, 0.0, 0.0))  # 1 cm from the wall
     robot = env.unwrapped.robot
