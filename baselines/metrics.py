@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
-from deduction import Trajectory, drift_attribution, drift_summary
+from deduction import Trajectory, drift_attribution, drift_summary, rpe
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, free_space_grid
 
 COVERAGE_RESOLUTION = 0.1  # [m] grid cell
 COVERAGE_RADIUS = 0.15  # [m] a cell is covered when the robot's midpoint passed this close
+RPE_SEGMENT_M = 1.0  # [m] RPE: mean drift per metre over every 1 m stretch of the true path
 
 
 def coverage(traj: Trajectory, robot_radius: float) -> float:
@@ -45,6 +47,7 @@ def episode_metrics(
 ) -> dict[str, float]:
     """Every per-episode metric of the leaderboard (see the README's Benchmark section)."""
     drift = drift_summary(traj.true, traj.deduced)
+    relative = rpe(traj.true, traj.deduced, length=RPE_SEGMENT_M)
     distance = drift["path_length_m"]
     onsets = int(np.sum(traj.collision[1:] & ~traj.collision[:-1]) + (traj.collision[:1].sum()))
     if len(actions) > 1:
@@ -65,38 +68,57 @@ def episode_metrics(
         "final_drift_pct": drift["final_drift_pct"],
         "final_drift_m": drift["final_drift_m"],
         "ate_m": drift["ate_m"],
+        "rpe_pct": relative["translation_pct"] if relative["segments"] else None,
+        "rpe_deg_per_m": relative["rotation_deg_per_m"] if relative["segments"] else None,
         "heading_drift_deg_per_m": drift["heading_drift_deg_per_m"],
         "drift_contact_share": drift_attribution(traj)["contact_share"],
     }
 
 
 def summarise(episodes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
-    """Median and interquartile range of each metric over the successful episodes."""
+    """Median and interquartile range of each metric over the successful episodes (a metric that
+    an episode could not measure, such as RPE on a path shorter than one segment, is None there
+    and left out)."""
     good = [e["metrics"] for e in episodes if e["status"] == "ok"]
     if not good:
         return {}
     out = {}
     for key in good[0]:
-        values = np.array([m[key] for m in good], dtype=np.float64)
-        q25, q50, q75 = np.percentile(values, [25, 50, 75])
-        out[key] = {"median": float(q50), "iqr": float(q75 - q25)}
+        values = np.array([m[key] for m in good if m[key] is not None], dtype=np.float64)
+        if len(values):
+            q25, q50, q75 = np.percentile(values, [25, 50, 75])
+            out[key] = {"median": float(q50), "iqr": float(q75 - q25)}
     return out
 
 
-def composite_score(summary: dict[str, dict[str, float]], success_fraction: float) -> float:
-    """The ranking score, documented in every leaderboard:
+SCORE_FORMULA = (
+    "score = median over all episodes of (100 x coverage x (1 - contact_fraction) "
+    "- collisions_per_100m - final_drift_pct), a failed episode counting as the worst "
+    "possible (-inf): a controller that fails half its episodes or more scores -inf and ranks "
+    "last, and more failures never raise a score"
+)
 
-    ``success x (100 x coverage x (1 - contact_fraction) - collisions_per_100m
-    - final_drift_pct)`` on the medians: reward covering the room without touching anything,
-    penalise collisions and a deduced trajectory that drifts from the truth (motor control that
-    the wheel speeds misrepresent).
-    """
-    if not summary:
-        return 0.0
-    med = {k: v["median"] for k, v in summary.items()}
-    value = (
-        100.0 * med["coverage"] * (1.0 - med["contact_fraction"])
-        - med["collisions_per_100m"]
-        - med["final_drift_pct"]
+
+def episode_score(metrics: dict[str, Any] | None) -> float:
+    """One episode's score (see SCORE_FORMULA): reward covering the room without touching
+    anything, penalise collisions and a deduced trajectory that drifts from the truth (motor
+    control that the wheel speeds misrepresent). A failed episode (None) is -inf."""
+    if metrics is None:
+        return -math.inf
+    return float(
+        100.0 * metrics["coverage"] * (1.0 - metrics["contact_fraction"])
+        - metrics["collisions_per_100m"]
+        - metrics["final_drift_pct"]
     )
-    return float(success_fraction * value)
+
+
+def controller_score(episodes: list[dict[str, Any]]) -> float:
+    """Median episode score over every episode of the protocol, failures as -inf."""
+    scores = sorted(
+        episode_score(e.get("metrics") if e["status"] == "ok" else None) for e in episodes
+    )
+    if not scores:
+        return -math.inf
+    n = len(scores)
+    low, high = scores[(n - 1) // 2], scores[n // 2]
+    return low if low == high or math.isinf(low) else (low + high) / 2

@@ -1,6 +1,9 @@
 """diffdrive-bench: determinism, workers, failures recorded, bad specs, the control ranking."""
 
 import json
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -9,12 +12,16 @@ from baselines.benchmark import (
     PROTOCOL_V0,
     PROTOCOL_V0_QUICK,
     ControllerSpecError,
+    OutputFolderError,
     load_controller,
     main,
     run_benchmark,
 )
+from baselines.benchmark.controllers import folder_name
 
+ROOT = Path(__file__).parents[2]
 SMALL = {**PROTOCOL_V0, "version": "test", "seeds": [0, 1], "episode_steps": 150}
+TINY = {**PROTOCOL_V0, "version": "tiny", "seeds": [0], "episode_steps": 100}
 FAULTY = "tests.baselines.faulty_controllers"
 
 
@@ -50,7 +57,7 @@ def test_misbehaving_controllers_fail_their_episodes_and_the_run_goes_on(tmp_pat
     }
     for name, reason in reasons.items():
         entry = entries[f"{FAULTY}:{name}"]
-        assert entry["success_fraction"] == 0.0 and entry["score"] == 0.0
+        assert entry["success_fraction"] == 0.0 and entry["score"] is None  # failed: -inf
         assert len(entry["failures"]) == 4
         assert all(reason in f["reason"] for f in entry["failures"])
     assert board["ranking"][0] == "scripted"
@@ -82,6 +89,127 @@ def test_user_controller_plugs_in(tmp_path):
     board = run_benchmark(["examples.wall_follower:WallFollower"], SMALL, tmp_path, progress=False)
     entry = board["controllers"]["examples.wall_follower:WallFollower"]
     assert entry["success_fraction"] == 1.0 and entry["summary"]["distance_m"]["median"] > 1
+
+
+@pytest.mark.parametrize(
+    "spec", ["examples.wall_follower:WallFollower", "examples/wall_follower.py:WallFollower"]
+)
+def test_readme_plugin_command_works_from_the_clone_root_as_typed(tmp_path, spec):
+    # A console script does not put the working directory on sys.path: run the real one.
+    script = Path(sys.executable).with_name("diffdrive-bench")
+    command = (
+        [str(script)] if script.exists() else [sys.executable, "-m", "baselines.benchmark.cli"]
+    )
+    done = subprocess.run(
+        [
+            *command,
+            "--quick",
+            "--no-builtins",
+            "--no-progress",
+            "--controller",
+            spec,
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    board = json.loads((tmp_path / "out" / "leaderboard.json").read_text())
+    assert board["controllers"][spec]["success_fraction"] == 1.0
+
+
+def test_factory_arguments_rank_a_policy_from_any_file(tmp_path):
+    shipped = ROOT / "baselines" / "models" / "ppo_diffdrive.npz"
+    spec = f"baselines.ppo:NumpyPolicy.load(path={str(shipped)!r})"
+    board = run_benchmark(["ppo", spec], TINY, tmp_path, progress=False)
+    a, b = (board["controllers"][s]["episodes"] for s in ("ppo", spec))
+    assert [e["metrics"] for e in a] == [e["metrics"] for e in b]  # the same policy
+    with pytest.raises(ControllerSpecError, match="keyword=literal"):
+        load_controller("baselines.ppo:NumpyPolicy.load(path=open('x'))")
+    with pytest.raises(ControllerSpecError, match="no file"):
+        load_controller("no/such/file.py:Thing")
+
+
+def test_hostile_controllers_fail_their_episodes_and_never_end_the_run(tmp_path):
+    specs = [
+        "scripted",
+        f"{FAULTY}:KillsWorker",
+        f"{FAULTY}:Segfaults",
+        f"{FAULTY}:Hangs",
+        f"{FAULTY}:ExitsInPredict",
+        f"{FAULTY}:ResetRaises",
+    ]
+    start = time.monotonic()
+    board = run_benchmark(specs, TINY, tmp_path, workers=2, progress=False, episode_timeout=3)
+    assert time.monotonic() - start < 90
+    entries = board["controllers"]
+    assert entries["scripted"]["success_fraction"] == 1.0
+    reasons = {
+        "KillsWorker": "the worker process exited with code 3",
+        "Segfaults": "killed by SIGSEGV",
+        "Hangs": "timed out after 3 s",
+        "ExitsInPredict": "SystemExit: 0",
+        "ResetRaises": "building the controller: RuntimeError: cannot home the wheels",
+    }
+    for name, reason in reasons.items():
+        failures = entries[f"{FAULTY}:{name}"]["failures"]
+        assert len(failures) == 2 and all(reason in f["reason"] for f in failures), failures
+    assert board["ranking"][0] == "scripted"
+    assert json.loads((tmp_path / "run.json").read_text())["status"] == "complete"
+    assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 12
+
+
+def test_a_controller_exiting_zero_does_not_end_the_cli(tmp_path, capsys):
+    code = main(
+        [
+            "--quick",
+            "--no-builtins",
+            "--no-progress",
+            "--controller",
+            f"{FAULTY}:ExitsInPredict",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    assert "SystemExit: 0" in (tmp_path / "leaderboard.md").read_text()
+
+
+def test_more_failures_never_improve_a_rank(tmp_path):
+    three = {**SMALL, "seeds": [0, 1, 2]}
+    specs = ["scripted", f"{FAULTY}:FailsSometimes(every=3)", f"{FAULTY}:FailsSometimes(every=1)"]
+    board = run_benchmark([*specs, "random"], three, tmp_path, progress=False)
+    entries = board["controllers"]
+    scores = [entries[s]["score"] for s in specs]
+    assert entries[specs[1]]["success_fraction"] == pytest.approx(2 / 3)
+    assert scores[0] is not None and scores[1] is not None and scores[1] < scores[0]
+    assert scores[2] is None  # failed everything: -inf, below any finite score
+    assert board["ranking"].index(specs[2]) > board["ranking"].index("random")
+    assert board["ranking"].index(specs[1]) > board["ranking"].index("scripted")
+
+
+def test_a_rerun_leaves_only_its_own_files(tmp_path):
+    out = tmp_path / "out"
+    run_benchmark(["scripted", "random"], TINY, out, progress=False)
+    (out / "stale.txt").write_text("from an older run")
+    run_benchmark(["scripted"], TINY, out, progress=False)
+    names = {p.name for p in out.iterdir()}
+    assert names == {"run.json", "episodes.jsonl", "leaderboard.json", "leaderboard.md", "scripted"}
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("not the benchmark's")
+    with pytest.raises(OutputFolderError, match="not empty"):
+        run_benchmark(["scripted"], TINY, foreign, progress=False)
+    assert (foreign / "thesis.tex").exists()
+
+
+def test_controller_folder_names_are_unique_per_spec():
+    assert folder_name("x.y:C") != folder_name("x_y:C")
+    assert folder_name("scripted") == "scripted"
+    assert all(c.isalnum() or c in "-_" for c in folder_name("a/b.py:C(path='x')"))
 
 
 @pytest.fixture(scope="module")

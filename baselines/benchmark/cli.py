@@ -1,0 +1,160 @@
+"""The ``diffdrive-bench`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from baselines.benchmark.controllers import BUILTINS, SPEC_FORMS, ControllerSpecError
+from baselines.benchmark.paper import PAPER_STEPS, paper_lines, run_paper
+from baselines.benchmark.protocol import PROTOCOL_V0, PROTOCOL_V0_QUICK, protocol_text
+from baselines.benchmark.report import render_markdown
+from baselines.benchmark.run import DEFAULT_EPISODE_TIMEOUT, OutputFolderError, run_benchmark
+
+DESCRIPTION = (
+    "Rank controllers on motor-control quality, judged by trajectory deduction: each controller "
+    "drives DiffDrive-v0 over the fixed protocol (protocol v0: scenes paper and clutter, seeds "
+    "0-19, 1000 control periods), every episode in a worker process, and the leaderboard "
+    "(leaderboard.md, leaderboard.json, a true-vs-deduced picture per controller) is written to "
+    "--out."
+)
+EPILOG = f"""\
+controllers:
+  builtins: {", ".join(f"{k} ({v})" for k, v in BUILTINS.items())}
+  SPEC forms: {SPEC_FORMS}
+  example: diffdrive-bench --controller examples/wall_follower.py:WallFollower
+  your trained policy:
+    diffdrive-bench --controller "baselines.ppo:NumpyPolicy.load(path='runs/ppo/policy.npz')"
+
+failures:
+  a controller that raises, returns a bad action, exits, kills its worker or runs past
+  --episode-timeout fails that episode (the reason is recorded) and the run goes on; a failed
+  episode counts as the worst score, so failures never improve a rank.
+
+other command:
+  diffdrive-bench paper [--steps N] [--seed S] [--out DIR]
+    the seed paper's {PAPER_STEPS:,}-period run (diffdrive-bench paper --help for its options)
+"""
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    return value
+
+
+def paper_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(
+        prog="diffdrive-bench paper",
+        description=(
+            "The seed paper's experiment: the scripted avoider drives the paper scene for "
+            f"{PAPER_STEPS:,} control periods; its trajectory is deduced from the measured wheel "
+            "speeds with the paper's model and compared with the true one (Fig. 5)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--steps", type=_positive_int, default=PAPER_STEPS, help="control periods")
+    parser.add_argument("--seed", type=int, default=0, help="reset seed")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("paper-out"),
+        help="output folder, replaced by each run (picture, TUM files, paper_replication.json)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    try:
+        res = run_paper(args.steps, args.out, args.seed, progress=not args.no_progress)
+    except OutputFolderError as e:
+        parser.error(str(e))
+    for line in paper_lines(res):
+        print(line)
+    print(f"wrote {args.out}/paper_replication.png, paper_replication.json and the TUM files")
+    return 0
+
+
+def bench_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(
+        prog="diffdrive-bench",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="3 seeds per scene and 600 periods (about 10 s)"
+    )
+    parser.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        help="worker processes running episodes in parallel (default: 1); results are "
+        "byte-identical for any number",
+    )
+    parser.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="add a controller (repeatable; forms below)",
+    )
+    parser.add_argument(
+        "--no-builtins", action="store_true", help="rank only the --controller ones"
+    )
+    parser.add_argument(
+        "--episode-timeout",
+        type=_positive_float,
+        default=DEFAULT_EPISODE_TIMEOUT,
+        metavar="S",
+        help=f"wall-clock limit per episode in seconds (default: {DEFAULT_EPISODE_TIMEOUT:g})",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("bench-out"),
+        help="output folder, replaced by each run (default: bench-out)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    specs = ([] if args.no_builtins else list(BUILTINS)) + args.controller
+    if not specs:
+        parser.error("no controllers: drop --no-builtins or add --controller SPEC")
+    protocol = PROTOCOL_V0_QUICK if args.quick else PROTOCOL_V0
+    print(protocol_text(protocol), flush=True)
+    start = time.perf_counter()
+    try:
+        board = run_benchmark(
+            specs, protocol, args.out, args.workers, not args.no_progress, args.episode_timeout
+        )
+    except (ControllerSpecError, OutputFolderError) as e:
+        parser.error(str(e))
+    print(render_markdown(board))
+    print(
+        f"wrote {args.out}/leaderboard.md, leaderboard.json and per-controller pictures "
+        f"in {time.perf_counter() - start:.0f} s"
+    )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``diffdrive-bench`` (and ``diffdrive-bench paper``)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv[:1] == ["paper"]:
+            return paper_main(argv[1:])
+        return bench_main(argv)
+    except KeyboardInterrupt:
+        print(
+            "interrupted: episodes measured so far are in the output's episodes.jsonl",
+            file=sys.stderr,
+        )
+        raise SystemExit(130) from None
