@@ -153,18 +153,34 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None, got {options!r}")
         options = dict(options or {})
         unknown = set(options) - {"start_pose"}
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: ['start_pose']")
-        # Everything needed to rebuild this episode by replay (pickle, deepcopy).
-        self._replay = {
-            "rng_state": self.np_random.bit_generator.state,
-            "options": options,
-            "actions": [],
-        }
-        return self._start_episode(options)
+        if "start_pose" in options:
+            _validate_pose(options["start_pose"])
+        # A refused reset (a start pose in an obstacle, say) leaves the env exactly as it was:
+        # the episode it was running, its generator's state and its replay record.
+        saved = dict(self.__dict__)
+        rng = self._np_random
+        rng_state = None if rng is None else rng.bit_generator.state
+        try:
+            super().reset(seed=seed)
+            # Everything needed to rebuild this episode by replay (pickle, deepcopy).
+            self._replay = {
+                "rng_state": self.np_random.bit_generator.state,
+                "options": options,
+                "actions": [],
+            }
+            return self._start_episode(options)
+        except BaseException:
+            self.__dict__.clear()
+            self.__dict__.update(saved)
+            if rng is not None:
+                rng.bit_generator.state = rng_state
+            raise
 
     def _start_episode(self, options: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
         scene = build_scene(self.scene_name, self.np_random, self.config.robot.bounding_radius)

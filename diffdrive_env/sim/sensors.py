@@ -38,11 +38,13 @@ class RangeSensor:
     def __init__(self, cfg: RangeSensorConfig, edges: tuple[np.ndarray, np.ndarray], offset: float):
         self.cfg = cfg
         self.offset = offset  # [m] forward of the axle midpoint
-        self.angles = (
-            np.linspace(-cfg.field_of_view / 2, cfg.field_of_view / 2, cfg.num_rays)
-            if cfg.num_rays > 1
-            else np.zeros(1)
-        )
+        fov, n = cfg.field_of_view, cfg.num_rays
+        if n == 1:
+            self.angles = np.zeros(1)
+        elif fov >= 2 * math.pi:  # a full circle: the first and last ray would coincide
+            self.angles = -math.pi + 2 * math.pi * np.arange(n) / n
+        else:
+            self.angles = np.linspace(-fov / 2, fov / 2, n)
         # Ray P + t D meets edge A + u E (u in [0, 1]) at t = (AP x E) / (D x E), with
         # AP = A - P. Only an edge facing the sensor (AP x E < 0) can be hit first, and then
         # only with D x E < 0 and D x E <= AP x D <= 0, i.e. |2 AP x D - D x E| < -(D x E).

@@ -269,3 +269,33 @@ def test_start_pose_option_places_the_robot():
     env = gym.make("DiffDrive-v0", scene="empty")
     _, info = env.reset(seed=0, options={"start_pose": [1.0, -0.5, 2.0]})
     np.testing.assert_array_equal(info["pose"], [1.0, -0.5, 2.0])
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"start_pose": [0.7, 0.8, 0.0]},  # inside the table
+        {"start_pose": [9.0, 0.0, 0.0]},  # outside the arena
+        {"start_pose": [0.0, 0.0]},  # wrong length
+        {"start_pos": [0.0, 0.0, 0.0]},  # unknown option
+    ],
+    ids=["in-obstacle", "outside", "wrong-length", "unknown-option"],
+)
+def test_refused_reset_leaves_the_env_exactly_as_it_was(options):
+    import copy
+    import pickle
+
+    env = gym.make("DiffDrive-v0", scene="paper")
+    twin = gym.make("DiffDrive-v0", scene="paper")
+    for e in (env, twin):
+        e.reset(seed=3)
+        for _ in range(20):
+            e.step(np.array([0.6, 0.4]))
+    with pytest.raises(ValueError, match="start_pose|reset options"):
+        env.reset(seed=11, options=options)
+    copied, unpickled = copy.deepcopy(env), pickle.loads(pickle.dumps(env))
+    for _ in range(30):
+        outs = [e.step(np.array([0.5, 0.7])) for e in (env, twin, copied, unpickled)]
+        for out in outs[1:]:
+            assert np.array_equal(out[0], outs[0][0])
+            assert np.array_equal(out[4]["pose"], outs[0][4]["pose"])

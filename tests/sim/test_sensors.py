@@ -81,3 +81,21 @@ def test_encoder_noise():
     env.reset(seed=0)
     measured = [env.step(np.zeros(2))[4]["wheel_speeds"] for _ in range(200)]
     assert np.std(measured) == pytest.approx(0.2, rel=0.2)
+
+
+def test_a_full_circle_of_rays_has_no_duplicate():
+    env = gym.make("DiffDrive-v0", scene="empty", field_of_view=2 * math.pi, num_rays=8)
+    env.reset(seed=0)
+    angles = env.unwrapped.world.sensor.angles
+    assert len(np.unique(np.round(np.mod(angles, 2 * math.pi), 9))) == 8
+    assert np.diff(angles) == pytest.approx(np.full(7, math.pi / 4))
+
+
+@pytest.mark.parametrize("scene", ["paper", "clutter", "empty"])
+def test_the_largest_accepted_robot_fits_every_scene(scene):
+    env = gym.make("DiffDrive-v0", scene=scene, chassis_length=1.0, chassis_width=1.0)
+    for seed in range(3):
+        env.reset(seed=seed)
+        env.step(np.array([1.0, 1.0]))
+    with pytest.raises(ValueError, match=r"chassis_length must be in \[0.05, 1.0\]"):
+        gym.make("DiffDrive-v0", scene=scene, chassis_length=1.5)
