@@ -40,7 +40,7 @@ class ReadInputs(gym.Wrapper):
 
 
 class ContractOutputs(gym.Wrapper):
-    """Adds the ``info`` entries DESIGN §4 requires (constant values), computing nothing."""
+    """Adds the ``info`` entries the odometry contract requires (docs/contract.md), as constants."""
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         out = self.env.step(action)
@@ -63,10 +63,24 @@ PARTS = {
 }
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=5000, help="steps per round")
-    parser.add_argument("--rounds", type=int, default=7, help="interleaved rounds")
+    parser = argparse.ArgumentParser(
+        prog="python -m deduction.bench",
+        description=(
+            "Overhead of the DeadReckoning wrapper in percent of a DiffDrive-v0 step, measured "
+            "in interleaved rounds in one process (medians)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--steps", type=_positive_int, default=5000, help="steps per round")
+    parser.add_argument("--rounds", type=_positive_int, default=7, help="interleaved rounds")
     parser.add_argument(
         "--breakdown", action="store_true", help="also time wrappers that do only parts of the job"
     )

@@ -112,11 +112,27 @@ def breakdown(scene: str, steps: int = 5000) -> str:
     return "\n".join(f"{name:34s} {us:6.1f} us" for name, us in parts.items())
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=5000, help="steps per round")
-    parser.add_argument("--rounds", type=int, default=7, help="interleaved rounds")
-    parser.add_argument("--scene", default="paper", choices=["paper", "clutter", "empty"])
+    parser = argparse.ArgumentParser(
+        prog="python -m diffdrive_env.bench",
+        description=(
+            "Speed benchmark: steps/s of DiffDrive-v0 against CartPole-v1 in the same process, "
+            "in interleaved rounds (medians, and the median of the per-round ratios)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--steps", type=_positive_int, default=5000, help="steps per round")
+    parser.add_argument("--rounds", type=_positive_int, default=7, help="interleaved rounds")
+    parser.add_argument(
+        "--scene", default="paper", choices=["paper", "clutter", "empty"], help="scene stepped"
+    )
     parser.add_argument("--breakdown", action="store_true", help="also time the step's parts")
     args = parser.parse_args(argv)
     makers = {
