@@ -265,3 +265,26 @@ def test_full_benchmark_and_paper_replication_reproduce_the_readme(tmp_path, cap
     result = json.loads((tmp_path / "paper_replication.json").read_text())
     assert result["steps"] == 21000 and result["paper_method"]["path_length_m"] > 100
     assert (tmp_path / "paper_replication.png").stat().st_size > 50_000
+
+
+def test_paper_run_bar_ends_full_and_json_reports_rpe(tmp_path, capsys):
+    from baselines.benchmark import run_paper
+
+    result = run_paper(40, tmp_path / "paper", progress=True)
+    assert "40/40" in capsys.readouterr().err
+    assert result["steps"] == 40
+    assert "1 m stretch" in result["rpe"]["definition"]
+    assert set(result["rpe"]["paper_method"]) == {
+        "translation_pct",
+        "rotation_deg_per_m",
+        "segments",
+    }
+    assert (tmp_path / "paper" / "paper_replication.png").exists()
+
+
+def test_leaderboard_json_reports_rpe_and_says_ate_is_unaligned(tmp_path):
+    board = run_benchmark(["scripted"], TINY, tmp_path, progress=False)
+    metrics = board["controllers"]["scripted"]["episodes"][0]["metrics"]
+    assert metrics["rpe_pct"] is not None and metrics["rpe_pct"] >= 0
+    assert "without any alignment" in board["metric_notes"]
+    assert "ATE, unaligned" in (tmp_path / "leaderboard.md").read_text()
