@@ -1,29 +1,43 @@
-"""``diffdrive-train``: train the PPO baseline with stable-baselines3 and export it for numpy.
+"""Train the PPO baseline with stable-baselines3 and export it for numpy.
 
     diffdrive-train --timesteps 1000000 --seed 0 --out runs/ppo
 
-writes checkpoints and evaluations under ``--out``, the SB3 models (``final_model.zip`` and
-``best_model.zip``, the best periodic evaluation), the numpy actor of the best model
-(``ppo_diffdrive.npz``) and a record (``ppo_diffdrive.json``: command, timesteps, seed,
-wall time, final scores). ``--ship`` copies the actor and its record into baselines/models.
-Needs the ``train`` extra (``pip install -e ".[train]"``).
+(also python -m baselines.train). Training runs in whole rollouts of 2,048 steps (512 per
+environment, 4 environments), so the step count is rounded up to a multiple of 2,048. The policy
+is evaluated every 50,000 steps and once more at the end of training (10 episodes, clutter and
+paper scenes); the best evaluated model is exported. Written into OUT:
+
+  policy.npz         the numpy actor of the best evaluated model (baselines.ppo.NumpyPolicy)
+  policy.json        its record: command, steps, seed, wall time, configuration, which model
+                     was exported, every evaluation, and benchmark scores of the exported policy
+  best_model.zip     that model for stable-baselines3; final_model.zip the last one
+  eval/evaluations.npz, checkpoints/   every evaluation's returns; a checkpoint every 100,000 steps
+
+--ship also copies policy.npz and policy.json over the shipped policy
+(baselines/models/ppo_diffdrive.npz and .json). Needs the train extra: pip install -e ".[train]".
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
 from diffdrive_env.sim.scenes import free_space_grid
+
+INSTALL = 'pip install -e ".[train]"'
+POLICY, RECORD = "policy.npz", "policy.json"
+SHIPPED = {POLICY: "ppo_diffdrive.npz", RECORD: "ppo_diffdrive.json"}
 
 
 @dataclass(frozen=True)
@@ -42,9 +56,18 @@ class PPOConfig:
     clip_range: float = 0.2
     ent_coef: float = 0.0
     net_arch: list[int] = field(default_factory=lambda: [64, 64])
-    eval_freq: int = 50_000  # transitions between evaluations
+    eval_freq: int = 50_000  # transitions between evaluations (and one at the end)
     eval_episodes: int = 10
     checkpoint_freq: int = 100_000
+
+    @property
+    def rollout(self) -> int:
+        """Transitions per rollout: PPO trains in whole rollouts of this many steps."""
+        return self.n_steps * len(self.scenes)
+
+    def planned_timesteps(self, requested: int) -> int:
+        """The steps that will run for ``requested``: rounded up to whole rollouts."""
+        return math.ceil(requested / self.rollout) * self.rollout
 
 
 class RandomStartPose(gym.Wrapper):
@@ -75,32 +98,164 @@ def _env_factory(scene: str):
     return make
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--timesteps", type=int, default=1_000_000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
-    parser.add_argument("--ship", action="store_true", help="copy the result to baselines/models")
-    args = parser.parse_args(argv)
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults after every option's help, and the description as written."""
+
+
+def _timesteps(text: str) -> int:
+    rollout = PPOConfig().rollout
     try:
-        import torch
-        from stable_baselines3 import PPO
-        from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-        from stable_baselines3.common.vec_env import DummyVecEnv
-    except ImportError as e:
-        sys.exit(f"diffdrive-train needs the train extra: pip install -e '.[train]' ({e})")
+        value = int(text.replace("_", "").replace(",", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < rollout:
+        raise argparse.ArgumentTypeError(
+            f"must be at least {rollout} (one rollout: PPO updates after every {rollout} steps),"
+            f" got {value}"
+        )
+    return value
+
+
+def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
+    cfg = PPOConfig()
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=_HelpFormatter)
+    parser.add_argument(
+        "--timesteps",
+        type=_timesteps,
+        default=1_000_000,
+        help=f"environment steps to train for, at least {cfg.rollout}; rounded up to a multiple "
+        f"of {cfg.rollout}",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of PPO and of the training environments"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/ppo"),
+        help="output folder, created if missing; files of an earlier run are overwritten",
+    )
+    parser.add_argument(
+        "--ship",
+        action="store_true",
+        help="also copy policy.npz and policy.json over the shipped policy in baselines/models",
+    )
+    return parser
+
+
+def _missing_dependencies() -> str | None:
+    """None if the train extra is importable, else a one-line reason."""
+    missing = []
+    for module in ("torch", "stable_baselines3", "tqdm"):
+        try:
+            __import__(module)
+        except ImportError:
+            missing.append(module)
+    if missing:
+        return f"needs {', '.join(missing)} (the train extra): {INSTALL}"
+    return None
+
+
+def _callbacks(cfg: PPOConfig, out: Path, eval_env: Any, planned: int) -> tuple[Any, list[Any]]:
+    """The evaluation callback and the list to pass to ``learn`` (progress, evaluation,
+    checkpoints); built here because stable-baselines3 is imported lazily."""
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+    from tqdm import tqdm
+
+    n_envs = len(cfg.scenes)
+
+    class Progress(BaseCallback):
+        """A progress bar whose total is the number of steps that will run."""
+
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=planned, unit="step", desc="training", dynamic_ncols=True)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    class Evaluation(EvalCallback):
+        """SB3's periodic evaluation, reported above the bar, plus one of the final model."""
+
+        def _on_step(self) -> bool:
+            before, best = len(self.evaluations_timesteps), self.best_mean_reward
+            keep_going = super()._on_step()
+            if len(self.evaluations_timesteps) > before:
+                new_best = self.best_mean_reward > best
+                tqdm.write(
+                    f"evaluation at step {self.num_timesteps:,}: mean return "
+                    f"{self.last_mean_reward:.1f} over {self.n_eval_episodes} episodes"
+                    + (", the best so far (best_model.zip)" if new_best else "")
+                )
+            return keep_going
+
+        def _on_training_end(self) -> None:
+            # The last periodic evaluation ran before the last update: evaluate the final model.
+            self.num_timesteps = self.model.num_timesteps
+            calls, self.n_calls = self.n_calls, 0  # 0 % eval_freq == 0: evaluate now
+            self._on_step()
+            self.n_calls = calls
+
+    evaluation = Evaluation(
+        eval_env,
+        n_eval_episodes=cfg.eval_episodes,
+        eval_freq=max(cfg.eval_freq // n_envs, 1),
+        log_path=str(out / "eval"),
+        best_model_save_path=str(out),
+        deterministic=True,
+        verbose=0,
+    )
+    checkpoints = CheckpointCallback(
+        save_freq=max(cfg.checkpoint_freq // n_envs, 1),
+        save_path=str(out / "checkpoints"),
+        name_prefix="ppo",
+    )
+    return evaluation, [Progress(), evaluation, checkpoints]
+
+
+def _scores_line(scene: str, scores: dict[str, dict[str, float]]) -> str:
+    parts = [f"{scene}:"]
+    for key, label, fmt in (
+        ("return", "return", "{:.1f}"),
+        ("distance_m", "distance", "{:.1f} m"),
+        ("collisions_per_100m", "collisions/100 m", "{:.1f}"),
+        ("final_drift_pct", "final drift", "{:.2f} %"),
+    ):
+        if key in scores:
+            parts.append(f"{label} {fmt.format(scores[key]['median'])},")
+    return " ".join(parts).rstrip(",")
+
+
+def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
+    args = build_parser(prog).parse_args(argv)
+    missing = _missing_dependencies()
+    if missing:
+        print(f"{prog}: {missing}", file=sys.stderr)
+        raise SystemExit(2)
+    import stable_baselines3
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from baselines.benchmark import evaluate_controller
     from baselines.ppo import export_actor
 
     cfg = PPOConfig()
+    planned = cfg.planned_timesteps(args.timesteps)
+    if planned != args.timesteps:
+        print(
+            f"training for {planned:,} steps: {args.timesteps:,} rounded up to whole rollouts "
+            f"of {cfg.rollout:,}"
+        )
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
     venv = DummyVecEnv([_env_factory(scene) for scene in cfg.scenes])
     venv.seed(args.seed)
     eval_env = DummyVecEnv([_env_factory(scene) for scene in ("clutter", "paper")])
     eval_env.seed(args.seed + 10_000)
-    n_envs = len(cfg.scenes)
     model = PPO(
         "MlpPolicy",
         venv,
@@ -117,56 +272,72 @@ def main(argv: list[str] | None = None) -> None:
         device="cpu",
         verbose=0,
     )
-    callbacks = [
-        EvalCallback(
-            eval_env,
-            n_eval_episodes=cfg.eval_episodes,
-            eval_freq=max(cfg.eval_freq // n_envs, 1),
-            log_path=str(args.out / "eval"),
-            best_model_save_path=str(args.out),
-            deterministic=True,
-            verbose=1,
-        ),
-        CheckpointCallback(
-            save_freq=max(cfg.checkpoint_freq // n_envs, 1),
-            save_path=str(args.out / "checkpoints"),
-            name_prefix="ppo",
-        ),
-    ]
+    evaluation, callbacks = _callbacks(cfg, args.out, eval_env, planned)
     start = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=callbacks, progress_bar=True)
+    model.learn(total_timesteps=args.timesteps, callback=callbacks)
     wall = time.perf_counter() - start
     model.save(args.out / "final_model.zip")
-    # Ship the best evaluated policy (PPO's return is not monotonic in training time).
-    best = args.out / "best_model.zip"
-    if best.exists():
-        model = PPO.load(best, device="cpu")
-    actor = export_actor(model, args.out / "ppo_diffdrive.npz")
+
+    # Export the best evaluated model (PPO's return is not monotonic in training time); the
+    # final model is always among the evaluated ones. EvalCallback keeps the first best.
+    means = [float(np.mean(r)) for r in evaluation.evaluations_results]
+    steps = [int(t) for t in evaluation.evaluations_timesteps]
+    best = int(np.argmax(means))
+    is_final = best == len(means) - 1
+    best_model = PPO.load(args.out / "best_model.zip", device="cpu")
+    actor = export_actor(best_model, args.out / POLICY)
+    exported = {
+        "model": "best_model.zip",
+        "timesteps": steps[best],
+        "final_model": is_final,
+        "eval_mean_return": round(means[best], 3),
+        "eval_episodes": cfg.eval_episodes,
+    }
+    if is_final:
+        what = f"the final model (step {steps[best]:,})"
+    else:
+        what = f"the model of step {steps[best]:,} (the final model scored lower)"
 
     scores = {
         scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000, name="ppo")
         for scene in ("paper", "clutter")
     }
     record = {
-        "command": "diffdrive-train " + " ".join(argv if argv is not None else sys.argv[1:]),
-        "timesteps": args.timesteps,
+        "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),
+        "timesteps": int(model.num_timesteps),
+        "timesteps_requested": args.timesteps,
         "seed": args.seed,
         "wall_time_s": round(wall, 1),
         "config": asdict(cfg),
+        "exported": exported,
+        "evaluations": [{"timesteps": t, "mean_return": round(m, 3)} for t, m in zip(steps, means)],
         "final_scores": scores,
         "versions": {
-            "stable_baselines3": __import__("stable_baselines3").__version__,
+            "stable_baselines3": stable_baselines3.__version__,
             "torch": torch.__version__,
         },
     }
-    (args.out / "ppo_diffdrive.json").write_text(json.dumps(record, indent=2) + "\n")
-    print(json.dumps(record["final_scores"], indent=2))
+    (args.out / RECORD).write_text(json.dumps(record, indent=2) + "\n")
+
+    out = args.out.as_posix()
+    evaluations = f"{len(means)} evaluation{'s' if len(means) > 1 else ''}"
+    print(
+        f"trained {model.num_timesteps:,} steps in {wall:.0f} s; exported {what}: mean return "
+        f"{means[best]:.1f} over {cfg.eval_episodes} episodes, the best of {evaluations}"
+    )
+    print("benchmark metrics of the exported policy (medians of 5 seeds x 1000 periods):")
+    for scene, summary in scores.items():
+        print(f"  {_scores_line(scene, summary)}")
+    print(f"wrote {out}/{POLICY} (numpy policy) and {out}/{RECORD} (its record)")
+    print(f"  and best_model.zip, final_model.zip (SB3), eval/, checkpoints/ in {out}")
     if args.ship:
         models = Path(__file__).parent / "models"
-        for name in ("ppo_diffdrive.npz", "ppo_diffdrive.json"):
-            shutil.copy(args.out / name, models / name)
-        print(f"shipped to {models}")
+        for name, shipped in SHIPPED.items():
+            shutil.copy(args.out / name, models / shipped)
+        print(f"shipped: {models / SHIPPED[POLICY]} and {models / SHIPPED[RECORD]} replaced")
+    spec = f"baselines.ppo:NumpyPolicy.load(path={(out + '/' + POLICY)!r})"
+    print(f'benchmark it: diffdrive-bench --controller "{spec}"')
 
 
 if __name__ == "__main__":
-    main()
+    main(prog="python -m baselines.train")

@@ -1,8 +1,12 @@
 """Show what trajectory deduction exposes: the scripted avoider roams the paper scene on a robot
-whose wheels differ from their nominal radius; the env renderer draws the true and the deduced
-path, matplotlib the Fig. 5-style comparison::
+whose wheels differ from their nominal radius, and the demo saves two pictures in OUT:
+deduction_render.png (the env's top-down view with the true and the deduced path) and
+deduction_plot.png (the paper's Fig. 5-style comparison with the position error over time).
 
-    python -m deduction.demo --wheel-radius-error 0.01 -0.01 --out docs/
+    python -m deduction.demo --wheel-radius-error 0.01 -0.01 --out docs
+
+The top-down view is drawn with pygame when the render extra is installed
+(pip install -e ".[render]") and with matplotlib otherwise.
 """
 
 from __future__ import annotations
@@ -13,30 +17,55 @@ from pathlib import Path
 import gymnasium as gym
 
 import diffdrive_env  # noqa: F401
+from deduction.kinematics import METHODS
 from deduction.plot import plot_trajectory
 from deduction.wrapper import DeadReckoning
+from diffdrive_env.demo import HelpFormatter, positive_int
+
+RENDER, PLOT = "deduction_render.png", "deduction_plot.png"
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--method", default="paper")
+def build_parser(prog: str = "python -m deduction.demo") -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument(
-        "--wheel-radius-error", type=float, nargs=2, default=(0.01, -0.01), metavar=("E_L", "E_R")
+        "--steps", type=positive_int, default=1000, help="control periods of 0.05 s to run"
     )
-    parser.add_argument("--out", type=Path, default=Path("."))
-    args = parser.parse_args(argv)
-    from PIL import Image
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episode's reset")
+    parser.add_argument(
+        "--method", default="paper", choices=METHODS, help="integrator of the deduced path"
+    )
+    parser.add_argument(
+        "--wheel-radius-error",
+        type=float,
+        nargs=2,
+        default=(0.01, -0.01),
+        metavar=("E_L", "E_R"),
+        help="relative error of the left and right wheel radius of the simulated robot "
+        "(0.01 = 1 %% larger than nominal); the deduction assumes the nominal radius",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("."),
+        help=f"folder for the pictures ({RENDER} and {PLOT} inside), created if missing",
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m deduction.demo") -> None:
+    args = build_parser(prog).parse_args(argv)
+    from PIL import Image  # matplotlib depends on pillow, so it is always there
 
     from baselines.scripted import ScriptedAvoider
+    from diffdrive_env.rendering import pygame_available, render_frame
 
+    errors = tuple(args.wheel_radius_error)
     env = DeadReckoning(
         gym.make(
             "DiffDrive-v0",
             render_mode="rgb_array",
             max_episode_steps=args.steps,
-            wheel_radius_error=tuple(args.wheel_radius_error),
+            wheel_radius_error=errors,
         ),
         method=args.method,
     )
@@ -47,17 +76,16 @@ def main(argv: list[str] | None = None) -> None:
         if terminated or truncated:
             break
     args.out.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(env.render()).save(args.out / "deduction_render.png")
-    plot_trajectory(
-        env.trajectory(),
-        args.out / "deduction_plot.png",
-        title=f"wheel_radius_error={tuple(args.wheel_radius_error)}",
-    )
+    backend = "pygame" if pygame_available() else "matplotlib"
+    Image.fromarray(render_frame(env, backend)).save(args.out / RENDER)
+    plot_trajectory(env.trajectory(), args.out / PLOT, title=f"wheel_radius_error={errors}")
+    env.close()
     odo = info["odometry"]
     print(
         f"{odo['distance']:.2f} m driven, deduced pose {odo['position_error']:.3f} m off "
-        f"({100 * odo['drift_ratio']:.2f} % of the path); pictures in {args.out}"
+        f"({100 * odo['drift_ratio']:.2f} % of the path)"
     )
+    print(f"pictures saved to {args.out / RENDER} ({backend}) and {args.out / PLOT}")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,12 @@
-"""A demo rollout: a simple reactive heuristic roams the paper scene; prints what happened and
-saves a rendered PNG. ``python -m diffdrive_env.demo --steps 1000 --out demo.png``.
+"""A demo rollout: a simple reactive heuristic roams a scene, then the demo prints what happened
+and saves the rendered picture as OUT/demo.png.
 
-The heuristic (steer toward the freer side, slow down near obstacles) is deliberately minimal;
-the benchmark's ``baselines.ScriptedAvoider`` is the serious one.
+    diffdrive-demo --steps 1000 --out docs
+
+(also python -m diffdrive_env.demo). The picture is drawn with pygame when the render extra is
+installed (pip install -e ".[render]") and with matplotlib otherwise. The heuristic (steer toward
+the freer side, slow down near obstacles) is deliberately minimal; the benchmark's
+baselines.ScriptedAvoider is the serious one.
 """
 
 from __future__ import annotations
@@ -14,6 +18,23 @@ import gymnasium as gym
 import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
+
+PICTURE = "demo.png"
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults after every option's help, and the description as written."""
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def heuristic(obs: np.ndarray) -> np.ndarray:
@@ -28,13 +49,27 @@ def heuristic(obs: np.ndarray) -> np.ndarray:
     return np.array([speed - turn, speed + turn], dtype=np.float32)
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--scene", default="paper", choices=["paper", "clutter", "empty"])
-    parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("demo.png"))
-    args = parser.parse_args(argv)
+def build_parser(prog: str = "diffdrive-demo") -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
+    parser.add_argument(
+        "--scene", default="paper", choices=["paper", "clutter", "empty"], help="the room to roam"
+    )
+    parser.add_argument(
+        "--steps", type=positive_int, default=1000, help="control periods of 0.05 s to run"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episode's reset")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("."),
+        help=f"folder for the picture ({PICTURE} inside), created if missing",
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None, prog: str = "diffdrive-demo") -> None:
+    args = build_parser(prog).parse_args(argv)
+    from diffdrive_env.rendering import pygame_available, render_frame
 
     env = gym.make("DiffDrive-v0", scene=args.scene, render_mode="rgb_array")
     env = gym.wrappers.TimeLimit(env.unwrapped, max_episode_steps=args.steps)
@@ -47,15 +82,20 @@ def main(argv: list[str] | None = None) -> None:
         previous = info["pose"]
         if terminated or truncated:
             break
-    frame = env.render()
+    backend = "pygame" if pygame_available() else "matplotlib"
+    frame = render_frame(env, backend)
+    env.close()
     from PIL import Image  # matplotlib depends on pillow, so it is always there
 
-    Image.fromarray(frame).save(args.out)
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / PICTURE
+    Image.fromarray(frame).save(path)
     print(
         f"{args.scene}: {info['t']:.1f} s simulated, distance {distance:.2f} m, "
-        f"{collisions} control periods in contact, picture saved to {args.out}"
+        f"{collisions} control periods in contact"
     )
+    print(f"picture ({backend}) saved to {path}")
 
 
 if __name__ == "__main__":
-    main()
+    main(prog="python -m diffdrive_env.demo")

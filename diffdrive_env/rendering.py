@@ -1,4 +1,9 @@
-"""Top-down pygame rendering. Imported lazily; reads the world, never changes physics or RNG."""
+"""Top-down rendering. Imported lazily; reads the world, never changes physics or RNG.
+
+The picture is drawn with pygame (the render extra, needed for a window); without pygame an
+rgb_array picture can be drawn with matplotlib instead (a core dependency): same layout, same
+colours, antialiased. ``render_frame(env)`` picks whichever is installed.
+"""
 
 from __future__ import annotations
 
@@ -27,13 +32,184 @@ WHEEL = (25, 25, 25)
 TRUE_TRAIL = (30, 150, 60)
 CONTACT = (220, 30, 30)
 TEXT = (30, 30, 30)
+BACKENDS = ("pygame", "matplotlib")
+
+Color = tuple[int, int, int]
+Point = tuple[float, float]
+
+
+def pygame_available() -> bool:
+    """Whether pygame can be imported (the render extra)."""
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    try:
+        import pygame  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def render_frame(env: Any, backend: str | None = None) -> np.ndarray:
+    """The current frame of an ``rgb_array`` env (wrappers included, so ``DeadReckoning`` adds
+    its deduced path), drawn with pygame when it is installed and with matplotlib otherwise;
+    ``backend`` forces one of ``BACKENDS``."""
+    if backend is not None and backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; allowed: {list(BACKENDS)}")
+    base = env.unwrapped
+    if base.render_mode != "rgb_array":
+        raise ValueError(f"render_frame needs render_mode='rgb_array', not {base.render_mode!r}")
+    if backend is None:
+        backend = "pygame" if pygame_available() else "matplotlib"
+    renderer = base._renderer
+    if renderer is None or renderer.backend != backend:
+        if renderer is not None:
+            renderer.close()
+        base._renderer = Renderer("rgb_array", base.metadata["render_fps"], backend=backend)
+    return env.render()
+
+
+class _PygameCanvas:
+    """Drawing primitives in pixel coordinates on a pygame surface."""
+
+    def __init__(self, pygame: Any, size: tuple[int, int]):
+        self.pg = pygame
+        pygame.font.init()
+        self.font = pygame.font.Font(None, 22)
+        self.surface = pygame.Surface(size)
+
+    def fill(self, color: Color) -> None:
+        self.surface.fill(color)
+
+    def line(self, color: Color, a: Point, b: Point, width: int = 1) -> None:
+        self.pg.draw.line(self.surface, color, a, b, width)
+
+    def lines(self, color: Color, points: list[Point], width: int) -> None:
+        self.pg.draw.lines(self.surface, color, False, points, width)
+
+    def polygon(self, color: Color, points: list[Point], width: int = 0) -> None:
+        self.pg.draw.polygon(self.surface, color, points, width)
+
+    def circle(self, color: Color, centre: Point, radius: int) -> None:
+        self.pg.draw.circle(self.surface, color, centre, radius)
+
+    def text(self, text: str, top_left: Point, color: Color) -> int:
+        """Draw ``text`` with its top left corner at ``top_left``; returns its width in pixels."""
+        label = self.font.render(text, True, color)
+        self.surface.blit(label, top_left)
+        return label.get_width()
+
+    def rgb(self) -> np.ndarray:
+        return np.transpose(self.pg.surfarray.array3d(self.surface), (1, 0, 2)).copy()
+
+
+class _MatplotlibCanvas:
+    """The same primitives drawn with matplotlib's Agg canvas (no pyplot, no window)."""
+
+    PT = 72 / PIXELS_PER_METRE  # points per pixel at dpi = 100
+
+    def __init__(self, size: tuple[int, int]):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.size = size
+        self.figure = Figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
+        self.canvas = FigureCanvasAgg(self.figure)
+        self.ax = self.figure.add_axes((0, 0, 1, 1))
+        self._z = 0
+
+    @staticmethod
+    def _c(color: Color) -> tuple[float, float, float]:
+        return (color[0] / 255, color[1] / 255, color[2] / 255)
+
+    def _next_z(self) -> int:
+        self._z += 1  # later primitives on top, as on a surface
+        return self._z
+
+    def fill(self, color: Color) -> None:
+        self.ax.clear()
+        self.ax.set_axis_off()
+        # integer coordinates at pixel centres, as on a pygame surface; rows grow downwards
+        self.ax.set_xlim(-0.5, self.size[0] - 0.5)
+        self.ax.set_ylim(self.size[1] - 0.5, -0.5)
+        self.figure.set_facecolor(self._c(color))
+        self._z = 0
+
+    def line(self, color: Color, a: Point, b: Point, width: int = 1) -> None:
+        self.lines(color, [a, b], width)
+
+    def lines(self, color: Color, points: list[Point], width: int) -> None:
+        x, y = zip(*points)
+        self.ax.plot(
+            x,
+            y,
+            color=self._c(color),
+            lw=width * self.PT,
+            solid_capstyle="round",
+            solid_joinstyle="round",
+            zorder=self._next_z(),
+        )
+
+    def polygon(self, color: Color, points: list[Point], width: int = 0) -> None:
+        from matplotlib.patches import Polygon
+
+        if width:
+            patch = Polygon(points, closed=True, fill=False, ec=self._c(color), lw=width * self.PT)
+        else:  # a filled polygon covers its outline pixels too, as pygame's does
+            patch = Polygon(points, closed=True, fc=self._c(color), ec=self._c(color), lw=self.PT)
+        patch.set_zorder(self._next_z())
+        self.ax.add_patch(patch)
+
+    def circle(self, color: Color, centre: Point, radius: int) -> None:
+        from matplotlib.patches import Circle
+
+        patch = Circle(centre, radius, fc=self._c(color), ec="none", zorder=self._next_z())
+        self.ax.add_patch(patch)
+
+    def text(self, text: str, top_left: Point, color: Color) -> int:
+        label = self.ax.text(
+            top_left[0],
+            top_left[1] + 2,
+            text,
+            color=self._c(color),
+            fontsize=10,
+            fontweight="bold",
+            ha="left",
+            va="top",
+            zorder=self._next_z(),
+        )
+        extent = label.get_window_extent(renderer=self.canvas.get_renderer())
+        return math.ceil(extent.width)
+
+    def rgb(self) -> np.ndarray:
+        self.canvas.draw()
+        return np.asarray(self.canvas.buffer_rgba())[:, :, :3].copy()
 
 
 class Renderer:
     """Draws arena, obstacles, the robot with its heading and wheels, the range rays, the true
-    path and any extra trails registered with ``env.set_trail`` (the deduced path, say)."""
+    path and any extra trails registered with ``env.set_trail`` (the deduced path, say).
 
-    def __init__(self, mode: str, fps: int):
+    ``backend="pygame"`` (the default, needed for ``mode="human"``) or ``"matplotlib"``
+    (``rgb_array`` only, no pygame needed)."""
+
+    def __init__(self, mode: str, fps: int, backend: str = "pygame"):
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; allowed: {list(BACKENDS)}")
+        if backend == "matplotlib" and mode != "rgb_array":
+            raise ValueError("the matplotlib backend draws rgb_array pictures only, no window")
+        self.backend = backend
+        self.mode = mode
+        self.fps = fps
+        x0, y0, x1, y1 = ARENA_BOUNDS
+        self.origin = (x0 - MARGIN, y1 + MARGIN + HEADER)
+        self.size = (
+            int((x1 - x0 + 2 * MARGIN) * PIXELS_PER_METRE),
+            int((y1 - y0 + 2 * MARGIN + HEADER) * PIXELS_PER_METRE),
+        )
+        self.window = None
+        if backend == "matplotlib":
+            self.canvas: Any = _MatplotlibCanvas(self.size)
+            return
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
         try:
             import pygame
         except ImportError as e:  # pragma: no cover - depends on the install
@@ -43,26 +219,15 @@ class Renderer:
                 'pygame is not installed: run `pip install "diffdrive[render]"`'
             ) from e
         self.pg = pygame
-        self.mode = mode
-        self.fps = fps
-        x0, y0, x1, y1 = ARENA_BOUNDS
-        self.origin = (x0 - MARGIN, y1 + MARGIN + HEADER)
-        self.size = (
-            int((x1 - x0 + 2 * MARGIN) * PIXELS_PER_METRE),
-            int((y1 - y0 + 2 * MARGIN + HEADER) * PIXELS_PER_METRE),
-        )
         if mode == "human":
             pygame.display.init()
             self.window = pygame.display.set_mode(self.size)
             pygame.display.set_caption("DiffDrive-v0")
             self.clock = pygame.time.Clock()
-        else:
-            if "SDL_VIDEODRIVER" not in os.environ:
-                os.environ["SDL_VIDEODRIVER"] = "dummy"
-            self.window = None
-        pygame.font.init()
-        self.font = pygame.font.Font(None, 22)
-        self.surface = pygame.Surface(self.size)
+        elif "SDL_VIDEODRIVER" not in os.environ:
+            os.environ["SDL_VIDEODRIVER"] = "dummy"
+        self.canvas = _PygameCanvas(pygame, self.size)
+        self.surface = self.canvas.surface
 
     def to_px(self, x: float, y: float) -> tuple[int, int]:
         """World metres to pixel coordinates (y up in the world, down on screen)."""
@@ -71,21 +236,30 @@ class Renderer:
             round((self.origin[1] - y) * PIXELS_PER_METRE),
         )
 
+    def _pt(self, x: float, y: float) -> Point:
+        """Where the canvas draws a world point: whole pixels for pygame, exact for matplotlib."""
+        if self.backend == "pygame":
+            return self.to_px(x, y)
+        return (
+            (x - self.origin[0]) * PIXELS_PER_METRE,
+            (self.origin[1] - y) * PIXELS_PER_METRE,
+        )
+
     def draw(self, env: DiffDriveEnv) -> np.ndarray | None:
-        pg, surf = self.pg, self.surface
+        canvas, pt = self.canvas, self._pt
         world = env.world
-        surf.fill(FLOOR)
+        canvas.fill(FLOOR)
         x0, y0, x1, y1 = ARENA_BOUNDS
         for gx in range(math.ceil(x0), math.floor(x1) + 1):
-            pg.draw.line(surf, GRID, self.to_px(gx, y0), self.to_px(gx, y1))
+            canvas.line(GRID, pt(gx, y0), pt(gx, y1))
         for gy in range(math.ceil(y0), math.floor(y1) + 1):
-            pg.draw.line(surf, GRID, self.to_px(x0, gy), self.to_px(x1, gy))
+            canvas.line(GRID, pt(x0, gy), pt(x1, gy))
         for wall in world.walls:
-            pg.draw.polygon(surf, WALL, [self.to_px(*v) for v in wall])
+            canvas.polygon(WALL, [pt(*v) for v in wall])
         for poly in world.scene.obstacles:
-            pts = [self.to_px(*v) for v in poly]
-            pg.draw.polygon(surf, OBSTACLE, pts)
-            pg.draw.polygon(surf, OBSTACLE_EDGE, pts, 2)
+            pts = [pt(*v) for v in poly]
+            canvas.polygon(OBSTACLE, pts)
+            canvas.polygon(OBSTACLE_EDGE, pts, 2)
 
         robot = world.robot
         x, y, th = robot.pose
@@ -94,11 +268,11 @@ class Renderer:
         sx, sy = sensor.origin(x, y, th)
         for a, r in zip(sensor.angles, ranges):
             end = (sx + r * math.cos(th + a), sy + r * math.sin(th + a))
-            pg.draw.line(surf, RAY, self.to_px(sx, sy), self.to_px(*end), 1)
+            canvas.line(RAY, pt(sx, sy), pt(*end), 1)
             if r < sensor.cfg.max_range:
-                pg.draw.circle(surf, RAY, self.to_px(*end), 3)
+                canvas.circle(RAY, pt(*end), 3)
 
-        legend: list[tuple[str, tuple[int, int, int]]] = [("true path", TRUE_TRAIL)]
+        legend: list[tuple[str, Color]] = [("true path", TRUE_TRAIL)]
         self._polyline(env._trail, TRUE_TRAIL, 3)
         for name, (points, color) in env.trails.items():
             self._polyline(points, color, 2)
@@ -107,14 +281,14 @@ class Renderer:
         cfg = robot.cfg
         c, s = math.cos(th), math.sin(th)
 
-        def body_pt(bx: float, by: float) -> tuple[int, int]:
-            return self.to_px(x + bx * c - by * s, y + bx * s + by * c)
+        def body_pt(bx: float, by: float) -> Point:
+            return pt(x + bx * c - by * s, y + bx * s + by * c)
 
         hl, hw = cfg.chassis_length / 2, cfg.chassis_width / 2
         chassis = [body_pt(-hl, -hw), body_pt(hl, -hw), body_pt(hl, hw), body_pt(-hl, hw)]
         touching = world._contacts > 0
-        pg.draw.polygon(surf, ROBOT, chassis)
-        pg.draw.polygon(surf, CONTACT if touching else WHEEL, chassis, 3 if touching else 1)
+        canvas.polygon(ROBOT, chassis)
+        canvas.polygon(CONTACT if touching else WHEEL, chassis, 3 if touching else 1)
         r = cfg.wheel_radius
         for side in (-1, 1):
             wy = side * robot.actual_track / 2
@@ -124,36 +298,33 @@ class Renderer:
                 body_pt(r, wy + 0.015),
                 body_pt(-r, wy + 0.015),
             ]
-            pg.draw.polygon(surf, WHEEL, wheel)
-        pg.draw.line(surf, (255, 255, 255), body_pt(0, 0), body_pt(hl, 0), 3)
-        pg.draw.circle(surf, (255, 255, 255), body_pt(0, 0), 3)
+            canvas.polygon(WHEEL, wheel)
+        canvas.line((255, 255, 255), body_pt(0, 0), body_pt(hl, 0), 3)
+        canvas.circle((255, 255, 255), body_pt(0, 0), 3)
 
         self._legend(env, legend)
         if self.mode == "human":
-            self.window.blit(surf, (0, 0))
-            pg.event.pump()
-            pg.display.flip()
+            self.window.blit(self.surface, (0, 0))
+            self.pg.event.pump()
+            self.pg.display.flip()
             self.clock.tick(self.fps)
             return None
-        return np.transpose(pg.surfarray.array3d(surf), (1, 0, 2)).copy()
+        return canvas.rgb()
 
-    def _polyline(self, points: Any, color: tuple[int, int, int], width: int) -> None:
+    def _polyline(self, points: Any, color: Color, width: int) -> None:
         if len(points) >= 2:
-            self.pg.draw.lines(
-                self.surface, color, False, [self.to_px(px, py) for px, py in points], width
-            )
+            self.canvas.lines(color, [self._pt(px, py) for px, py in points], width)
 
-    def _legend(self, env: DiffDriveEnv, entries: list[tuple[str, tuple[int, int, int]]]) -> None:
+    def _legend(self, env: DiffDriveEnv, entries: list[tuple[str, Color]]) -> None:
         top = int(HEADER * PIXELS_PER_METRE) // 2
         x = 12
         info = f"{env.scene_name}  t = {env._steps * env._dt:5.1f} s"
-        self.surface.blit(self.font.render(info, True, TEXT), (x, top - 6))
+        self.canvas.text(info, (x, top - 6), TEXT)
         x += 190
         for name, color in entries:
-            self.pg.draw.line(self.surface, color, (x, top + 2), (x + 24, top + 2), 4)
-            label = self.font.render(name, True, TEXT)
-            self.surface.blit(label, (x + 30, top - 6))
-            x += 40 + label.get_width()
+            self.canvas.line(color, (x, top + 2), (x + 24, top + 2), 4)
+            width = self.canvas.text(name, (x + 30, top - 6), TEXT)
+            x += 40 + width
 
     def close(self) -> None:
         if self.mode == "human":

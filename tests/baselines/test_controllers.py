@@ -11,6 +11,10 @@ import diffdrive_env  # noqa: F401
 from baselines import RandomController, ScriptedAvoider
 from baselines.ppo import NumpyPolicy, export_actor
 
+NEEDS_TRAIN = (
+    "needs stable-baselines3 and torch: install the train extra: pip install -e '.[train]'"
+)
+
 
 def test_avoider_is_deterministic_and_batches():
     env = gym.make("DiffDrive-v0", scene="clutter")
@@ -45,7 +49,7 @@ def test_avoider_backs_off_when_something_is_close_in_front():
 
 
 def test_sb3_evaluate_policy_accepts_the_controllers():
-    evaluation = pytest.importorskip("stable_baselines3.common.evaluation")
+    evaluation = pytest.importorskip("stable_baselines3.common.evaluation", reason=NEEDS_TRAIN)
     for controller in (ScriptedAvoider(), RandomController(seed=1)):
         env = gym.make("DiffDrive-v0", scene="empty", max_episode_steps=50)
         mean, std = evaluation.evaluate_policy(controller, env, n_eval_episodes=2, warn=False)
@@ -65,8 +69,8 @@ def test_random_controller_is_seeded_and_holds_commands():
 
 
 def test_numpy_actor_equals_sb3_predict():
-    sb3 = pytest.importorskip("stable_baselines3")
-    pytest.importorskip("torch")
+    sb3 = pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    pytest.importorskip("torch", reason=NEEDS_TRAIN)
     env = gym.make("DiffDrive-v0", scene="clutter")
     model = sb3.PPO("MlpPolicy", env, seed=0, device="cpu", n_steps=64, batch_size=32)
     model.learn(64)  # one update, so the weights are not just the initialisation

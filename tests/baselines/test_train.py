@@ -1,0 +1,113 @@
+"""diffdrive-train: argument errors, the missing extra, --help, and a training smoke test."""
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from baselines import train
+from baselines.ppo import NumpyPolicy
+
+NEEDS_TRAIN = (
+    "needs stable-baselines3 and torch: install the train extra: pip install -e '.[train]'"
+)
+MODELS = Path(train.__file__).parent / "models"
+
+
+@pytest.mark.parametrize("timesteps", ["0", "-5", "2047", "ten"])
+def test_too_few_timesteps_is_an_argparse_error(timesteps, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--timesteps", timesteps, "--out", "/nonexistent/never-created"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--timesteps" in err
+    assert ("at least 2048" in err) or ("not an integer" in err)
+    assert not Path("/nonexistent/never-created").exists()
+
+
+def test_timesteps_round_up_to_whole_rollouts():
+    cfg = train.PPOConfig()
+    assert cfg.rollout == 2048
+    assert cfg.planned_timesteps(2048) == 2048
+    assert cfg.planned_timesteps(20_000) == 20_480
+    assert cfg.planned_timesteps(1_000_000) == 1_001_472
+
+
+def test_missing_train_extra_is_one_clear_line(monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import fails as if absent
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--timesteps", "4096", "--out", str(tmp_path / "run")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert 'pip install -e ".[train]"' in err and "stable_baselines3" in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_help_describes_every_option_with_its_default(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--help"], prog="python -m baselines.train")
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith("usage: python -m baselines.train")
+    assert "``" not in text
+    options = text.split("options:")[1]
+    for option in ("--timesteps", "--seed", "--out", "--ship"):
+        block = options.split(option, 1)[1].split("\n  -", 1)[0]
+        assert "(default:" in block, option
+
+
+def test_module_is_runnable_and_names_itself():
+    out = subprocess.run(
+        [sys.executable, "-m", "baselines.train", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert out.stdout.startswith("usage: python -m baselines.train")
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.mark.slow
+def test_training_smoke(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    pytest.importorskip("torch", reason=NEEDS_TRAIN)
+    shipped = {p.name: _digest(p) for p in MODELS.iterdir() if p.is_file()}
+    out = tmp_path / "missing" / "run"
+    train.main(["--timesteps", "3000", "--seed", "1", "--out", str(out)])
+    captured = capsys.readouterr()
+
+    # 3000 steps run as two whole rollouts, said up front, and the bar ends at its total
+    assert "training for 4,096 steps" in captured.out
+    assert "4096/4096" in captured.err and "/3000" not in captured.err
+    # the final model was evaluated and exported, and the record says so
+    record = json.loads((out / "policy.json").read_text())
+    assert record["timesteps"] == 4096 and record["timesteps_requested"] == 3000
+    assert record["exported"]["model"] == "best_model.zip"
+    assert record["exported"]["final_model"] is True
+    assert record["evaluations"][-1]["timesteps"] == 4096
+    assert set(record["final_scores"]) == {"paper", "clutter"}
+    for name in ("policy.npz", "best_model.zip", "final_model.zip", "eval/evaluations.npz"):
+        assert (out / name).is_file(), name
+    assert "exported the final model" in captured.out
+
+    policy = NumpyPolicy.load(path=out / "policy.npz")
+    action, _ = policy.predict(np.full(34, 0.5, dtype=np.float32))
+    assert action.shape == (2,) and np.abs(action).max() <= 1.0
+    assert policy.predict(np.zeros((5, 34)))[0].shape == (5, 2)
+
+    # the printed benchmark command loads this policy; nothing shipped was touched without --ship
+    spec = f"baselines.ppo:NumpyPolicy.load(path={(out / 'policy.npz').as_posix()!r})"
+    assert f'diffdrive-bench --controller "{spec}"' in captured.out
+    from baselines.benchmark import load_controller
+
+    loaded = load_controller(spec)
+    np.testing.assert_array_equal(loaded.weights[0], policy.weights[0])
+    assert {p.name: _digest(p) for p in MODELS.iterdir() if p.is_file()} == shipped
