@@ -70,6 +70,14 @@ class PPOConfig:
         return math.ceil(requested / self.rollout) * self.rollout
 
 
+# Every seed a training run draws is below EVAL_SEED_BASE, where the benchmark's protocol v1
+# evaluation seeds start: a shipped policy is always scored on layouts and robots it never saw.
+TRAIN_SEED_STRIDE = 1000
+MAX_SEED = 9_999
+EVAL_SEED_BASE = 10_000_000
+assert TRAIN_SEED_STRIDE * (MAX_SEED + 1) <= EVAL_SEED_BASE
+
+
 class RandomStartPose(gym.Wrapper):
     """Training only: start each episode at a random free pose of the scene (from the seed)."""
 
@@ -102,6 +110,16 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescrip
     """Defaults after every option's help, and the description as written."""
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be in [0, {MAX_SEED}], got {value}")
+    return value
+
+
 def _timesteps(text: str) -> int:
     rollout = PPOConfig().rollout
     try:
@@ -127,7 +145,12 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         f"of {cfg.rollout}",
     )
     parser.add_argument(
-        "--seed", type=int, default=0, help="seed of PPO and of the training environments"
+        "--seed",
+        type=_seed,
+        default=0,
+        help=f"seed of PPO and of the environments, 0 to {MAX_SEED}; training environment i "
+        "resets first with seed 1000 x SEED + i and evaluation environment i with 1000 x SEED + "
+        f"500 + i, all below {EVAL_SEED_BASE:,}, where the benchmark's evaluation seeds start",
     )
     parser.add_argument(
         "--out",
@@ -253,9 +276,9 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
     venv = DummyVecEnv([_env_factory(scene) for scene in cfg.scenes])
-    venv.seed(args.seed)
+    venv.seed(TRAIN_SEED_STRIDE * args.seed)  # env i: 1000 seed + i (SB3 adds i)
     eval_env = DummyVecEnv([_env_factory(scene) for scene in ("clutter", "paper")])
-    eval_env.seed(args.seed + 10_000)
+    eval_env.seed(TRAIN_SEED_STRIDE * args.seed + 500)
     model = PPO(
         "MlpPolicy",
         venv,
