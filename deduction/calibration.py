@@ -9,8 +9,9 @@ sin(dtheta_k / 2) (signed by the direction of travel) satisfy
 
     s_k = (r_L w_L + r_R w_R) dt / 2,     L dtheta_k = (r_R w_R - r_L w_L) dt,
 
-linear in (r_L, r_R) and then in L. Turning in both directions is needed to tell the radii
-apart.
+linear in (r_L, r_R) and then in L. Turning in both directions (or with clearly different
+curvatures) is needed to tell the radii apart: the result carries each parameter's standard
+error, and a fit with a relative standard error above ``MAX_RELATIVE_STD`` is refused.
 
 ``umbmark(env)`` is Borenstein & Feng's (1996) bidirectional square test: the robot drives a
 square by its own odometry (nominal parameters, ``exact`` method) five times clockwise and five
@@ -37,31 +38,116 @@ if TYPE_CHECKING:  # the fitting needs numpy only; running UMBmark needs an env
     import gymnasium as gym
 
 
+# Refuse a fit whose relative standard error (std / estimate) of r_L, r_R or L exceeds this.
+# Measured with calibrate on contact-free runs of the default preset (encoder ticks, noise,
+# finite friction) with wheel_radius_error (0.01, -0.01) and track_width_error 0.03, as
+# largest relative std -> actual relative error:
+#   figure eights (the tests' _weave), 400 and 800 steps, 3 seeds:   0.21-0.36 % -> <= 0.07 %
+#   figure eights of 50- or 100-step lobes, 200 steps:               0.57-0.66 % -> <= 0.07 %
+#   two left turns, (0.3, 0.4) / (0.4, 0.45) alternating every 2 s:  18-20 % (radii 1.2-1.4 %)
+#                                                                    -> L 26-31 %, radii 3 %
+#   one circle (0.3, 0.4), 200-400 steps:                            19-28 % -> 11-98 %
+#   random commands held 1 s, 200 and 400 steps:                     2.0 and 0.76 % -> 2.0-2.1 %
+# The std is pessimistic for good runs (encoder quantization makes per-step residuals
+# anti-correlated: their errors are 0.1-0.3 std) and about right for poor ones (about 2 std).
+# 0.5 % passes 400-step figure eights (margin 1.4x; 200-step ones are refused: drive longer)
+# and refuses the poor runs above, whose errors exceed the 0.5 % the tests ask of a
+# calibration. In the ideal preset (no noise) the runs above have relative std < 1e-5.
+MAX_RELATIVE_STD = 0.005
+
+
 @dataclass(frozen=True)
 class Calibration:
     """Effective parameters for deduction: use them as ``DeadReckoning(wheel_radius=...,
-    track_width=...)`` or in ``deduce``."""
+    track_width=...)`` or in ``deduce``.
+
+    Attributes:
+        wheel_radius: effective (r_L, r_R) [m].
+        track_width: effective L [m].
+        steps_used: steps (or, for UMBmark, env steps of all runs) the fit used.
+        rms_residual_m: RMS of the fit's residuals [m].
+        wheel_radius_std: standard errors of (r_L, r_R) [m] from the least-squares covariance
+            and the residuals (NaN if unknown).
+        track_width_std: standard error of L [m], including what the radii's uncertainty
+            contributes (NaN if unknown).
+    """
 
     wheel_radius: tuple[float, float]
     track_width: float
     steps_used: int = 0
     rms_residual_m: float = 0.0
+    wheel_radius_std: tuple[float, float] = (math.nan, math.nan)
+    track_width_std: float = math.nan
+
+    @property
+    def relative_std(self) -> tuple[float, float, float]:
+        """Standard errors over estimates of (r_L, r_R, L)."""
+        (r_l, r_r), (s_l, s_r) = self.wheel_radius, self.wheel_radius_std
+        return (s_l / abs(r_l), s_r / abs(r_r), self.track_width_std / abs(self.track_width))
 
 
-def calibrate(traj: Trajectory, min_speed: float = 0.5) -> Calibration:
+def _check_trajectory(traj: Trajectory, min_speed: float) -> None:
+    """Refuse input that would make the fit return nonsense, saying what is wrong."""
+    t, true, ws = (np.asarray(a) for a in (traj.t, traj.true, traj.wheel_speeds))
+    n = len(ws)
+    shapes = {
+        "t": (t.shape, (n + 1,)),
+        "true": (true.shape, (n + 1, 3)),
+        "wheel_speeds": (ws.shape, (n, 2)),
+        "collision": (np.shape(traj.collision), (n,)),
+    }
+    for name, (got, want) in shapes.items():
+        if got != want:
+            raise ValueError(
+                f"trajectory {name} must have shape {want} for {n} steps of wheel speeds, got {got}"
+            )
+    for name, arr in (("timestamps", t), ("true poses", true), ("wheel speeds", ws)):
+        bad = ~np.isfinite(arr).reshape(len(arr), -1).all(axis=1)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            where = (
+                f"t[{k}] is {float(arr[k])!r}" if arr.ndim == 1 else f"row {k} is {arr[k].tolist()}"
+            )
+            raise ValueError(f"{name} must be finite: {where} ({int(bad.sum())} non-finite rows)")
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if len(back):
+        k = int(back[0]) + 1
+        raise ValueError(
+            f"timestamps must increase: t[{k}]={float(t[k])!r} <= "
+            f"t[{k - 1}]={float(t[k - 1])!r} ({len(back)} steps of dt <= 0)"
+        )
+    if not (isinstance(min_speed, (int, float)) and math.isfinite(min_speed) and min_speed >= 0):
+        raise ValueError(f"min_speed must be a finite number >= 0 [rad/s], got {min_speed!r}")
+
+
+def calibrate(
+    traj: Trajectory, min_speed: float = 0.5, max_relative_std: float = MAX_RELATIVE_STD
+) -> Calibration:
     """Least-squares effective (r_L, r_R) and L from a Trajectory's wheel speeds and true poses.
 
     Steps in contact and steps with both wheels slower than ``min_speed`` rad/s are left out.
+    The standard errors come from the covariance of each linear fit, s^2 (A^T A)^-1 with s^2
+    the residual variance; L's also carries the radii's covariance through the fit of L.
+
+    Args:
+        traj: the run, e.g. ``DeadReckoning(...).trajectory()``.
+        min_speed: [rad/s] steps with both wheels slower are left out.
+        max_relative_std: refuse the fit when any standard error exceeds this fraction of its
+            estimate (default ``MAX_RELATIVE_STD``; ``math.inf`` accepts any fit).
 
     Raises:
-        ValueError: if too few usable steps remain or they do not excite both wheels
-        independently (straight driving alone cannot separate r_L from r_R).
+        ValueError: on non-finite or mis-shaped input or timestamps that do not increase; if
+        too few usable steps remain; or if they do not excite both wheels independently
+        (straight driving, or turns of one curvature only, cannot separate r_L from r_R).
     """
-    true, ws, dt = traj.true, traj.wheel_speeds, traj.dt
+    _check_trajectory(traj, min_speed)
+    if not (isinstance(max_relative_std, (int, float)) and max_relative_std > 0):
+        raise ValueError(f"max_relative_std must be a number > 0, got {max_relative_std!r}")
+    true = np.asarray(traj.true, dtype=np.float64)
+    ws = np.asarray(traj.wheel_speeds, dtype=np.float64)
+    dt = np.diff(np.asarray(traj.t, dtype=np.float64))
     if len(ws) < 10:
         raise ValueError(f"calibrate needs at least 10 steps, got {len(ws)}")
-    if not np.isfinite(ws).all():
-        raise ValueError("wheel speeds must be finite")
     dtheta = wrap_angle(np.diff(true[:, 2]))
     d = np.diff(true[:, :2], axis=0)
     mid = true[:-1, 2] + dtheta / 2
@@ -70,9 +156,10 @@ def calibrate(traj: Trajectory, min_speed: float = 0.5) -> Calibration:
     half = dtheta / 2
     safe = np.where(np.abs(half) < 1e-12, 1.0, half)
     arc = np.where(np.abs(half) < 1e-12, chord, chord * safe / np.sin(safe))
-    use = ~traj.collision & (np.abs(ws).max(axis=1) >= min_speed)
-    if use.sum() < 10:
-        raise ValueError(f"only {int(use.sum())} usable steps (free motion, moving): need 10")
+    use = ~np.asarray(traj.collision, dtype=bool) & (np.abs(ws).max(axis=1) >= min_speed)
+    n = int(use.sum())
+    if n < 10:
+        raise ValueError(f"only {n} usable steps (free motion, moving): need 10")
     a = np.column_stack([ws[use, 0] * dt[use] / 2, ws[use, 1] * dt[use] / 2])
     if np.linalg.cond(a) > 1e4:
         raise ValueError(
@@ -81,18 +168,57 @@ def calibrate(traj: Trajectory, min_speed: float = 0.5) -> Calibration:
         )
     radii, *_ = np.linalg.lstsq(a, arc[use], rcond=None)
     r_l, r_r = float(radii[0]), float(radii[1])
-    b = (r_r * ws[use, 1] - r_l * ws[use, 0]) * dt[use]
     th = dtheta[use]
     if not np.any(np.abs(th) > 1e-9):
         raise ValueError("the trajectory never turns: the track width cannot be fitted")
-    track = float(np.dot(b, th) / np.dot(th, th))
-    residual = np.concatenate([a @ radii - arc[use], track * th - b])
-    return Calibration(
+    if r_l <= 0 or r_r <= 0:
+        raise ValueError(
+            f"the fitted wheel radii ({r_l:.4g}, {r_r:.4g}) m are not positive: the true poses "
+            "do not follow the wheel speeds (wrong units, or poses from another run?)"
+        )
+    w_l, w_r = ws[use, 0] * dt[use], ws[use, 1] * dt[use]
+    b = r_r * w_r - r_l * w_l
+    thth = float(np.dot(th, th))
+    track = float(np.dot(b, th) / thth)
+    if track <= 0:
+        raise ValueError(
+            f"the fitted track width {track:.4g} m is not positive: the true headings turn "
+            "against the wheel speeds (left and right swapped?)"
+        )
+    res_arc = a @ radii - arc[use]
+    res_turn = track * th - b
+    # Standard errors: radii from s^2 (A^T A)^-1; L = (b . th) / (th . th) has variance
+    # s_L^2 / (th . th) from its own residuals plus g^T cov_r g, g = dL / d(r_L, r_R).
+    cov_r = float(np.dot(res_arc, res_arc)) / (n - 2) * np.linalg.inv(a.T @ a)
+    g = np.array([-np.dot(w_l, th), np.dot(w_r, th)]) / thth
+    var_track = float(np.dot(res_turn, res_turn)) / (n - 1) / thth + float(g @ cov_r @ g)
+    cal = Calibration(
         wheel_radius=(r_l, r_r),
         track_width=track,
-        steps_used=int(use.sum()),
-        rms_residual_m=float(np.sqrt(np.mean(residual**2))),
+        steps_used=n,
+        rms_residual_m=float(np.sqrt(np.mean(np.concatenate([res_arc, res_turn]) ** 2))),
+        wheel_radius_std=(float(np.sqrt(cov_r[0, 0])), float(np.sqrt(cov_r[1, 1]))),
+        track_width_std=float(np.sqrt(var_track)),
     )
+    _check_excitation(
+        cal,
+        max_relative_std,
+        "the run does not excite the parameters enough; drive turns of clearly different "
+        "curvature, or in both directions (a figure eight), and longer",
+    )
+    return cal
+
+
+def _check_excitation(cal: Calibration, max_relative_std: float, hint: str) -> None:
+    """Refuse a fit whose relative standard errors exceed ``max_relative_std``."""
+    rel = cal.relative_std
+    if max(rel) > max_relative_std:
+        raise ValueError(
+            "the fit is too uncertain to use: relative standard errors "
+            f"r_L {100 * rel[0]:.2g} %, r_R {100 * rel[1]:.2g} %, L {100 * rel[2]:.2g} % "
+            f"(allowed: {100 * max_relative_std:.2g} %; estimates r = ({cal.wheel_radius[0]:.5f}, "
+            f"{cal.wheel_radius[1]:.5f}) m, L = {cal.track_width:.4f} m): {hint}"
+        )
 
 
 class _TouchedWall(Exception):
@@ -213,6 +339,14 @@ def umbmark(
             the walls and shrinks by 20 % whenever a run touches a wall.
         speed: forward command (fraction of max wheel speed) on the legs.
         seed: seed of the first run; run i uses seed + i.
+
+    The calibration carries standard errors from the Gauss-Newton covariance (how well the
+    runs agree with one (E_d, E_b)).
+
+    Raises:
+        ValueError: on bad arguments, or if a relative standard error exceeds
+            ``MAX_RELATIVE_STD`` (the runs disagree).
+        RuntimeError: if the runs touch walls or the fit does not converge.
     """
     from deduction.wrapper import DeadReckoning
 
@@ -269,18 +403,35 @@ def umbmark(
         p = p + delta
         if np.abs(delta).max() < 1e-12:
             break
+    else:
+        if np.abs(delta).max() > 1e-6:  # it can stall at 1e-8 (numerical Jacobian)
+            raise RuntimeError(
+                f"UMBmark: the fit of (E_d, E_b) did not converge (last step {delta.tolist()})"
+            )
     radii, track = params(p)
-    fit_rms = float(np.sqrt(np.mean((predict(p) - observed) ** 2)))
+    residual = predict(p) - observed
+    fit_rms = float(np.sqrt(np.mean(residual**2)))
+    # Standard errors: cov(e_d, e_b) = s^2 (J^T J)^-1 with s^2 the residual variance over
+    # 2 * (2 runs) - 2 >= 2 degrees of freedom, carried to (r_L, r_R, L) by the Jacobian of
+    # params. They measure how well the runs agree; the mean diameter is assumed nominal.
+    cov_p = float(residual @ residual) / (len(observed) - 2) * np.linalg.inv(jac.T @ jac)
+    radius_std = float(2 * r_nom / (p[0] + 1) ** 2 * np.sqrt(cov_p[0, 0]))  # |d r / d e_d|
+    calibration = Calibration(
+        (float(radii[0]), float(radii[1])),
+        float(track),
+        steps_used=sum(len(t) for t in trajs),
+        rms_residual_m=fit_rms,
+        wheel_radius_std=(radius_std, radius_std),
+        track_width_std=float(track_nom * np.sqrt(cov_p[1, 1])),
+    )
+    _check_excitation(
+        calibration, MAX_RELATIVE_STD, "the square runs disagree: use more runs or a lower speed"
+    )
     return UMBmarkResult(
         e_max_syst=max(r_cw, r_ccw),
         e_d=float(p[0]),
         e_b=float(p[1]),
-        calibration=Calibration(
-            (float(radii[0]), float(radii[1])),
-            float(track),
-            steps_used=sum(len(t) for t in trajs),
-            rms_residual_m=fit_rms,
-        ),
+        calibration=calibration,
         cw_offsets=offsets["cw"],
         ccw_offsets=offsets["ccw"],
         side=side,

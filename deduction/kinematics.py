@@ -1,6 +1,6 @@
 """Trajectory deduction from wheel speeds: the seed paper's model and better integrators.
 
-Pure functions on numpy arrays. Conventions (DESIGN section 2): world x, y in metres, heading
+Pure functions on numpy arrays. Conventions (docs/contract.md): world x, y in metres, heading
 theta in radians counter-clockwise from +x; wheel angular speeds (w_L, w_R) in rad/s; v_R > v_L
 turns left. Per control period of length dt:
 
@@ -26,6 +26,7 @@ import numpy as np
 
 METHODS = ("paper", "euler", "midpoint", "exact")
 SMALL_TURN = 1e-9  # [rad] below this, exact uses the midpoint formula (0/0 otherwise)
+INF, isfinite = math.inf, math.isfinite
 
 
 def _check_method(method: str) -> None:
@@ -56,6 +57,25 @@ def _track(track_width: Any) -> float:
     return value
 
 
+def _positive(name: str, value: Any, unit: str) -> float:
+    """``value`` as a float, or a ValueError naming ``name`` unless it is finite and > 0."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number [{unit}], got {value!r}") from None
+    if not (math.isfinite(number) and number > 0):
+        raise ValueError(f"{name} must be finite and > 0 [{unit}], got {value!r}")
+    return number
+
+
+def _floats(name: str, value: Any, shape: str) -> np.ndarray:
+    """``value`` as a float64 array, or a ValueError naming ``name``."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers of shape {shape}, got {value!r:.80}") from None
+
+
 def wrap_angle(theta: Any) -> Any:
     """Wrap angles to (-pi, pi] (scalar or array)."""
     if type(theta) is float:  # the wrapper's per-step case: no numpy round trip
@@ -75,7 +95,9 @@ def wheel_to_twist(
     >>> v.tolist(), w.tolist()
     ([0.5, 0.0], [0.0, 1.0])
     """
-    ws = np.asarray(wheel_speeds, dtype=np.float64)
+    ws = _floats("wheel_speeds", wheel_speeds, "(..., 2)")
+    if ws.ndim == 0 or ws.shape[-1] != 2:
+        raise ValueError(f"wheel_speeds must have shape (..., 2) (left, right), got {ws.shape}")
     r_l, r_r = _radii(wheel_radius)
     track = _track(track_width)
     v_l, v_r = ws[..., 0] * r_l, ws[..., 1] * r_r
@@ -113,18 +135,46 @@ def step_pose(
 ) -> tuple[float, float, float]:
     """One deduction step: the pose after one period of constant wheel speeds.
 
-    Scalar math (no arrays): the ``DeadReckoning`` wrapper inlines this math every env step.
-    The returned heading is not wrapped, so that steps compose exactly; wrap for display.
+    Scalar math (no arrays): the ``DeadReckoning`` wrapper inlines this math every env step
+    (and checks its parameters once, at construction); this function checks its arguments on
+    every call. The returned heading is not wrapped, so that steps compose exactly; wrap for
+    display.
+
+    Raises:
+        ValueError: naming the argument, if ``dt``, ``wheel_radius`` or ``track_width`` is not
+        finite and > 0, ``pose`` is not 3 finite numbers, ``wheel_speeds`` not 2, or
+        ``method`` is unknown.
 
     >>> step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 0.1, 0.05, 0.2)
     (0.05, 0.0, 0.0)
     """
-    if isinstance(wheel_radius, (int, float)):
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+    if type(wheel_radius) is float and 0 < wheel_radius < INF:  # the common case, fast
         r_l = r_r = wheel_radius
+    elif isinstance(wheel_radius, (int, float)):
+        r_l = r_r = _positive("wheel_radius", wheel_radius, "m")
     else:
-        r_l, r_r = wheel_radius
-    x, y, theta = pose
-    v_l, v_r = wheel_speeds[0] * r_l, wheel_speeds[1] * r_r
+        r_l, r_r = _radii(wheel_radius)
+    if not (type(dt) is float and 0 < dt < INF):
+        dt = _positive("dt", dt, "s")
+    if not (type(track_width) is float and 0 < track_width < INF):
+        track_width = _positive("track_width", track_width, "m")
+    try:
+        x, y, theta = pose
+        w_l, w_r = wheel_speeds
+        finite = isfinite(x) and isfinite(y) and isfinite(theta)
+        finite_speeds = isfinite(w_l) and isfinite(w_r)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"pose must be 3 numbers (x, y, theta) and wheel_speeds 2 (left, right), got "
+            f"{pose!r} and {wheel_speeds!r}"
+        ) from None
+    if not finite:
+        raise ValueError(f"pose must be finite, got {pose!r}")
+    if not finite_speeds:
+        raise ValueError(f"wheel_speeds must be finite [rad/s], got {wheel_speeds!r}")
+    v_l, v_r = w_l * r_l, w_r * r_r
     s = (v_l + v_r) / 2 * dt
     dtheta = (v_r - v_l) * dt / track_width
     theta1 = theta + dtheta
@@ -139,10 +189,8 @@ def step_pose(
             y + ratio * (math.cos(theta) - math.cos(theta1)),
             theta1,
         )
-    if method in ("midpoint", "exact"):
-        mid = theta + dtheta / 2
-        return x + s * math.cos(mid), y + s * math.sin(mid), theta1
-    raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+    mid = theta + dtheta / 2  # midpoint, and exact for tiny turns
+    return x + s * math.cos(mid), y + s * math.sin(mid), theta1
 
 
 def deduce(
@@ -173,22 +221,27 @@ def deduce(
     [0.2, 0.0, 0.0]
     """
     _check_method(method)
-    ws = np.asarray(wheel_speeds, dtype=np.float64)
+    ws = _floats("wheel_speeds", wheel_speeds, "(N, 2)")
     if ws.ndim != 2 or ws.shape[1] != 2:
         raise ValueError(f"wheel_speeds must have shape (N, 2), got {ws.shape}")
-    if not np.isfinite(ws).all():
-        raise ValueError("wheel_speeds must be finite; found NaN or inf")
+    bad = np.flatnonzero(~np.isfinite(ws).all(axis=1))
+    if len(bad):
+        raise ValueError(
+            f"wheel_speeds must be finite; found NaN or inf: row {bad[0]} is "
+            f"{ws[bad[0]].tolist()} ({len(bad)} such rows)"
+        )
     n = ws.shape[0]
-    dts = np.asarray(dt, dtype=np.float64)
+    dts = _floats("dt", dt, f"() or ({n},)")
     if dts.ndim == 0:
         dts = np.full(n, float(dts))
     if dts.shape != (n,):
         raise ValueError(
             f"dt must be a scalar or have shape ({n},) like wheel_speeds, got {dts.shape}"
         )
-    if not (np.isfinite(dts).all() and (dts > 0).all()):
-        raise ValueError("dt must be finite and > 0")
-    start_arr = np.asarray(start, dtype=np.float64)
+    bad = np.flatnonzero(~(np.isfinite(dts) & (dts > 0)))
+    if len(bad):
+        raise ValueError(f"dt must be finite and > 0 [s]: step {bad[0]} has {float(dts[bad[0]])!r}")
+    start_arr = _floats("start", start, "(3,)")
     if start_arr.shape != (3,) or not np.isfinite(start_arr).all():
         raise ValueError(f"start must be 3 finite numbers (x, y, theta), got {start!r}")
 

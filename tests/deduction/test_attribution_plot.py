@@ -65,3 +65,41 @@ def test_trajectory_save_load_round_trip(tmp_path):
             traj.wheel_speeds_cmd,
             traj.collision,
         )
+
+
+def _pixels_near(image: np.ndarray, hex_color: str, tol: int = 40) -> int:
+    rgb = np.array([int(hex_color[i : i + 2], 16) for i in (1, 3, 5)])
+    return int((np.abs(image[..., :3].astype(int) - rgb).max(axis=-1) <= tol).sum())
+
+
+def test_plot_keeps_coinciding_paths_and_ends_visible(tmp_path):
+    pytest.importorskip("matplotlib")
+    from matplotlib.image import imread
+
+    from deduction.plot import DEDUCED_COLOR, EXTRA_COLORS, TRUE_COLOR
+
+    traj = _wall_run()
+    out = tmp_path / "same.png"
+    title = f"wall, {len(traj)} control periods"
+    fig = plot_trajectory(traj, out, title=title, extra={"deduced (copy)": traj.deduced.copy()})
+    ax = fig.axes[0]
+    assert ax.get_title().count("control periods") == 1  # the caller's title already says it
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    true, copy = lines["true (physics)"], lines["deduced (copy)"]
+    ded = next(line for label, line in lines.items() if label.startswith("deduced (exact"))
+    assert true.get_linewidth() >= 2 * ded.get_linewidth() and true.get_zorder() < ded.get_zorder()
+    assert ded.get_linestyle() == copy.get_linestyle() == "--"  # dashed, interleaved
+    ends = {c.get_label(): c for c in ax.collections if c.get_label().endswith("end")}
+    names = ("true end", "deduced end", "deduced (copy) end")
+    assert set(ends) == set(names)
+    sizes = [float(ends[k].get_sizes()[0]) for k in names]
+    assert sizes == sorted(sizes, reverse=True)  # they nest when the ends coincide
+    # Where the three paths coincide, each colour still shows in the picture.
+    image = (imread(out) * 255).astype(np.uint8)
+    plot_area = image[: int(0.6 * image.shape[0])]
+    for color in (DEDUCED_COLOR, EXTRA_COLORS[0]):
+        assert _pixels_near(plot_area, color) > 100, color
+    assert _pixels_near(plot_area, "#a5d5b3", tol=25) > 300  # the light true band (alpha 0.4)
+    assert _pixels_near(plot_area, TRUE_COLOR) > 30  # the true end's edge
+    with pytest.raises(ValueError, match=r"extra\['short'\] must have shape"):
+        plot_trajectory(traj, extra={"short": traj.deduced[:-1]})

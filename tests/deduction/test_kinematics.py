@@ -146,3 +146,53 @@ def test_step_pose_takes_any_radius_pair():
     as_list = step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 1.0, [0.05, 0.06], L, "exact")
     as_tuple = step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 1.0, (0.05, 0.06), L, "exact")
     assert as_list == as_tuple and as_list[2] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"track_width": 0}, r"track_width must be finite and > 0 \[m\], got 0"),
+        ({"track_width": -0.2}, "track_width must be finite and > 0"),
+        ({"track_width": "wide"}, "track_width must be a number"),
+        ({"dt": 0.0}, r"dt must be finite and > 0 \[s\], got 0.0"),
+        ({"dt": math.nan}, "dt must be finite and > 0"),
+        ({"dt": math.inf}, "dt must be finite and > 0"),
+        ({"wheel_radius": 0.0}, "wheel_radius must be finite and > 0"),
+        ({"wheel_radius": (0.05, -0.05)}, "wheel_radius must be finite and > 0"),
+        ({"wheel_radius": (0.05,)}, "wheel_radius must be a number or a"),
+        ({"pose": (0.0, math.nan, 0.0)}, "pose must be finite"),
+        ({"pose": (0.0, 0.0)}, "pose must be 3 numbers"),
+        ({"wheel_speeds": (math.inf, 1.0)}, "wheel_speeds must be finite"),
+        ({"wheel_speeds": (1.0, 2.0, 3.0)}, "wheel_speeds 2"),
+        ({"method": "rk4"}, "unknown method 'rk4'"),
+    ],
+)
+def test_step_pose_bad_input_is_a_clear_error(kwargs, match):
+    args = {
+        "pose": (0.0, 0.0, 0.0),
+        "wheel_speeds": (1.0, 2.0),
+        "dt": 0.05,
+        "wheel_radius": R,
+        "track_width": L,
+        "method": "exact",
+    }
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        step_pose(**args)
+
+
+def test_deduce_and_twist_bad_input_name_the_step_and_parameter():
+    with pytest.raises(ValueError, match=r"dt must be finite and > 0 \[s\]: step 1 has nan"):
+        deduce(np.ones((3, 2)), [0.05, np.nan, 0.05], R, L)
+    with pytest.raises(ValueError, match=r"dt must be finite and > 0 \[s\]: step 2 has 0.0"):
+        deduce(np.ones((3, 2)), [0.05, 0.05, 0.0], R, L)
+    with pytest.raises(ValueError, match=r"row 2 is \[1.0, inf\]"):
+        deduce([[1.0, 1.0], [1.0, 1.0], [1.0, np.inf]], 0.05, R, L)
+    with pytest.raises(ValueError, match="wheel_speeds must be numbers"):
+        deduce([["a", "b"]], 0.05, R, L)
+    with pytest.raises(ValueError, match="start must be numbers"):
+        deduce(np.ones((3, 2)), 0.05, R, L, start=("x", 0, 0))
+    with pytest.raises(ValueError, match="track_width must be finite and > 0"):
+        deduce(np.ones((3, 2)), 0.05, R, 0.0)
+    with pytest.raises(ValueError, match=r"wheel_speeds must have shape \(\.\.\., 2\)"):
+        wheel_to_twist([1.0, 2.0, 3.0], R, L)
