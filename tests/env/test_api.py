@@ -55,7 +55,9 @@ def test_sb3_check_env_without_warnings(env_id):
 def test_info_contract_on_reset_and_step():
     env = gym.make("DiffDrive-v0")
     obs, info = env.reset(seed=0)
-    assert set(info) == INFO_KEYS
+    assert set(info) == INFO_KEYS | {"robot"}  # the episode's physical robot, at reset only
+    assert info["robot"]["wheel_radius_error"] == (0.0, 0.0)
+    assert info["robot"]["floor_patches"] == []
     assert info["t"] == 0.0 and info["dt"] == 0.05
     obs, reward, terminated, truncated, info = env.step(np.array([0.5, 0.5], np.float32))
     assert set(info) == INFO_KEYS
@@ -205,7 +207,7 @@ def test_step_before_reset_is_a_clear_error():
         ({"motor_max_torque": 1e4}, "motor_max_torque must be in"),
         ({"max_wheel_speed": 100.0}, "raise substeps to at least 10"),
         ({"chassis_length": 5.0}, "chassis_length must be in"),
-        ({"wheel_radius_error": (None, 0.0)}, "wheel_radius_error e_L must be a number"),
+        ({"wheel_radius_error": (None, 0.0)}, "wheel_radius_error left must be a number"),
         ({"wheel_radius_error": "ab"}, "wheel_radius_error must be a pair"),
         ({"track_width_error": "x"}, "track_width_error must be a number"),
         ({"num_rays": 2.0}, "num_rays must be an int"),
