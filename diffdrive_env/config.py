@@ -75,6 +75,13 @@ def _in_range(obj: Any, name: str, low: float, high: float, *, allow_inf: bool =
         raise ValueError(f"{name} must be in [{low}, {high}]{also}, got {value!r}")
 
 
+def _error_pair(value: Any, name: str) -> tuple[float, float]:
+    """A (left, right) pair of systematic errors."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(f"{name} must be a pair (left, right), got {value!r}")
+    return _error(value[0], f"{name} left"), _error(value[1], f"{name} right")
+
+
 def _error(value: Any, name: str) -> float:
     """One systematic error e (actual = nominal * (1 + e)), a number in (-0.5, 0.5)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
@@ -102,6 +109,8 @@ class RobotConfig:
     motor_max_torque: float = 1.0  # [N m] per wheel at the wheel shaft
     motor_time_constant: float = 0.1  # [s] speed loop time constant under the robot's own load
     max_wheel_speed: float = 15.7  # [rad/s] command of 1.0 (about 0.79 m/s at r = 0.05)
+    motor_gain_error: tuple[float, float] = (0.0, 0.0)  # per-wheel speed-loop gain and torque
+    # limit = nominal * (1 + g): a left/right motor asymmetry
 
     def __post_init__(self) -> None:
         # The ranges the physics is tested over (tests/sim/test_stability.py sweeps their ends);
@@ -125,11 +134,8 @@ class RobotConfig:
                 f"{self.wheel_inertia / self.wheel_radius**2:.4g} kg) must be {low} to {high} "
                 f"times mass ({self.mass} kg), got {ratio:.4g} times: change wheel_inertia"
             )
-        err = self.wheel_radius_error
-        if isinstance(err, (str, bytes)) or not hasattr(err, "__len__") or len(err) != 2:
-            raise ValueError(f"wheel_radius_error must be a pair (e_L, e_R), got {err!r}")
-        pair = (_error(err[0], "wheel_radius_error e_L"), _error(err[1], "wheel_radius_error e_R"))
-        object.__setattr__(self, "wheel_radius_error", pair)
+        for name in ("wheel_radius_error", "motor_gain_error"):
+            object.__setattr__(self, name, _error_pair(getattr(self, name), name))
         object.__setattr__(
             self, "track_width_error", _error(self.track_width_error, "track_width_error")
         )
@@ -231,6 +237,32 @@ class RewardConfig:
 
 
 @dataclass(frozen=True)
+class FloorConfig:
+    """Patches of another friction on the floor (polished spots, rugs), drawn at every reset."""
+
+    floor_patches: int = 0  # [-] how many discs, drawn from the reset's generator
+
+    def __post_init__(self) -> None:
+        _integer(self, "floor_patches", 0, 8)
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    """A robot drawn from a fleet of realistic ones at every reset (``diffdrive_env.sim.fleet``)."""
+
+    fleet: bool = False  # draw wheel radii, track width, motors and encoder noise per reset
+    robot_seed: int | None = None  # draw the robot from this seed instead: one robot kept
+
+    def __post_init__(self) -> None:
+        if isinstance(self.fleet, np.bool_):
+            object.__setattr__(self, "fleet", bool(self.fleet))
+        if not isinstance(self.fleet, bool):
+            raise ValueError(f"fleet must be a bool, got {self.fleet!r}")
+        if self.robot_seed is not None:
+            _integer(self, "robot_seed", 0, 2**63 - 1)
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     """All groups together."""
 
@@ -239,9 +271,16 @@ class EnvConfig:
     sensor: RangeSensorConfig = field(default_factory=RangeSensorConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
+    floor: FloorConfig = field(default_factory=FloorConfig)
+    fleet: FleetConfig = field(default_factory=FleetConfig)
 
     def __post_init__(self) -> None:
         robot, sim = self.robot, self.sim
+        if self.floor.floor_patches and not math.isfinite(robot.friction):
+            raise ValueError(
+                "floor_patches need a finite friction: with friction=inf (no slip) a patch of "
+                "another friction would change nothing"
+            )
         top_speed = robot.max_wheel_speed * max(robot.actual_wheel_radii)
         travel = top_speed * sim.dt / sim.substeps
         if travel > MAX_SUBSTEP_TRAVEL:
@@ -260,7 +299,11 @@ _GROUP_CLASSES = {
     "sensor": RangeSensorConfig,
     "sim": SimConfig,
     "reward": RewardConfig,
+    "floor": FloorConfig,
+    "fleet": FleetConfig,
 }
+# The fields a fleet draw sets: passing them too would be ambiguous.
+FLEET_FIELDS = ("wheel_radius_error", "track_width_error", "motor_gain_error", "encoder_noise_std")
 FIELD_GROUP = {f.name: g for g, cls in _GROUP_CLASSES.items() for f in fields(cls)}
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -274,6 +317,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         "range_noise_std": 0.0,
         "dropout": 0.0,
     },
+    # A robot drawn per reset from a fleet of uncalibrated ones (diffdrive_env.sim.fleet) on a
+    # floor with patches of polished floor and rug.
+    "realistic": {"fleet": True, "floor_patches": 3},
 }
 
 
@@ -299,4 +345,11 @@ def make_config(preset: str = "default", **overrides: Any) -> EnvConfig:
                 f"unknown parameter {name!r}{hint}; allowed: {', '.join(sorted(FIELD_GROUP))}"
             )
         per_group[FIELD_GROUP[name]][name] = value
+    if values.get("fleet"):
+        clash = sorted(set(FLEET_FIELDS) & set(overrides))
+        if clash:
+            raise ValueError(
+                f"{', '.join(clash)}: a fleet robot (fleet=True, the realistic preset) draws "
+                "these at every reset; drop them, or use another preset to set them by hand"
+            )
     return EnvConfig(**{g: replace(cls(), **per_group[g]) for g, cls in _GROUP_CLASSES.items()})

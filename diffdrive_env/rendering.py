@@ -22,6 +22,9 @@ PIXELS_PER_METRE = 100
 MARGIN = 0.3  # [m] around the arena, room for the walls
 HEADER = 0.35  # [m] band above the arena for the legend
 FLOOR = (236, 232, 222)
+POLISHED_FLOOR = (205, 225, 240)  # a floor patch of low friction
+RUG = (222, 196, 170)  # a floor patch of high friction
+PATCH_COLORS = {"polished": POLISHED_FLOOR, "rug": RUG}
 GRID = (220, 215, 204)
 WALL = (70, 70, 78)
 OBSTACLE = (150, 120, 90)
@@ -249,6 +252,9 @@ class Renderer:
         canvas, pt = self.canvas, self._pt
         world = env.world
         canvas.fill(FLOOR)
+        for patch in world.floor:
+            radius = round(patch.radius * PIXELS_PER_METRE)
+            canvas.circle(PATCH_COLORS[patch.kind], pt(patch.x, patch.y), radius)
         x0, y0, x1, y1 = ARENA_BOUNDS
         for gx in range(math.ceil(x0), math.floor(x1) + 1):
             canvas.line(GRID, pt(gx, y0), pt(gx, y1))
@@ -277,6 +283,9 @@ class Renderer:
         for name, (points, color) in env.trails.items():
             self._polyline(points, color, 2)
             legend.append((name, color))
+        patches = {patch.kind: patch.friction for patch in world.floor}
+        for kind, mu in sorted(patches.items()):
+            legend.append((f"{kind} floor, mu {mu:g}", PATCH_COLORS[kind]))
 
         cfg = robot.cfg
         c, s = math.cos(th), math.sin(th)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -12,6 +13,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from diffdrive_env.config import EnvConfig, make_config
+from diffdrive_env.sim.fleet import draw_floor, draw_robot
 from diffdrive_env.sim.robot import Robot
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, SCENES, Scene, build_scene
 from diffdrive_env.sim.world import World
@@ -183,11 +185,24 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
             raise
 
     def _start_episode(self, options: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
-        scene = build_scene(self.scene_name, self.np_random, self.config.robot.bounding_radius)
+        cfg = self.config
+        if cfg.fleet.fleet:  # a robot of the fleet: from robot_seed if given, else the reset's
+            seed = cfg.fleet.robot_seed
+            fleet_rng = self.np_random if seed is None else np.random.default_rng(seed)
+            drawn = draw_robot(fleet_rng)
+            noise = drawn.pop("encoder_noise_std")
+            cfg = replace(
+                cfg,
+                robot=replace(cfg.robot, **drawn),
+                encoder=replace(cfg.encoder, encoder_noise_std=noise),
+            )
+        scene = build_scene(self.scene_name, self.np_random, cfg.robot.bounding_radius)
+        floor = draw_floor(self.np_random, cfg.floor.floor_patches)
         start = scene.start_pose
         if "start_pose" in options:
             start = _validate_pose(options["start_pose"])
-        self._world = World(self.config, scene, start)
+        self.episode_config = cfg
+        self._world = World(cfg, scene, start, floor)
         self._steps = 0
         self._last_action = (0.0, 0.0)
         self._pose = self._world.robot.pose
@@ -196,9 +211,25 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         obs = self._observe(0.0, 0.0)
         zero = np.zeros(2)
         info = self._info(zero, zero, False, dict.fromkeys(REWARD_TERMS, 0.0))
+        info["robot"] = self._robot_info()
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _robot_info(self) -> dict[str, Any]:
+        """The physical robot and floor of this episode, for analysis (never observed)."""
+        robot = self.episode_config.robot
+        return {
+            "wheel_radius_error": robot.wheel_radius_error,
+            "track_width_error": robot.track_width_error,
+            "motor_gain_error": robot.motor_gain_error,
+            "encoder_noise_std": self.episode_config.encoder.encoder_noise_std,
+            "friction": robot.friction,
+            "floor_patches": [
+                {"x": p.x, "y": p.y, "radius": p.radius, "friction": p.friction}
+                for p in self._world.floor
+            ],
+        }
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._world is None:

@@ -39,6 +39,7 @@ import pymunk
 from pymunk._chipmunk import lib as _lib
 
 from diffdrive_env.config import GRAVITY, RobotConfig
+from diffdrive_env.sim.fleet import FloorPatch, friction_at
 
 ROBOT_COLLISION_TYPE = 1
 ROBOT_CATEGORY = 0b10
@@ -53,8 +54,15 @@ class Robot:
     ``track_width_error`` applied).
     """
 
-    def __init__(self, space: pymunk.Space, cfg: RobotConfig, pose: tuple[float, float, float]):
+    def __init__(
+        self,
+        space: pymunk.Space,
+        cfg: RobotConfig,
+        pose: tuple[float, float, float],
+        floor: tuple[FloorPatch, ...] = (),
+    ):
         self.cfg = cfg
+        self.floor = floor
         self.wheel_radius = cfg.wheel_radius
         self.track_width = cfg.track_width
         self.max_wheel_speed = cfg.max_wheel_speed
@@ -78,7 +86,8 @@ class Robot:
         space.add(self.chassis, self.shape)
 
         # [N] friction per wheel: the drive wheels share drive_load_fraction of the weight.
-        self.max_friction_force = cfg.friction * cfg.drive_load_fraction * m * GRAVITY / 2
+        self.wheel_load = cfg.drive_load_fraction * m * GRAVITY / 2
+        self.max_friction_force = cfg.friction * self.wheel_load
         half_track = self.actual_track / 2
         self.wheels: list[pymunk.Body] = []
         self.grounds: list[pymunk.Body] = []
@@ -122,6 +131,11 @@ class Robot:
         r = (self.radius_l + self.radius_r) / 2
         self._gain = (cfg.wheel_inertia + m * r * r / 2) / cfg.motor_time_constant  # [N m s/rad]
         self._max_torque = cfg.motor_max_torque
+        g_l, g_r = cfg.motor_gain_error
+        self._motors = (  # (gain, torque limit) of each wheel's drive
+            (self._gain * (1 + g_l), cfg.motor_max_torque * (1 + g_l)),
+            (self._gain * (1 + g_r), cfg.motor_max_torque * (1 + g_r)),
+        )
 
         self.omega_l = self.omega_r = 0.0  # [rad/s] actual wheel speeds
         self.angle_l = self.angle_r = 0.0  # [rad] wheel angles, what the encoders count
@@ -144,7 +158,7 @@ class Robot:
         traction_l, traction_r = self._traction_ptrs
         motor_l, motor_r = self._motor_ptrs
         rl, rr, half_track = self.radius_l, self.radius_r, self.actual_track / 2
-        gain, tmax = self._gain, self._max_torque
+        (gain_l, tmax_l), (gain_r, tmax_r) = self._motors
         wl, wr = self.omega_l, self.omega_r
         al, ar = self.angle_l, self.angle_r
         rolling, last_spin = self._rolling_angle, self._last_spin
@@ -159,16 +173,16 @@ class Robot:
         centre = _lib.cpBodyGetPosition(chassis)
         for body in (*self._wheel_ptrs, *self._ground_ptrs):
             set_position(body, centre)
+        if self.floor:
+            self._update_traction(centre.x, centre.y, get_angle(chassis), half_track)
         vl, vr = cmd_l * rl, cmd_r * rr  # [m/s] commanded surface speeds
         for _ in range(substeps):
             # Chipmunk first moves the bodies with the velocities solved last substep, which the
             # current wheel speeds produced: the wheel angles advance with those speeds.
             al += wl * h
             ar += wr * h
-            tl = gain * (cmd_l - wl)
-            tr = gain * (cmd_r - wr)
-            set_max_force(motor_l, min(abs(tl), tmax) / rl)
-            set_max_force(motor_r, min(abs(tr), tmax) / rr)
+            set_max_force(motor_l, min(abs(gain_l * (cmd_l - wl)), tmax_l) / rl)
+            set_max_force(motor_r, min(abs(gain_r * (cmd_r - wr)), tmax_r) / rr)
             # The velocity solved now moves the chassis in the *next* substep, while it turns
             # from angle + spin h to about that + spin h: roll the wheels along the middle of
             # that turn, and put the contact points on that rolling axis.
@@ -192,6 +206,26 @@ class Robot:
         self.omega_l, self.omega_r = wl, wr
         self.angle_l, self.angle_r = al, ar
         self._rolling_angle, self._last_spin = rolling, last_spin
+
+    def _update_traction(self, x: float, y: float, angle: float, half_track: float) -> None:
+        """Each wheel's friction limit from the floor patch under its contact point (once a
+        control period: patches are tens of centimetres, a period moves the robot 4 cm)."""
+        c, s = math.cos(angle), math.sin(angle)
+        for joint, side in zip(self._traction_ptrs, (1.0, -1.0)):
+            mu = friction_at(
+                self.floor, self.cfg.friction, x - side * half_track * s, y + side * half_track * c
+            )
+            _lib.cpConstraintSetMaxForce(joint, mu * self.wheel_load)
+
+    def friction_under_wheels(self) -> tuple[float, float]:
+        """The friction coefficients under the (left, right) contact points now."""
+        x, y, angle = self.pose
+        c, s, h = math.cos(angle), math.sin(angle), self.actual_track / 2
+        base = self.cfg.friction
+        return (
+            friction_at(self.floor, base, x - h * s, y + h * c),
+            friction_at(self.floor, base, x + h * s, y - h * c),
+        )
 
     @property
     def pose(self) -> tuple[float, float, float]:

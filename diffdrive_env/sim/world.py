@@ -6,6 +6,7 @@ import numpy as np
 import pymunk
 
 from diffdrive_env.config import EnvConfig
+from diffdrive_env.sim.fleet import FloorPatch
 from diffdrive_env.sim.robot import ROBOT_COLLISION_TYPE, Robot
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, Scene, wall_boxes
 from diffdrive_env.sim.sensors import Encoders, RangeSensor, arena_edges, polygon_edges
@@ -22,9 +23,16 @@ class World:
         ValueError: if the start pose puts the robot outside the arena or into an obstacle.
     """
 
-    def __init__(self, cfg: EnvConfig, scene: Scene, start_pose: tuple[float, float, float]):
+    def __init__(
+        self,
+        cfg: EnvConfig,
+        scene: Scene,
+        start_pose: tuple[float, float, float],
+        floor: tuple[FloorPatch, ...] = (),
+    ):
         self.cfg = cfg
         self.scene = scene
+        self.floor = floor
         self.space = pymunk.Space()
         self.space.iterations = 20
         # pymunk's defaults are for pixels: 0.1 units of allowed overlap would be 10 cm here.
@@ -39,7 +47,7 @@ class World:
             shape.filter = pymunk.ShapeFilter(categories=STATIC_CATEGORY)
             self.space.add(shape)
 
-        self.robot = Robot(self.space, cfg.robot, start_pose)
+        self.robot = Robot(self.space, cfg.robot, start_pose, floor)
         self._check_start(start_pose)
         edges = arena_edges(ARENA_BOUNDS)
         if scene.obstacles:

@@ -26,9 +26,10 @@ INFO_KEYS = {
 
 
 @pytest.mark.parametrize("env_id", diffdrive_env.ENV_IDS)
+@pytest.mark.parametrize("preset", ["default", "ideal", "realistic"])
 @pytest.mark.parametrize("scene", ["paper", "clutter", "empty"])
-def test_gymnasium_check_env_without_warnings(env_id, scene):
-    env = gym.make(env_id, scene=scene)
+def test_gymnasium_check_env_without_warnings(env_id, scene, preset):
+    env = gym.make(env_id, scene=scene, preset=preset)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped, skip_render_check=True)
@@ -99,12 +100,14 @@ def _assert_same(a: dict, b: dict) -> None:
             np.testing.assert_array_equal(ia[key], ib[key], err_msg=key)
 
 
-def test_same_seed_same_numbers_bit_for_bit():
+@pytest.mark.parametrize("preset", ["default", "realistic"])
+def test_same_seed_same_numbers_bit_for_bit(preset):
     actions = np.random.default_rng(7).uniform(-1, 1, (1000, 2))
-    a = rollout(gym.make("DiffDrive-v0", scene="clutter"), actions, seed=42)
-    b = rollout(gym.make("DiffDrive-v0", scene="clutter"), actions, seed=42)
+    a = rollout(gym.make("DiffDrive-v0", scene="clutter", preset=preset), actions, seed=42)
+    b = rollout(gym.make("DiffDrive-v0", scene="clutter", preset=preset), actions, seed=42)
     _assert_same(a, b)
-    c = rollout(gym.make("DiffDrive-v0", scene="clutter"), actions, seed=43)
+    assert a["infos"][0]["robot"] == b["infos"][0]["robot"]
+    c = rollout(gym.make("DiffDrive-v0", scene="clutter", preset=preset), actions, seed=43)
     assert not np.array_equal(a["poses"], c["poses"])
 
 
@@ -116,10 +119,11 @@ def _continue(env, actions):
     return out
 
 
+@pytest.mark.parametrize("preset", ["default", "realistic"])
 @pytest.mark.parametrize("copier", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))])
 @pytest.mark.parametrize("against_wall", [False, True])
-def test_copy_mid_episode_continues_identically(copier, against_wall):
-    env = gym.make("DiffDrive-v0", scene="empty" if against_wall else "clutter")
+def test_copy_mid_episode_continues_identically(copier, against_wall, preset):
+    env = gym.make("DiffDrive-v0", scene="empty" if against_wall else "clutter", preset=preset)
     options = {"start_pose": [2.3, 0.0, 0.0]} if against_wall else None
     env.reset(seed=3, options=options)
     rng = np.random.default_rng(0)

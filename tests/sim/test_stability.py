@@ -99,6 +99,7 @@ def _ratio_inertia(ratio: float, mass: float = 4.0, radius: float = 0.05) -> flo
 FUZZ_CONFIGS = {
     "default": {},
     "ideal": {"preset": "ideal"},
+    "realistic": {"preset": "realistic", "floor_patches": 8},
     "ice": {"friction": FRICTION_RANGE[0]},
     "heavy-no-slip": {"friction": math.inf, "mass": MASS_RANGE[1]},
     "light-grippy": {"friction": FRICTION_RANGE[1], "mass": MASS_RANGE[0]},
@@ -136,7 +137,7 @@ def _commands(rng: np.random.Generator, steps: int) -> np.ndarray:
 @pytest.mark.parametrize("scene", ["clutter", "paper"])
 @pytest.mark.parametrize("name", list(FUZZ_CONFIGS))
 def test_fuzzed_commands_stay_finite_bounded_and_inside(name, scene):
-    # 14 configurations x 2 scenes x 3600 steps: about 100,000 fuzzed steps in all.
+    # 15 configurations x 2 scenes x 3600 steps: about 108,000 fuzzed steps in all.
     kwargs = dict(FUZZ_CONFIGS[name])
     env = gym.make("DiffDrive-v0", scene=scene, max_episode_steps=None, **kwargs)
     rng = np.random.default_rng(zlib.crc32(f"{name}/{scene}".encode()))

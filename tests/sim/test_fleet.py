@@ -1,0 +1,129 @@
+"""Realistic robots: drawn from a fleet per reset, reported in info, calibratable; floor patches."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from baselines.scripted import ScriptedAvoider
+from deduction import DeadReckoning, calibrate, umbmark
+from diffdrive_env.rendering import PATCH_COLORS
+from diffdrive_env.sim import fleet
+
+
+def test_fleet_robot_is_drawn_from_the_reset_seed_and_reported_at_reset():
+    env = gym.make("DiffDrive-v0", preset="realistic")
+    robots = [env.reset(seed=s)[1]["robot"] for s in (0, 1, 0)]
+    assert robots[0] == robots[2] and robots[0] != robots[1]
+    assert robots[0]["wheel_radius_error"] != (0.0, 0.0)
+    physical = env.unwrapped.world.robot
+    assert physical.wheel_radius == 0.05 and physical.track_width == 0.2  # nominal, as told
+    e_l, e_r = robots[2]["wheel_radius_error"]
+    assert physical.radius_l == pytest.approx(0.05 * (1 + e_l))
+    assert physical.actual_track == pytest.approx(0.2 * (1 + robots[2]["track_width_error"]))
+    _, _, _, _, info = env.step(np.zeros(2))
+    assert "robot" not in info  # at reset only, and never in the observation
+
+
+def test_robot_seed_keeps_one_robot_while_the_floor_changes():
+    env = gym.make("DiffDrive-v0", preset="realistic", robot_seed=7)
+    a, b = (env.reset(seed=s)[1]["robot"] for s in (1, 2))
+    for key in ("wheel_radius_error", "track_width_error", "motor_gain_error"):
+        assert a[key] == b[key]
+    assert a["floor_patches"] != b["floor_patches"]
+
+
+def test_fleet_draws_have_the_documented_spread():
+    draws = [fleet.draw_robot(np.random.default_rng(s)) for s in range(400)]
+    diff = np.array([d["wheel_radius_error"][1] - d["wheel_radius_error"][0] for d in draws])
+    track = np.array([d["track_width_error"] for d in draws])
+    assert np.std(diff) == pytest.approx(fleet.RADIUS_DIFF_SD, rel=0.15)
+    assert np.std(track) == pytest.approx(fleet.TRACK_WIDTH_SD, rel=0.15)
+    assert np.abs(track).max() <= fleet.TRACK_WIDTH_CLIP
+    noise = [d["encoder_noise_std"] for d in draws]
+    assert fleet.ENCODER_NOISE_RANGE[0] <= min(noise) <= max(noise) <= fleet.ENCODER_NOISE_RANGE[1]
+
+
+def test_scripted_avoider_drifts_by_realistic_percents_that_differ_between_robots():
+    drifts = []
+    for seed in range(8):
+        env = DeadReckoning(gym.make("DiffDrive-v0", scene="paper", preset="realistic"))
+        controller, (obs, _) = ScriptedAvoider(), env.reset(seed=seed)
+        for _ in range(1000):
+            action, _ = controller.predict(obs)
+            obs, _, _, _, info = env.step(action)
+        drifts.append(100 * info["odometry"]["drift_ratio"])
+    # README: median 2-4 % of the path (default robot: 0.03-0.05 %), 0.4-10 % over robots.
+    assert 1.0 < np.median(drifts) < 5.0
+    assert max(drifts) > 3 * min(drifts)
+
+
+def _figure_eight(env, seed=0):
+    """Contact-free figure eights around the empty arena's centre: left and right turns."""
+    wrapped = DeadReckoning(env)
+    wrapped.reset(seed=seed, options={"start_pose": [0.0, 0.0, 0.0]})
+    for k in range(800):
+        left = (k // 100) % 2 == 0
+        wrapped.step(np.array([0.3, 0.5]) if left else np.array([0.5, 0.3]))
+    return wrapped.trajectory()
+
+
+@pytest.mark.parametrize("robot_seed", [0, 3, 6])
+def test_calibrate_and_umbmark_recover_a_drawn_robot_within_half_a_percent(robot_seed):
+    env = gym.make(
+        "DiffDrive-v0", scene="empty", preset="realistic", robot_seed=robot_seed, floor_patches=0
+    )
+    _, info = env.reset(seed=0)
+    robot = info["robot"]
+    true_r = np.array([0.05 * (1 + e) for e in robot["wheel_radius_error"]])
+    true_track = 0.2 * (1 + robot["track_width_error"])
+    for result in (calibrate(_figure_eight(env)), umbmark(env).calibration):
+        assert np.abs(np.array(result.wheel_radius) / true_r - 1).max() < 0.005
+        assert abs(result.track_width / true_track - 1) < 0.005
+
+
+def test_full_throttle_slips_on_polished_floor_where_a_ramp_does_not():
+    env = gym.make("DiffDrive-v0", scene="empty", preset="realistic", robot_seed=0)
+    _, info = env.reset(seed=4)  # this floor has a polished disc of radius 0.87 m at (0.06, 2.38)
+    patch = next(p for p in info["robot"]["floor_patches"] if p["friction"] == 0.2)
+    start = [patch["x"] - 0.5 * patch["radius"], patch["y"], 0.0]
+
+    def slip(commands):
+        env.reset(seed=4, options={"start_pose": start})
+        robot = env.unwrapped.robot
+        assert robot.friction_under_wheels() == (0.2, 0.2)
+        x0, rolled0 = robot.pose[0], robot.angle_l * robot.radius_l + robot.angle_r * robot.radius_r
+        for c in commands:
+            env.step(np.array([c, c]))
+        rolled = (robot.angle_l * robot.radius_l + robot.angle_r * robot.radius_r - rolled0) / 2
+        return rolled - (robot.pose[0] - x0)
+
+    full, ramped = slip([1.0] * 20), slip(np.linspace(0.05, 1.0, 20))
+    assert full > 0.10  # README: 13 cm of wheel travel lost in the first second
+    assert ramped < 0.001
+
+
+def test_floor_patches_are_drawn_under_the_scene():
+    env = gym.make("DiffDrive-v0", scene="empty", preset="realistic", render_mode="rgb_array")
+    _, info = env.reset(seed=4)
+    renderer_frame = env.render()
+    base = env.unwrapped
+    renderer = base._renderer
+    for patch in info["robot"]["floor_patches"]:
+        # a point inside the patch, off the grid lines and away from the robot
+        x, y = patch["x"] + 0.27 * patch["radius"], patch["y"] + 0.23 * patch["radius"]
+        if math.hypot(x - base.robot.pose[0], y - base.robot.pose[1]) < 0.5:
+            continue
+        col, row = renderer.to_px(x, y)
+        kind = "polished" if patch["friction"] < 0.6 else "rug"
+        assert tuple(renderer_frame[row, col]) == PATCH_COLORS[kind]
+
+
+def test_fleet_settings_that_cannot_mean_anything_are_refused():
+    with pytest.raises(ValueError, match="track_width_error: a fleet robot"):
+        gym.make("DiffDrive-v0", preset="realistic", track_width_error=0.01)
+    with pytest.raises(ValueError, match="floor_patches need a finite friction"):
+        gym.make("DiffDrive-v0", preset="ideal", floor_patches=2)
+    with pytest.raises(ValueError, match="robot_seed must be an int"):
+        gym.make("DiffDrive-v0", preset="realistic", robot_seed=-1)
