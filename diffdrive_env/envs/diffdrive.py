@@ -101,6 +101,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    reward_terms: tuple[str, ...] = ("progress", "collision", "spin", "jerk")
 
     def __init__(
         self,
@@ -208,9 +209,11 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         self._pose = self._world.robot.pose
         self.trails = {}
         self._trail = [self._pose[:2]]
+        self._task_reset()
         obs = self._observe(0.0, 0.0)
         zero = np.zeros(2)
-        info = self._info(zero, zero, False, dict.fromkeys(REWARD_TERMS, 0.0))
+        info = self._info(zero, zero, False, dict.fromkeys(self.reward_terms, 0.0))
+        self._task_info(info)
         info["robot"] = self._robot_info()
         if self.render_mode == "human":
             self.render()
@@ -257,26 +260,47 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         self._trail.append(pose[:2])
         wl, wr = world.encoders.measure(robot.angle_l, robot.angle_r, self._dt, self.np_random)
 
+        rewards, terminated = self._task_step((x0, y0, th0), (a_l, a_r), collision, (wl, wr))
+        reward = sum(rewards.values())
+        obs = self._observe(wl, wr)
+        info = self._info(np.array((wl, wr)), np.array((cmd_l, cmd_r)), collision, rewards)
+        self._task_info(info)
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), terminated, False, info
+
+    # -- the task: roaming (DiffDriveNav-v0 overrides these three) ------------------------------
+    def _task_reset(self) -> None:
+        """Set up a new episode's task: after the world exists, before the first observation."""
+
+    def _task_step(
+        self,
+        prev: tuple[float, float, float],
+        action: tuple[float, float],
+        collision: bool,
+        measured: tuple[float, float],
+    ) -> tuple[dict[str, float], bool]:
+        """The named reward terms of one step and whether the episode terminates."""
+        x0, y0, th0 = prev
+        pose = self._pose
         rcfg = self.config.reward
         turn = pose[2] - th0
         turn = (turn + math.pi) % (2 * math.pi) - math.pi
         mid = th0 + turn / 2
         forward = (pose[0] - x0) * math.cos(mid) + (pose[1] - y0) * math.sin(mid)
+        a_l, a_r = action
         jerk = (a_l - self._last_action[0]) ** 2 + (a_r - self._last_action[1]) ** 2
-        self._last_action = (a_l, a_r)
+        self._last_action = action
         rewards = {
             "progress": rcfg.progress_weight * forward,
             "collision": -rcfg.collision_penalty if collision else 0.0,
             "spin": -rcfg.spin_penalty * abs(turn),
             "jerk": -rcfg.jerk_penalty * jerk,
         }
-        reward = rewards["progress"] + rewards["collision"] + rewards["spin"] + rewards["jerk"]
-        terminated = bool(collision and rcfg.terminate_on_collision)
-        obs = self._observe(wl, wr)
-        info = self._info(np.array((wl, wr)), np.array((cmd_l, cmd_r)), collision, rewards)
-        if self.render_mode == "human":
-            self.render()
-        return obs, float(reward), terminated, False, info
+        return rewards, bool(collision and rcfg.terminate_on_collision)
+
+    def _task_info(self, info: dict[str, Any]) -> None:
+        """Add the task's entries to a reset's or step's info."""
 
     def _observe(self, wl: float, wr: float) -> np.ndarray:
         x, y, th = self._pose
@@ -360,7 +384,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         self._np_random_seed = state["seed"]
 
 
-REWARD_TERMS = ("progress", "collision", "spin", "jerk")
+REWARD_TERMS = DiffDriveEnv.reward_terms
 
 
 def _validate_pose(pose: Any) -> tuple[float, float, float]:
