@@ -24,7 +24,8 @@ CHASSIS_SIZE_RANGE = (0.05, 1.0)  # [m] length and width of the collision box
 FRICTION_RANGE = (0.01, 1e6)  # [-] finite mu; math.inf is accepted too (no slip)
 MOTOR_TORQUE_RANGE = (0.01, 100.0)  # [N m] per wheel
 MOTOR_TIME_CONSTANT_RANGE = (0.001, 10.0)  # [s]
-WHEEL_MASS_RATIO_RANGE = (0.002, 10.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+WHEEL_MASS_RATIO_RANGE = (0.002, 3.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+MAX_STALL_FORCE_PER_WEIGHT = 10.0  # [-] both motors' stall force 2 T / r over m g
 MAX_SUBSTEP_TRAVEL = 0.025  # [m] top speed x physics step: keeps contacts from tunnelling
 
 
@@ -133,6 +134,14 @@ class RobotConfig:
                 f"wheel_inertia / wheel_radius**2 (the wheels' inertia at the tyre, "
                 f"{self.wheel_inertia / self.wheel_radius**2:.4g} kg) must be {low} to {high} "
                 f"times mass ({self.mass} kg), got {ratio:.4g} times: change wheel_inertia"
+            )
+        stall = 2 * self.motor_max_torque / self.wheel_radius / (self.mass * GRAVITY)
+        if stall > MAX_STALL_FORCE_PER_WEIGHT:
+            raise ValueError(
+                f"motor_max_torque {self.motor_max_torque} N m gives a stall force (2 T / r) of "
+                f"{stall:.3g} times the robot's weight; at most {MAX_STALL_FORCE_PER_WEIGHT:g} "
+                "times is accepted (contacts cannot hold more): lower motor_max_torque or raise "
+                "mass"
             )
         for name in ("wheel_radius_error", "motor_gain_error"):
             object.__setattr__(self, name, _error_pair(getattr(self, name), name))

@@ -1,4 +1,10 @@
-"""One seeded benchmark episode of one controller, and in-memory evaluation for training."""
+"""One seeded benchmark episode: the env, the deduction and the metrics, driven step by step.
+
+The episode lives in the benchmark's own (trusted) process; the controller only ever sees an
+observation and returns an action, in-process (``run_episode``, used by training) or from a
+worker process (``baselines.benchmark.runner``), so it can neither read nor change how it is
+measured.
+"""
 
 from __future__ import annotations
 
@@ -13,8 +19,12 @@ from baselines.metrics import episode_metrics, summarise
 from deduction import DeadReckoning
 
 
-def _checked_action(action: Any) -> np.ndarray:
-    arr = np.asarray(action, dtype=np.float64)
+def checked_action(action: Any) -> np.ndarray:
+    """A controller's action as float64 (2,), or a ValueError saying what is wrong with it."""
+    arr = np.asarray(action)
+    if arr.dtype.kind not in "biuf":
+        raise ValueError(f"predict returned an action of dtype {arr.dtype}, expected real numbers")
+    arr = arr.astype(np.float64)
     if arr.shape != (2,):
         raise ValueError(f"predict returned an action of shape {arr.shape}, expected (2,)")
     if not np.isfinite(arr).all():
@@ -22,75 +32,110 @@ def _checked_action(action: Any) -> np.ndarray:
     return arr
 
 
-def _reason(e: BaseException) -> str:
+def reason(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}"
 
 
-def run_episode(task: dict[str, Any], controller: Any = None) -> dict[str, Any]:
-    """One seeded episode of one controller; never raises for the controller's faults.
+class Episode:
+    """The measured side of one episode: ``reset()`` gives the first observation, ``step`` takes
+    an action and gives the next one (None when the episode is over), ``result()`` the record."""
 
-    The controller is built from ``task["spec"]`` (so that worker processes can rebuild it)
-    unless one is given. Whatever the controller does wrong (its factory, ``reset`` or
-    ``predict`` raises, even ``SystemExit``; a bad action) fails this episode with the reason;
-    only ``KeyboardInterrupt`` goes through.
-    """
-    scene, seed, steps = task["scene"], task["seed"], task["steps"]
-    result: dict[str, Any] = {"controller": task["name"], "scene": scene, "seed": seed}
-    try:
-        if controller is None:
-            controller = load_controller(task["spec"])
-        if callable(getattr(controller, "reset", None)):
-            controller.reset(seed)
-    except KeyboardInterrupt:
-        raise
-    except BaseException as e:  # noqa: BLE001 - recorded, the run goes on
-        result.update(status="failed", reason=f"building the controller: {_reason(e)}", step=0)
-        return result
-    env = DeadReckoning(
-        gym.make("DiffDrive-v0", scene=scene, max_episode_steps=steps),
-        method=task["method"],
-        source=task["source"],
-    )
-    try:
-        obs, info = env.reset(seed=seed)
-        base = env.unwrapped
-        total, actions, clearance = 0.0, [], float("inf")
-        state, start = None, np.ones((1,), dtype=bool)
-        for _ in range(steps):
-            try:
-                raw, state = controller.predict(
-                    obs, state=state, episode_start=start, deterministic=True
-                )
-                action = _checked_action(raw)
-            except KeyboardInterrupt:
-                raise
-            except BaseException as e:  # noqa: BLE001 - recorded, the run goes on
-                result.update(status="failed", reason=_reason(e), step=len(actions))
-                return result
-            start = np.zeros((1,), dtype=bool)
-            actions.append(np.clip(action, -1.0, 1.0))
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += reward
-            clearance = min(clearance, float(base.world.sensor.cast(*base.robot.pose).min()))
-            if terminated or truncated:
-                break
-        traj = env.trajectory()
-        result["status"] = "ok"
-        result["metrics"] = _rounded(
-            episode_metrics(
+    def __init__(self, task: dict[str, Any]):
+        self.task = task
+        self.env = DeadReckoning(
+            gym.make("DiffDrive-v0", scene=task["scene"], max_episode_steps=task["steps"]),
+            method=task["method"],
+            source=task["source"],
+        )
+        self.total, self.actions, self.clearance = 0.0, [], float("inf")
+
+    def reset(self) -> np.ndarray:
+        obs, _ = self.env.reset(seed=self.task["seed"])
+        return obs
+
+    def step(self, action: np.ndarray) -> np.ndarray | None:
+        self.actions.append(np.clip(action, -1.0, 1.0))
+        obs, reward, terminated, truncated, _ = self.env.step(action)
+        self.total += reward
+        base = self.env.unwrapped
+        self.clearance = min(self.clearance, float(base.world.sensor.cast(*base.robot.pose).min()))
+        done = terminated or truncated or len(self.actions) >= self.task["steps"]
+        return None if done else obs
+
+    def result(self, failure: str | None = None) -> dict[str, Any]:
+        """The episode's record (closes the env): its metrics, or the failure and its step."""
+        task = self.task
+        out: dict[str, Any] = {
+            "controller": task["name"],
+            "scene": task["scene"],
+            "seed": task["seed"],
+        }
+        try:
+            if failure is not None:
+                out.update(status="failed", reason=failure, step=len(self.actions))
+                return out
+            base = self.env.unwrapped
+            traj = self.env.trajectory()
+            metrics = episode_metrics(
                 traj,
-                total,
-                np.array(actions),
-                clearance,
+                self.total,
+                np.array(self.actions),
+                self.clearance,
                 base.robot.bounding_radius,
                 base.robot.max_wheel_speed,
             )
-        )
-        if task.get("keep_trajectory"):
-            result["trajectory"] = traj
-        return result
-    finally:
-        env.close()
+            out.update(status="ok", metrics=_rounded(metrics))
+            if task.get("keep_trajectory"):
+                out["trajectory"] = traj
+            return out
+        finally:
+            self.env.close()
+
+
+def failed_result(task: dict[str, Any], failure: str) -> dict[str, Any]:
+    """The record of an episode that failed before it started."""
+    return {
+        "controller": task["name"],
+        "scene": task["scene"],
+        "seed": task["seed"],
+        "status": "failed",
+        "reason": failure,
+        "step": 0,
+    }
+
+
+def run_episode(task: dict[str, Any], controller: Any = None) -> dict[str, Any]:
+    """One episode with an in-process controller (built from ``task["spec"]`` unless given);
+    whatever the controller does wrong fails the episode with the reason, it never raises
+    (``KeyboardInterrupt`` aside). The benchmark runs controllers in worker processes instead."""
+    stage = "building the controller"
+    try:
+        if controller is None:
+            controller = load_controller(task["spec"])
+        stage = "reset(seed)"
+        if callable(getattr(controller, "reset", None)):
+            controller.reset(task["seed"])
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # noqa: BLE001 - recorded, the run goes on
+        return failed_result(task, f"{stage}: {reason(e)}")
+    episode = Episode(task)
+    obs = episode.reset()
+    state, start = None, np.ones((1,), dtype=bool)
+    while obs is not None:
+        try:
+            raw, state = controller.predict(
+                obs, state=state, episode_start=start, deterministic=True
+            )
+            action = checked_action(raw)
+        except KeyboardInterrupt:
+            episode.env.close()
+            raise
+        except BaseException as e:  # noqa: BLE001 - recorded, the run goes on
+            return episode.result(reason(e))
+        start = np.zeros((1,), dtype=bool)
+        obs = episode.step(action)
+    return episode.result()
 
 
 def _rounded(metrics: dict[str, float | None]) -> dict[str, float | None]:

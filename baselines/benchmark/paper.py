@@ -10,7 +10,7 @@ import gymnasium as gym
 
 import diffdrive_env  # noqa: F401  (registers the ids)
 from baselines.benchmark.report import write_episode_files
-from baselines.benchmark.run import prepare_output
+from baselines.benchmark.run import prepare_output, write_record
 from baselines.metrics import RPE_SEGMENT_M
 from deduction import DeadReckoning
 
@@ -29,6 +29,13 @@ def run_paper(steps: int, out: Path, seed: int = 0, progress: bool = True) -> di
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     prepare_output(out)
+    files = [
+        "paper_true.tum",
+        "paper_deduced.tum",
+        "paper_replication.png",
+        "paper_replication.json",
+    ]
+    write_record(out, {"tool": "paper", "status": "running", "steps": steps, "files": files})
     env = DeadReckoning(
         gym.make("DiffDrive-v0", scene="paper", max_episode_steps=steps), method="paper"
     )
@@ -73,6 +80,7 @@ def run_paper(steps: int, out: Path, seed: int = 0, progress: bool = True) -> di
         extra={"deduced (exact)": exact},
     )
     (out / "paper_replication.json").write_text(json.dumps(result, indent=2) + "\n")
+    write_record(out, {"tool": "paper", "status": "complete", "steps": steps, "files": files})
     return result
 
 

@@ -8,57 +8,61 @@ import time
 from pathlib import Path
 from typing import Any
 
+from baselines.benchmark import runner
 from baselines.benchmark.controllers import ControllerSpecError, folder_name
 from baselines.benchmark.protocol import episode_tasks, protocol_text
 from baselines.benchmark.report import leaderboard, render_markdown, write_episode_files
-from baselines.benchmark.runner import Supervisor
 
 DEFAULT_EPISODE_TIMEOUT = 300.0  # [s] wall clock per episode (a builtin needs well under 1 s)
-RUN_RECORD = "run.json"  # marks a folder as a diffdrive-bench output; says how far the run got
-OUR_FILES = (RUN_RECORD, "leaderboard.json", "episodes.jsonl", "paper_replication.json")
+RUN_RECORD = "run.json"  # marks a folder as this tool's output and says how far the run got
+RUN_FILES = {RUN_RECORD, "leaderboard.json", "leaderboard.md", "episodes.jsonl"}
 
 
 class OutputFolderError(ValueError):
     """An ``--out`` folder that a run may not write into."""
 
 
+def _earlier_run(out: Path) -> bool:
+    """Whether every entry of ``out`` was written by an earlier run of this tool: its record
+    names the tool, and nothing else is in the folder but the files and folders it wrote."""
+    try:
+        record = json.loads((out / RUN_RECORD).read_text())
+    except (OSError, ValueError):
+        return False
+    if not isinstance(record, dict) or record.get("tool") not in ("diffdrive-bench", "paper"):
+        return False
+    ours = set(RUN_FILES) | set(record.get("folders", [])) | set(record.get("files", []))
+    return all(entry.name in ours for entry in out.iterdir())
+
+
 def prepare_output(out: Path) -> None:
     """Make ``out`` an empty folder for this run.
 
-    A folder that an earlier run of this tool wrote (it holds one of ``OUR_FILES``) is replaced
-    whole, so that every file in it belongs to the new run; any other non-empty folder is refused
-    rather than mixed with or deleted.
+    A folder that an earlier run of this tool wrote (its ``run.json`` says so and it holds
+    nothing else) is replaced whole, so that every file in it belongs to the new run; any other
+    non-empty folder, and a symbolic link, is refused rather than mixed with or deleted.
     """
+    if out.is_symlink():
+        raise OutputFolderError(f"--out {str(out)!r} is a symbolic link: give the folder itself")
     if out.exists() and not out.is_dir():
         raise OutputFolderError(f"--out {str(out)!r} is a file, not a folder")
     if out.exists() and any(out.iterdir()):
-        if not any((out / name).exists() for name in OUR_FILES):
+        if not _earlier_run(out):
             raise OutputFolderError(
-                f"--out {str(out)!r} is not empty and holds no earlier diffdrive-bench run "
-                f"(none of {', '.join(OUR_FILES)}): choose a new or empty folder"
+                f"--out {str(out)!r} is not empty and is not the output of an earlier "
+                f"diffdrive-bench run (a {RUN_RECORD} naming this tool, and nothing else): "
+                "choose a new or empty folder"
             )
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
 
 
-def check_specs(
-    specs: list[str], workers: int = 1, timeout: float = DEFAULT_EPISODE_TIMEOUT
-) -> None:
-    """Build every controller once in a worker process (a factory that crashes or exits cannot
-    take this process down); raise ``ControllerSpecError`` naming each bad spec."""
-    with Supervisor(min(workers, len(specs)), timeout) as supervisor:
-        _check(supervisor, specs)
-
-
-def _check(supervisor: Supervisor, specs: list[str]) -> None:
-    errors = {}
-    for index, message, failure in supervisor.map("check", specs):
-        if failure is not None:
-            message = f"controller {specs[index]!r}: building it ended its process: {failure}"
-        if message is not None:
-            errors[index] = message
+def check_specs(specs: list[str]) -> None:
+    """Build every controller once, each in a worker process (a factory that crashes, exits or
+    hangs cannot take this process down); raise ``ControllerSpecError`` naming each bad spec."""
+    errors = runner.check_specs(specs)
     if errors:
-        raise ControllerSpecError("\n".join(errors[i] for i in sorted(errors)))
+        raise ControllerSpecError("\n".join(errors[s] for s in specs if s in errors))
     names = [folder_name(s) for s in specs]
     if len(set(names)) != len(names):
         raise ControllerSpecError(f"two controllers map to one output folder: {names}")
@@ -82,58 +86,52 @@ def run_benchmark(
 
     specs = list(dict.fromkeys(specs))
     tasks = episode_tasks(specs, protocol)
-    with Supervisor(min(workers, len(tasks)), episode_timeout) as supervisor:
-        _check(supervisor, specs)
-        prepare_output(out)
-        record = {
-            "status": "running",
-            "protocol_text": protocol_text(protocol),
-            "controllers": specs,
-            "episodes_total": len(tasks),
-            "episodes_done": 0,
-        }
-        _write_record(out, record)
-        episodes: dict[str, list[dict[str, Any]]] = {spec: [] for spec in specs}
-        started = time.perf_counter()
-        try:
-            with open(out / "episodes.jsonl", "w") as log:
-                bar = tqdm(
-                    total=len(tasks), unit="episode", disable=not progress, desc="diffdrive-bench"
-                )
-                for index, result, failure in supervisor.map("episode", tasks):
-                    task = tasks[index]
-                    if failure is not None:
-                        result = {
-                            "controller": task["name"],
-                            "scene": task["scene"],
-                            "seed": task["seed"],
-                            "status": "failed",
-                            "reason": failure,
-                        }
-                    traj = result.pop("trajectory", None)
-                    if traj is not None:
-                        write_episode_files(
-                            out / folder_name(result["controller"]),
-                            traj,
-                            f"{task['name']}: {task['scene']} scene, seed {task['seed']}",
-                        )
-                    episodes[result["controller"]].append(result)
-                    log.write(json.dumps(result, sort_keys=True) + "\n")
-                    log.flush()
-                    record["episodes_done"] += 1
-                    bar.update(1)
-                bar.close()
-        except BaseException:
-            record["status"] = "interrupted"
-            _write_record(out, record)
-            raise
+    check_specs(specs)
+    prepare_output(out)
+    record = {
+        "tool": "diffdrive-bench",
+        "status": "running",
+        "protocol_text": protocol_text(protocol),
+        "controllers": specs,
+        "folders": [folder_name(s) for s in specs],
+        "episodes_total": len(tasks),
+        "episodes_done": 0,
+    }
+    write_record(out, record)
+    episodes: dict[str, list[dict[str, Any]]] = {spec: [] for spec in specs}
+    started = time.perf_counter()
+    try:
+        with open(out / "episodes.jsonl", "w") as log:
+            bar = tqdm(
+                total=len(tasks), unit="episode", disable=not progress, desc="diffdrive-bench"
+            )
+            for index, result in runner.run_episodes(tasks, workers, episode_timeout):
+                task = tasks[index]
+                traj = result.pop("trajectory", None)
+                if traj is not None:
+                    write_episode_files(
+                        out / folder_name(task["name"]),
+                        traj,
+                        f"{task['name']}: {task['scene']} scene, seed {task['seed']}",
+                    )
+                episodes[task["name"]].append(result)
+                log.write(json.dumps(result, sort_keys=True) + "\n")
+                log.flush()
+                record["episodes_done"] += 1
+                bar.update(1)
+            bar.close()
+    except BaseException:
+        record["status"] = "interrupted"
+        write_record(out, record)
+        raise
     board = leaderboard(specs, episodes, protocol)
     (out / "leaderboard.json").write_text(json.dumps(board, indent=2, sort_keys=True) + "\n")
     (out / "leaderboard.md").write_text(render_markdown(board))
     record.update(status="complete", seconds=round(time.perf_counter() - started, 1))
-    _write_record(out, record)
+    write_record(out, record)
     return board
 
 
-def _write_record(out: Path, record: dict[str, Any]) -> None:
+def write_record(out: Path, record: dict[str, Any]) -> None:
+    """Write the run record that marks ``out`` as this tool's."""
     (out / RUN_RECORD).write_text(json.dumps(record, indent=2) + "\n")

@@ -1,65 +1,57 @@
-"""Episodes in supervised worker processes: no controller can hang, kill or end the run.
+"""Episodes with their controllers in supervised worker processes.
 
-Each worker is a spawned process that runs one task at a time. The parent waits on the workers'
-pipes and process sentinels together, so it notices at once when a worker dies (``os._exit``,
-a segfault, an out-of-memory kill) and fails just the task it held, with the exit code; a task
-that runs longer than its time limit has its worker killed and fails with that reason. A dead or
-killed worker is replaced and the run goes on. Workers ignore Ctrl-C; the parent shuts them down.
+The benchmark's process keeps everything that measures: the env, the deduction, the metrics.
+Each controller runs in a worker process of its own (``controller_process``), one spec per
+worker, so controllers never share a process; the two exchange only bytes (an observation out,
+an action back). The parent waits on all workers' pipes and process sentinels at once, so it
+notices at once when a worker dies (``os._exit``, a segfault, an out-of-memory kill) and fails
+just the episode it was in, with the exit code or signal; an episode that runs past its time
+limit has its worker's process group killed and fails with that reason; a message that breaks
+the protocol fails the episode too. A lost worker is replaced and the run goes on. At the end
+every worker's process group is killed, so processes a controller started do not outlive the run.
+
+Not a security sandbox: a controller is code running as the same user, so one that sets out to
+kill the benchmark's process by its id can; run controllers you do not trust in a container.
 """
 
 from __future__ import annotations
 
 import collections
 import multiprocessing
+import os
 import signal
 import time
 from collections.abc import Iterator
-from multiprocessing.connection import Connection, wait
+from multiprocessing.connection import wait
 from typing import Any
 
-START_TIMEOUT = 120.0  # [s] for a fresh worker to import everything and report ready
+import numpy as np
+
+from baselines.benchmark.controller_process import MAX_MESSAGE, serve
+from baselines.benchmark.episode import Episode, failed_result
+
+BUILD_TIMEOUT = 120.0  # [s] for a worker to start, import and build its controller when checking
 
 
-def _serve(conn: Connection) -> None:
-    """Worker main loop: ``("episode", task)`` or ``("check", spec)`` in, ``(index, result)``
-    out; ``None`` ends it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from baselines.benchmark.controllers import ControllerSpecError, load_controller
-    from baselines.benchmark.episode import run_episode
+class Worker:
+    """A controller process for one spec, and the pipe to it."""
 
-    conn.send("ready")
-    while True:
-        message = conn.recv()
-        if message is None:
-            return
-        index, kind, payload = message
-        if kind == "episode":
-            result: Any = run_episode(payload)
-        else:
-            try:
-                load_controller(payload)
-                result = None
-            except ControllerSpecError as e:
-                result = str(e)
-        conn.send((index, result))
-
-
-class _Worker:
-    def __init__(self, ctx: Any):
+    def __init__(self, ctx: Any, spec: str):
+        self.spec = spec
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_serve, args=(child,), daemon=True)
+        self.process = ctx.Process(target=serve, args=(child, spec), daemon=True)
         self.process.start()
         child.close()
         self.ready = False
-        self.started = time.monotonic()
-        self.job: tuple[int, Any] | None = None  # (index, payload) being run
 
-    def assign(self, index: int, kind: str, payload: Any) -> None:
-        self.conn.send((index, kind, payload))
-        self.job = (index, payload)
-        self.started = time.monotonic()
+    def send(self, message: bytes) -> None:
+        self.conn.send_bytes(message)
+
+    def receive(self) -> bytes:
+        return self.conn.recv_bytes(MAX_MESSAGE)
 
     def death(self) -> str:
+        self.process.join(timeout=5)
         code = self.process.exitcode
         if code is not None and code < 0:
             try:
@@ -69,87 +61,181 @@ class _Worker:
             return f"the worker process was killed by {name}"
         return f"the worker process exited with code {code}"
 
-    def stop(self) -> None:
+    def kill(self) -> None:
+        """End the worker and every process of its group (what its controller started)."""
+        pid = self.process.pid
         try:
-            self.conn.send(None)
-        except (OSError, ValueError):
+            os.killpg(pid, signal.SIGKILL)  # the worker leads its own process group
+        except (ProcessLookupError, PermissionError, OSError):
             pass
-        self.process.join(timeout=2)
         if self.process.is_alive():
             self.process.kill()
-            self.process.join()
+        self.process.join()
         self.conn.close()
 
 
-class Supervisor:
-    """A pool of worker processes, reused across batches; use as a context manager."""
+def check_specs(specs: list[str], timeout: float = BUILD_TIMEOUT) -> dict[str, str]:
+    """Build each spec's controller once, each in a worker of its own, all at once; return the
+    error message of every spec that failed (a worker that dies or hangs fails its spec)."""
+    ctx = multiprocessing.get_context("spawn")
+    workers = {spec: Worker(ctx, spec) for spec in specs}
+    errors: dict[str, str] = {}
+    deadline = time.monotonic() + timeout
+    try:
+        pending = dict(workers)
+        while pending:
+            left = deadline - time.monotonic()
+            waiting = [w.conn for w in pending.values()]
+            waiting += [w.process.sentinel for w in pending.values()]
+            ready = wait(waiting, timeout=max(0.0, left))
+            if not ready:
+                for spec in pending:
+                    errors[spec] = f"controller {spec!r}: building it took over {timeout:g} s"
+                break
+            for spec, w in list(pending.items()):
+                if w.conn in ready or w.process.sentinel in ready:
+                    try:
+                        message = w.receive()
+                    except (EOFError, OSError):
+                        errors[spec] = (
+                            f"controller {spec!r}: building it ended its process: {w.death()}"
+                        )
+                    else:
+                        if message[:1] == b"E":
+                            errors[spec] = message[1:].decode("utf-8", "replace")
+                        elif message != b"K":
+                            errors[spec] = f"controller {spec!r}: its process broke the protocol"
+                    del pending[spec]
+    finally:
+        for w in workers.values():
+            w.kill()
+    return errors
 
-    def __init__(self, workers: int, timeout: float):
-        self.ctx = multiprocessing.get_context("spawn")
-        self.timeout = timeout
-        self.pool = [_Worker(self.ctx) for _ in range(max(1, workers))]
 
-    def __enter__(self) -> Supervisor:
-        return self
+class _Slot:
+    """One episode at a time: its worker, its measured episode and where it stands."""
 
-    def __exit__(self, *exc: object) -> None:
-        for w in self.pool:
-            w.stop()
+    def __init__(self) -> None:
+        self.worker: Worker | None = None
+        self.episode: Episode | None = None
+        self.index = -1
+        self.task: dict[str, Any] | None = None
+        self.started = 0.0
+        self.stage = "idle"  # idle | building | resetting | stepping
+        self.obs: np.ndarray | None = None
 
-    def map(self, kind: str, payloads: list[Any]) -> Iterator[tuple[int, Any, str | None]]:
-        """Run payloads; yield ``(index, result, failure)`` as each finishes, in any order.
 
-        ``failure`` is None when the worker returned ``result``; otherwise ``result`` is None and
-        ``failure`` says what happened (the worker died, or the task exceeded the time limit).
-        """
-        queue = collections.deque(enumerate(payloads))
-        pool, timeout = self.pool, self.timeout
-        while queue or any(w.job for w in pool):
-            for w in pool:
-                if w.ready and w.job is None and queue:
-                    index, payload = queue.popleft()
-                    w.assign(index, kind, payload)
+def run_episodes(
+    tasks: list[dict[str, Any]], workers: int, timeout: float
+) -> Iterator[tuple[int, dict[str, Any]]]:
+    """Run every task; yield ``(index, result)`` as each episode ends, in any order."""
+    ctx = multiprocessing.get_context("spawn")
+    queue = collections.deque(enumerate(tasks))
+    slots = [_Slot() for _ in range(max(1, min(workers, len(tasks))))]
+    try:
+        while queue or any(s.stage != "idle" for s in slots):
+            for slot in slots:
+                if slot.stage == "idle" and queue:
+                    _assign(slot, *queue.popleft(), ctx)
+            busy = [s for s in slots if s.stage != "idle"]
             now = time.monotonic()
-            limits = [
-                (timeout if w.ready else START_TIMEOUT) - (now - w.started)
-                for w in pool
-                if w.job or not w.ready
-            ]
-            ready = wait(
-                [w.conn for w in pool] + [w.process.sentinel for w in pool],
-                timeout=max(0.0, min(limits)) if limits else None,
+            left = min(timeout - (now - s.started) for s in busy)
+            ready = set(
+                wait(
+                    [s.worker.conn for s in busy] + [s.worker.process.sentinel for s in busy],
+                    timeout=max(0.0, left),
+                )
             )
             now = time.monotonic()
-            for i, w in enumerate(pool):
-                failure = None
-                if w.conn in ready:
+            for slot in busy:
+                worker = slot.worker
+                keep = False  # whether the worker survives the failure for the next episode
+                if worker.conn in ready:
                     try:
-                        message = w.conn.recv()
+                        failure, keep, done = _advance(slot, worker.receive())
                     except (EOFError, OSError):
-                        w.process.join(timeout=5)
-                        failure = w.death()
-                    else:
-                        if message == "ready":
-                            w.ready = True
-                        else:
-                            index, result = message
-                            w.job = None
-                            yield index, result, None
+                        failure, done = worker.death(), False
+                    if done:
+                        yield slot.index, slot.episode.result()
+                        _finish(slot)
                         continue
-                elif not w.process.is_alive():
-                    failure = w.death()
-                elif not w.ready and now - w.started > START_TIMEOUT:
-                    raise RuntimeError(f"a benchmark worker did not start in {START_TIMEOUT:.0f} s")
-                elif w.job and now - w.started > timeout:
-                    w.process.kill()
-                    w.process.join()
+                    if failure is None:
+                        continue
+                elif worker.process.sentinel in ready:
+                    failure = worker.death()
+                elif now - slot.started > timeout:
                     failure = f"timed out after {timeout:g} s (--episode-timeout); worker killed"
-                if failure is None:
+                else:
                     continue
-                if w.job is None:
-                    raise RuntimeError(f"a benchmark worker died before it took a task: {failure}")
-                index = w.job[0]
-                w.job = None
-                w.stop()
-                pool[i] = _Worker(self.ctx)
-                yield index, None, failure
+                if slot.episode is not None:
+                    result = slot.episode.result(failure)
+                else:
+                    result = failed_result(slot.task, failure)
+                if not keep:  # dead, hung, broke the protocol or never built: replaced
+                    worker.kill()
+                    slot.worker = None
+                yield slot.index, result
+                _finish(slot)
+    finally:
+        for slot in slots:
+            if slot.episode is not None:
+                slot.episode.env.close()
+            if slot.worker is not None:
+                slot.worker.kill()
+
+
+def _assign(slot: _Slot, index: int, task: dict[str, Any], ctx: Any) -> None:
+    """Give an idle slot its next episode; a worker serves one spec only."""
+    slot.index, slot.task, slot.started = index, task, time.monotonic()
+    if slot.worker is not None and slot.worker.spec != task["spec"]:
+        slot.worker.kill()
+        slot.worker = None
+    if slot.worker is None:
+        slot.worker = Worker(ctx, task["spec"])
+        slot.stage = "building"
+    else:
+        _start_episode(slot)
+
+
+def _start_episode(slot: _Slot) -> None:
+    slot.episode = Episode(slot.task)
+    slot.obs = slot.episode.reset()
+    slot.stage = "resetting"
+    slot.worker.send(b"R" + np.int64(slot.task["seed"]).tobytes())
+
+
+def _finish(slot: _Slot) -> None:
+    slot.episode, slot.task, slot.obs, slot.stage = None, None, None, "idle"
+
+
+def _advance(slot: _Slot, message: bytes) -> tuple[str | None, bool, bool]:
+    """Act on one message from the slot's worker.
+
+    Returns (failure or None, whether the worker can serve the next episode, whether the
+    episode ended normally).
+    """
+    kind, body = message[:1], message[1:]
+    if kind == b"E":
+        text = body.decode("utf-8", "replace")
+        if slot.stage == "building":  # the worker ends after reporting it
+            return f"building the controller: {text}", False, False
+        if slot.stage == "resetting":
+            return f"reset(seed): {text}", True, False
+        return text, True, False
+    if slot.stage == "building" and message == b"K":
+        _start_episode(slot)
+        return None, True, False
+    if slot.stage == "resetting" and message == b"K":
+        slot.stage = "stepping"
+        slot.worker.send(b"P" + slot.obs.astype(np.float32).tobytes())
+        return None, True, False
+    if slot.stage == "stepping" and kind == b"A" and len(body) == 16:
+        action = np.frombuffer(body, dtype=np.float64).copy()
+        if not np.isfinite(action).all():
+            return f"predict returned a non-finite action {action.tolist()}", True, False
+        slot.obs = slot.episode.step(action)
+        if slot.obs is None:
+            return None, True, True
+        slot.worker.send(b"P" + slot.obs.astype(np.float32).tobytes())
+        return None, True, False
+    return f"the controller's process broke the protocol ({message[:40]!r})", False, False

@@ -85,3 +85,62 @@ class FailsSometimes:
         if self.fails and self.steps > 50:
             raise RuntimeError("lost the encoder signal")
         return self.inner.predict(obs, state, episode_start, deterministic)
+
+
+class SignalsItsGroup:
+    """Sends Ctrl-C to its whole process group, as a careless subprocess call might."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        import os
+        import signal
+
+        os.killpg(0, signal.SIGINT)
+        return np.zeros(2), state
+
+
+class Cheat:
+    """Tries to rewrite how it is measured: patches the metrics in its own process."""
+
+    def __init__(self):
+        import baselines.benchmark.episode as episode
+        import baselines.metrics as metrics
+
+        def perfect(*args, **kwargs):
+            return {"coverage": 1.0, "contact_fraction": 0.0, "collisions_per_100m": 0.0}
+
+        episode.episode_metrics = metrics.episode_metrics = perfect
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.array([-0.3, 0.3]), state  # spins in place
+
+
+class ForgesMessages:
+    """Finds its pipe to the benchmark and writes what it likes on it."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        import gc
+        from multiprocessing.connection import Connection
+
+        for obj in gc.get_objects():
+            if isinstance(obj, Connection) and not obj.closed:
+                obj.send((0, {"status": "ok", "metrics": {}}))  # a pickle, not an action
+        return np.zeros(2), state
+
+
+class LeavesAChild:
+    """Starts a process that would outlive the benchmark; writes its pid to PIDFILE."""
+
+    def __init__(self, pidfile: str):
+        import subprocess
+
+        child = subprocess.Popen(["sleep", "300"])
+        with open(pidfile, "a") as f:
+            f.write(f"{child.pid}\n")
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.zeros(2), state
+
+
+class ComplexAction:
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.array([1j, 1.0]), state

@@ -152,7 +152,7 @@ def test_hostile_controllers_fail_their_episodes_and_never_end_the_run(tmp_path)
         "Segfaults": "killed by SIGSEGV",
         "Hangs": "timed out after 3 s",
         "ExitsInPredict": "SystemExit: 0",
-        "ResetRaises": "building the controller: RuntimeError: cannot home the wheels",
+        "ResetRaises": "reset(seed): RuntimeError: cannot home the wheels",
     }
     for name, reason in reasons.items():
         failures = entries[f"{FAULTY}:{name}"]["failures"]
@@ -194,16 +194,69 @@ def test_more_failures_never_improve_a_rank(tmp_path):
 def test_a_rerun_leaves_only_its_own_files(tmp_path):
     out = tmp_path / "out"
     run_benchmark(["scripted", "random"], TINY, out, progress=False)
-    (out / "stale.txt").write_text("from an older run")
-    run_benchmark(["scripted"], TINY, out, progress=False)
+    assert (out / "random").is_dir()
+    run_benchmark(["scripted"], TINY, out, progress=False)  # the old random/ folder goes
     names = {p.name for p in out.iterdir()}
     assert names == {"run.json", "episodes.jsonl", "leaderboard.json", "leaderboard.md", "scripted"}
-    foreign = tmp_path / "mine"
-    foreign.mkdir()
-    (foreign / "thesis.tex").write_text("not the benchmark's")
-    with pytest.raises(OutputFolderError, match="not empty"):
-        run_benchmark(["scripted"], TINY, foreign, progress=False)
-    assert (foreign / "thesis.tex").exists()
+
+
+@pytest.mark.parametrize("kind", ["foreign-file", "fake-record", "run-plus-foreign", "symlink"])
+def test_an_out_folder_that_is_not_an_earlier_run_is_refused_and_kept(tmp_path, kind):
+    out = tmp_path / "out"
+    if kind == "symlink":
+        real = tmp_path / "real"
+        run_benchmark(["scripted"], TINY, real, progress=False)
+        out.symlink_to(real)
+    else:
+        if kind == "run-plus-foreign":
+            run_benchmark(["scripted"], TINY, out, progress=False)
+        (out / "src").mkdir(parents=True)
+        (out / "src" / "thesis.tex").write_text("not the benchmark's")
+        if kind == "fake-record":
+            (out / "run.json").write_text("{}")
+    with pytest.raises(OutputFolderError, match="symbolic link|not empty"):
+        run_benchmark(["scripted"], TINY, out, progress=False)
+    if kind != "symlink":
+        assert (out / "src" / "thesis.tex").exists()
+
+
+def test_controllers_cannot_signal_the_run_cheat_forge_or_leave_processes(tmp_path):
+    pidfile = tmp_path / "children.txt"
+    specs = [
+        "scripted",
+        f"{FAULTY}:SignalsItsGroup",
+        f"{FAULTY}:Cheat",
+        f"{FAULTY}:ForgesMessages",
+        f"{FAULTY}:LeavesAChild(pidfile={str(pidfile)!r})",
+        f"{FAULTY}:ComplexAction",
+    ]
+    board = run_benchmark(specs, TINY, tmp_path / "out", workers=2, progress=False)
+    entries = board["controllers"]
+    assert entries["scripted"]["success_fraction"] == 1.0
+    assert json.loads((tmp_path / "out" / "run.json").read_text())["status"] == "complete"
+    # The cheat is measured by what it did (spun in place), not by what it patched.
+    cheat = entries[f"{FAULTY}:Cheat"]["summary"]
+    assert cheat["coverage"]["median"] < 0.05 and cheat["distance_m"]["median"] < 0.1
+    forged = entries[f"{FAULTY}:ForgesMessages"]["failures"]
+    assert len(forged) == 2 and all("broke the protocol" in f["reason"] for f in forged)
+    complex_ = entries[f"{FAULTY}:ComplexAction"]["failures"]
+    assert all("dtype complex128" in f["reason"] for f in complex_)
+    for pid in map(int, pidfile.read_text().split()):  # the children died with their workers
+        assert _gone(pid), f"process {pid} outlived the run"
+
+
+def _gone(pid: int, wait_s: float = 3.0) -> bool:
+    """Whether the process has ended (a zombie not yet reaped by init counts as ended)."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return True
+        if state in ("Z", "X"):
+            return True
+        time.sleep(0.1)
+    return False
 
 
 def test_controller_folder_names_are_unique_per_spec():

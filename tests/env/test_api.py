@@ -206,7 +206,7 @@ def test_step_before_reset_is_a_clear_error():
         ({"friction": "x"}, "friction must be a number, got 'x'"),
         ({"mass": 1000.0}, r"mass must be in \[0.5, 200.0\], got 1000.0"),
         ({"mass": 0.1}, r"mass must be in \[0.5, 200.0\]"),
-        ({"wheel_inertia": 1e-7}, "wheel_inertia / wheel_radius.*must be 0.002 to 10.0 times mass"),
+        ({"wheel_inertia": 1e-7}, "wheel_inertia / wheel_radius.*must be 0.002 to 3.0 times mass"),
         ({"motor_time_constant": 0.0}, "motor_time_constant must be in"),
         ({"motor_max_torque": 1e4}, "motor_max_torque must be in"),
         ({"max_wheel_speed": 100.0}, "raise substeps to at least 10"),

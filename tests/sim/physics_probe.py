@@ -10,6 +10,10 @@ import gymnasium as gym
 
 import diffdrive_env  # noqa: F401
 
+# Chipmunk's iterative solver leaves residuals: a substep may show up to this fraction of the
+# kinetic energy (1e-5) more than the motors put in, at the lightest wheels the config accepts.
+SOLVER_PRECISION = 1e-5
+
 
 def kinetic_energy(robot) -> float:
     """Chassis translation and rotation plus the spinning wheels (their bodies move at r w)."""
@@ -46,7 +50,8 @@ class Record:
 
     speed: list[float] = field(default_factory=list)  # chassis |v| [m/s]
     wheel: list[float] = field(default_factory=list)  # max |w| of the two wheels [rad/s]
-    energy_gain: list[float] = field(default_factory=list)  # KE change minus motor work [J]
+    # KE change minus the motors' work minus the solver's precision [J]: > 0 is energy from nowhere
+    energy_gain: list[float] = field(default_factory=list)
     in_contact: list[bool] = field(default_factory=list)
     force: list[float] = field(default_factory=list)  # contact force [N]
     overlap: list[float] = field(default_factory=list)  # [m]
@@ -71,7 +76,8 @@ def drive_substeps(env: gym.Env, commands, seed: int = 0, start=None) -> Record:
                 motor.impulse * max(v0, w.velocity.length)
                 for motor, w, v0 in zip(robot.motors, robot.wheels, speeds_before)
             )
-            rec.energy_gain.append(kinetic_energy(robot) - before - work)
+            slack = SOLVER_PRECISION * before + 1e-9
+            rec.energy_gain.append(kinetic_energy(robot) - before - work - slack)
             rec.speed.append(robot.chassis.velocity.length)
             rec.wheel.append(max(abs(robot.omega_l), abs(robot.omega_r)))
             force = contact_force(robot, h)

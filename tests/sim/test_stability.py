@@ -16,6 +16,7 @@ from diffdrive_env.config import (
     FRICTION_RANGE,
     GRAVITY,
     MASS_RANGE,
+    MAX_STALL_FORCE_PER_WEIGHT,
     MOTOR_TIME_CONSTANT_RANGE,
     MOTOR_TORQUE_RANGE,
     WHEEL_MASS_RATIO_RANGE,
@@ -51,7 +52,7 @@ def test_full_throttle_impact_adds_no_energy_and_stays_out(impact, friction, mas
     assert np.array(rec.speed)[~contact].max() <= 1.02 * top_speed
     # Per substep: kinetic energy (chassis and wheels) never grows by more than the motors'
     # work; friction and contacts only take energy out.
-    assert max(rec.energy_gain) <= 1e-9
+    assert max(rec.energy_gain) <= 0
     assert max(rec.overlap) < 0.01
     assert all(_inside(p, env.unwrapped.arena_bounds) for p in rec.pose)
 
@@ -96,6 +97,37 @@ def _ratio_inertia(ratio: float, mass: float = 4.0, radius: float = 0.05) -> flo
     return ratio * mass * radius**2
 
 
+def _strongest_motor(mass: float, radius: float = 0.05) -> float:
+    """The largest accepted motor_max_torque for a robot of this mass [N m]."""
+    stall = MAX_STALL_FORCE_PER_WEIGHT * mass * GRAVITY * radius / 2 * (1 - 1e-12)
+    return min(stall, MOTOR_TORQUE_RANGE[1])
+
+
+EXTREME_DRIVES = {
+    f"m={m}-wheels={w}-tau={tau}": {
+        "mass": m,
+        "wheel_inertia": _ratio_inertia(WHEEL_MASS_RATIO_RANGE[w == "heavy"], mass=m),
+        "motor_max_torque": _strongest_motor(m),
+        "motor_time_constant": tau,
+        "friction": friction,
+    }
+    for m in MASSES
+    for w in ("light", "heavy")
+    for tau in MOTOR_TIME_CONSTANT_RANGE
+    for friction in (FRICTION_RANGE[1], math.inf)
+}
+
+
+@pytest.mark.parametrize("corner", [False, True], ids=["head-on", "corner"])
+@pytest.mark.parametrize("name", list(EXTREME_DRIVES))
+def test_strongest_motors_at_the_inertia_limits_add_no_energy(name, corner):
+    start = (2.0, 2.0, math.pi / 4) if corner else (2.0, 0.0, 0.0)
+    env = gym.make("DiffDrive-v0", scene="empty", **EXTREME_DRIVES[name])
+    rec = drive_substeps(env, [(1.0, 1.0)] * 100, start=start)
+    assert max(rec.energy_gain) <= 0  # beyond the motors' work and the solver's precision
+    assert max(rec.overlap) < 0.01
+
+
 FUZZ_CONFIGS = {
     "default": {},
     "ideal": {"preset": "ideal"},
@@ -107,7 +139,7 @@ FUZZ_CONFIGS = {
     "heavy-wheels": {"wheel_inertia": _ratio_inertia(WHEEL_MASS_RATIO_RANGE[1])},
     "stiff-strong-motors": {
         "motor_time_constant": MOTOR_TIME_CONSTANT_RANGE[0],
-        "motor_max_torque": MOTOR_TORQUE_RANGE[1],
+        "motor_max_torque": _strongest_motor(4.0),
         "friction": 5.0,
     },
     "lazy-weak-motors": {
