@@ -85,9 +85,18 @@ class ScriptedAvoider:
         """Forget the per-episode state (the benchmark calls this at each episode start)."""
         self._panic = np.zeros(0, dtype=int)
 
+    # Entries after the range fan in the observation: DiffDrive-v0 has the two wheel speeds.
+    trailing = 2
+
+    def _heading_goal(self, obs: np.ndarray) -> tuple[float, float] | None:
+        """(bearing [rad], distance [m]) of where to go, None to roam (the avoider's case)."""
+        return None
+
     def _act(self, obs: np.ndarray, i: int) -> np.ndarray:
         cfg = self.config
-        ranges = np.asarray(obs[:-2], dtype=np.float64) * cfg.max_range
+        ranges = np.asarray(obs[: -self.trailing], dtype=np.float64) * cfg.max_range
+        goal = self._heading_goal(obs)
+        prefer = 0.0 if goal is None else goal[0]  # gaps near this bearing win
         n = len(ranges)
         angles = np.linspace(-cfg.field_of_view / 2, cfg.field_of_view / 2, n) if n > 1 else [0.0]
         angles = np.asarray(angles)
@@ -104,6 +113,18 @@ class ScriptedAvoider:
             self._panic[i] -= 1
             return self._wheels(-0.12, self._panic_turn[i] * cfg.max_yaw_rate * 0.8)
 
+        if goal is not None:
+            bearing, distance = goal
+            if abs(bearing) > cfg.field_of_view / 2 - cfg.front_half_angle:  # behind: turn to it
+                self._spin[i] = 0.0
+                return self._wheels(0.0, math.copysign(cfg.max_yaw_rate, bearing))
+            if self._corridor_clear(ranges, angles, bearing, distance):
+                # the way to the goal is clear: pursue it, slowing as it comes close
+                yaw = float(np.clip(cfg.turn_gain * bearing, -cfg.max_yaw_rate, cfg.max_yaw_rate))
+                span = cfg.slow_distance - cfg.stop_distance
+                closeness = float(np.clip((front_min - cfg.stop_distance) / span, 0.0, 1.0))
+                speed = cfg.cruise_speed * min(closeness, distance / 0.6)
+                return self._wheels(max(speed, 0.05) * max(0.2, math.cos(bearing)), yaw)
         free = ranges > cfg.free_distance
         target = None
         if free.any():
@@ -122,8 +143,8 @@ class ScriptedAvoider:
                     continue
                 # aim inside the gap, as near the heading as its edges allow
                 margin = min(width / 2, math.radians(20))
-                aim = float(np.clip(0.0, lo + margin, hi - margin))
-                score = abs(aim) - cfg.width_weight * width
+                aim = float(np.clip(prefer, lo + margin, hi - margin))
+                score = abs(aim - prefer) - cfg.width_weight * width
                 if best is None or score < best[0]:
                     best = (score, aim)
             target = None if best is None else best[1]
@@ -141,6 +162,16 @@ class ScriptedAvoider:
             self._panic[i] = cfg.panic_steps
             self._panic_turn[i] = 1.0 if left_space >= right_space else -1.0
         return self._wheels(speed, yaw)
+
+    def _corridor_clear(
+        self, ranges: np.ndarray, angles: np.ndarray, bearing: float, distance: float
+    ) -> bool:
+        """Whether no echo lies in the robot-wide corridor from here to the goal."""
+        hit = ranges < self.config.max_range
+        along = ranges * np.cos(angles - bearing)
+        lateral = ranges * np.sin(angles - bearing)
+        blocking = hit & (along > 0) & (along < distance + 0.2) & (np.abs(lateral) < 0.28)
+        return not blocking.any()
 
     def _wheels(self, v: float, w: float) -> np.ndarray:
         """Differential-drive inverse kinematics to normalised wheel commands."""
@@ -172,6 +203,23 @@ class ScriptedAvoider:
             self._spin[starting] = 0.0
         actions = np.stack([self._act(o, i) for i, o in enumerate(batch)])
         return (actions[0] if single else actions), state
+
+
+class GoToGoal(ScriptedAvoider):
+    """The navigation baseline for ``DiffDriveNav-v0``: pursuit of the goal in the observation
+    (the goal as the robot's own odometry sees it), with the avoider's obstacle handling.
+
+    When the rays around the goal's bearing are clear up to the goal it steers straight at it
+    (yaw rate proportional to the bearing, slowing within 0.6 m); a goal behind the robot is
+    turned to on the spot; otherwise it takes the avoider's gap choice, preferring the gap
+    nearest the goal's bearing, and the avoider's back-off when something is too close.
+    """
+
+    trailing = 4  # wheel speeds, then the goal [forward, left] / 6 m
+
+    def _heading_goal(self, obs: np.ndarray) -> tuple[float, float] | None:
+        forward, left = float(obs[-2]) * 6.0, float(obs[-1]) * 6.0
+        return math.atan2(left, forward), math.hypot(forward, left)
 
 
 class RandomController:

@@ -8,15 +8,21 @@ from gymnasium.envs.registration import register
 
 from diffdrive_env.config import EnvConfig, make_config
 from diffdrive_env.envs.diffdrive import DiffDriveEnv
+from diffdrive_env.envs.nav import DiffDriveNavEnv
 
 __version__ = "0.1.0"
 
-ENV_IDS = ("DiffDrive-v0",)
+ENV_IDS = ("DiffDrive-v0", "DiffDriveNav-v0")
 
 register(
     id="DiffDrive-v0",
     entry_point="diffdrive_env.envs.diffdrive:DiffDriveEnv",
     max_episode_steps=1000,
 )
+register(
+    id="DiffDriveNav-v0",
+    entry_point="diffdrive_env.envs.nav:DiffDriveNavEnv",
+    max_episode_steps=1500,
+)
 
-__all__ = ["DiffDriveEnv", "ENV_IDS", "EnvConfig", "make_config", "__version__"]
+__all__ = ["DiffDriveEnv", "DiffDriveNavEnv", "ENV_IDS", "EnvConfig", "make_config", "__version__"]

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 
 PIXELS_PER_METRE = 100
 MARGIN = 0.3  # [m] around the arena, room for the walls
-HEADER = 0.35  # [m] band above the arena for the legend
+HEADER = 0.5  # [m] band above the arena for the legend (two rows)
 FLOOR = (236, 232, 222)
 POLISHED_FLOOR = (205, 225, 240)  # a floor patch of low friction
 RUG = (222, 196, 170)  # a floor patch of high friction
@@ -35,6 +35,9 @@ WHEEL = (25, 25, 25)
 TRUE_TRAIL = (30, 150, 60)
 CONTACT = (220, 30, 30)
 TEXT = (30, 30, 30)
+GOAL = (200, 40, 160)  # the current goal of DiffDriveNav-v0
+GOAL_LATER = (225, 170, 210)  # goals still to come
+ODOMETRY = (150, 40, 200)  # where the robot's own odometry puts it
 BACKENDS = ("pygame", "matplotlib")
 
 Color = tuple[int, int, int]
@@ -287,6 +290,7 @@ class Renderer:
         for kind, mu in sorted(patches.items()):
             legend.append((f"{kind} floor, mu {mu:g}", PATCH_COLORS[kind]))
 
+        self._goals(env, legend)
         cfg = robot.cfg
         c, s = math.cos(th), math.sin(th)
 
@@ -320,17 +324,46 @@ class Renderer:
             return None
         return canvas.rgb()
 
+    def _goals(self, env: DiffDriveEnv, legend: list[tuple[str, Color]]) -> None:
+        """DiffDriveNav-v0's goals: done ones small (hit green, missed red), the current one
+        as a ring of the arrival tolerance, and where the robot's odometry believes it is."""
+        goals = getattr(env, "goals", None)
+        if goals is None:
+            return
+        canvas, pt = self.canvas, self._pt
+        hits = {a["goal"]: a["hit"] for a in env.arrivals}
+        for i, (gx, gy) in enumerate(goals):
+            if i < env._goal_index:
+                canvas.circle(TRUE_TRAIL if hits.get(i) else CONTACT, pt(gx, gy), 5)
+            elif i == env._goal_index:
+                radius = max(3, round(env.arrival_tolerance * PIXELS_PER_METRE))
+                canvas.circle(GOAL, pt(gx, gy), radius)
+                canvas.circle(FLOOR, pt(gx, gy), max(1, radius - 3))
+                canvas.circle(GOAL, pt(gx, gy), 3)
+            else:
+                canvas.circle(GOAL_LATER, pt(gx, gy), 4)
+        ox, oy, oth = env.odometry_pose
+        tip = (ox + 0.2 * math.cos(oth), oy + 0.2 * math.sin(oth))
+        canvas.line(ODOMETRY, pt(ox, oy), pt(*tip), 3)
+        canvas.circle(ODOMETRY, pt(ox, oy), 5)
+        legend += [("goal", GOAL), ("odometry pose", ODOMETRY)]
+
     def _polyline(self, points: Any, color: Color, width: int) -> None:
         if len(points) >= 2:
             self.canvas.lines(color, [self._pt(px, py) for px, py in points], width)
 
     def _legend(self, env: DiffDriveEnv, entries: list[tuple[str, Color]]) -> None:
-        top = int(HEADER * PIXELS_PER_METRE) // 2
+        """The scene and time, then the entries, in rows that wrap at the picture's width."""
+        row = int(HEADER * PIXELS_PER_METRE) // 2 - 4
+        top = row // 2 + 4
         x = 12
         info = f"{env.scene_name}  t = {env._steps * env._dt:5.1f} s"
         self.canvas.text(info, (x, top - 6), TEXT)
         x += 190
         for name, color in entries:
+            needed = 40 + 8 * len(name)  # a bound on the label's width at this font size
+            if x + needed > self.size[0] and x > 190:
+                x, top = 190, top + row
             self.canvas.line(color, (x, top + 2), (x + 24, top + 2), 4)
             width = self.canvas.text(name, (x + 30, top - 6), TEXT)
             x += 40 + width
