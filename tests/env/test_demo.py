@@ -14,7 +14,7 @@ from diffdrive_env.rendering import render_frame
 def _check_picture(path, min_bytes=5_000):
     assert path.is_file() and path.stat().st_size > min_bytes
     with Image.open(path) as image:
-        assert image.format == "PNG" and image.size == (660, 694)
+        assert image.format == "PNG" and image.size == (660, 710)
         colours = len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0))
     assert colours > 8  # a drawing, not a blank canvas
 
