@@ -37,7 +37,18 @@ from diffdrive_env.sim.scenes import free_space_grid
 
 INSTALL = 'pip install -e ".[train]"'
 POLICY, RECORD = "policy.npz", "policy.json"
-SHIPPED = {POLICY: "ppo_diffdrive.npz", RECORD: "ppo_diffdrive.json"}
+# The two tasks: roaming DiffDrive-v0 and DiffDriveNav-v0's goals; each ships its own policy.
+TASKS = {
+    "roam": {
+        "env_id": "DiffDrive-v0",
+        "policy": "ppo_diffdrive.npz",
+        "record": "ppo_diffdrive.json",
+    },
+    "nav": {"env_id": "DiffDriveNav-v0", "policy": "ppo_nav.npz", "record": "ppo_nav.json"},
+}
+SHIPPED = {POLICY: TASKS["roam"]["policy"], RECORD: TASKS["roam"]["record"]}
+# Navigation trains on default and realistic robots alike, one preset per training env.
+NAV_PRESETS = ("default", "realistic", "default", "realistic")
 
 
 @dataclass(frozen=True)
@@ -96,14 +107,33 @@ class RandomStartPose(gym.Wrapper):
         return self.env.reset(seed=seed, options={**(options or {}), "start_pose": start})
 
 
-def _env_factory(scene: str):
+def _env_factory(scene: str, env_id: str = "DiffDrive-v0", preset: str = "default"):
     from stable_baselines3.common.monitor import Monitor
 
     def make() -> gym.Env:
-        env = gym.make("DiffDrive-v0", scene=scene)
+        env = gym.make(env_id, scene=scene, preset=preset)
         return Monitor(RandomStartPose(env) if scene == "paper" else env)
 
     return make
+
+
+def _nav_scores(actor, seeds) -> dict[str, dict[str, float]]:
+    """Goals hit per episode (mean over seeds) of the exported navigation policy."""
+    scores = {}
+    for preset in ("default", "realistic"):
+        for scene in ("paper", "clutter"):
+            env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset)
+            hits = []
+            for seed in seeds:
+                obs, _ = env.reset(seed=seed)
+                done = False
+                while not done:
+                    action, _ = actor.predict(obs, deterministic=True)
+                    obs, _, terminated, truncated, info = env.step(action)
+                    done = terminated or truncated
+                hits.append(info["goals_hit"])
+            scores[f"{scene}/{preset}"] = {"goals_hit_mean": float(np.mean(hits))}
+    return scores
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -151,6 +181,13 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         help=f"seed of PPO and of the environments, 0 to {MAX_SEED}; training environment i "
         "resets first with seed 1000 x SEED + i and evaluation environment i with 1000 x SEED + "
         f"500 + i, all below {EVAL_SEED_BASE:,}, where the benchmark's evaluation seeds start",
+    )
+    parser.add_argument(
+        "--task",
+        choices=list(TASKS),
+        default="roam",
+        help="roam: DiffDrive-v0 (shipped as ppo_diffdrive.npz); nav: DiffDriveNav-v0 on default "
+        "and realistic robots (shipped as ppo_nav.npz)",
     )
     parser.add_argument(
         "--out",
@@ -275,9 +312,12 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         )
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
-    venv = DummyVecEnv([_env_factory(scene) for scene in cfg.scenes])
+    task = TASKS[args.task]
+    env_id = task["env_id"]
+    presets = NAV_PRESETS if args.task == "nav" else ("default",) * len(cfg.scenes)
+    venv = DummyVecEnv([_env_factory(sc, env_id, p) for sc, p in zip(cfg.scenes, presets)])
     venv.seed(TRAIN_SEED_STRIDE * args.seed)  # env i: 1000 seed + i (SB3 adds i)
-    eval_env = DummyVecEnv([_env_factory(scene) for scene in ("clutter", "paper")])
+    eval_env = DummyVecEnv([_env_factory(scene, env_id) for scene in ("clutter", "paper")])
     eval_env.seed(TRAIN_SEED_STRIDE * args.seed + 500)
     model = PPO(
         "MlpPolicy",
@@ -321,10 +361,16 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     else:
         what = f"the model of step {steps[best]:,} (the final model scored lower)"
 
-    scores = {
-        scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000, name="ppo")
-        for scene in ("paper", "clutter")
-    }
+    if args.task == "nav":
+        scores = _nav_scores(
+            actor,
+            seeds=range(TRAIN_SEED_STRIDE * args.seed + 900, TRAIN_SEED_STRIDE * args.seed + 905),
+        )
+    else:
+        scores = {
+            scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000, name="ppo")
+            for scene in ("paper", "clutter")
+        }
     record = {
         "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),
         "timesteps": int(model.num_timesteps),
@@ -348,16 +394,22 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         f"trained {model.num_timesteps:,} steps in {wall:.0f} s; exported {what}: mean return "
         f"{means[best]:.1f} over {cfg.eval_episodes} episodes, the best of {evaluations}"
     )
-    print("benchmark metrics of the exported policy (medians of 5 seeds x 1000 periods):")
-    for scene, summary in scores.items():
-        print(f"  {_scores_line(scene, summary)}")
+    if args.task == "nav":
+        print("goals hit per episode by the exported policy (5 episodes each):")
+        for name, summary in scores.items():
+            print(f"  {name}: {summary['goals_hit_mean']:.1f} of 5")
+    else:
+        print("benchmark metrics of the exported policy (medians of 5 seeds x 1000 periods):")
+        for scene, summary in scores.items():
+            print(f"  {_scores_line(scene, summary)}")
     print(f"wrote {out}/{POLICY} (numpy policy) and {out}/{RECORD} (its record)")
     print(f"  and best_model.zip, final_model.zip (SB3), eval/, checkpoints/ in {out}")
     if args.ship:
         models = Path(__file__).parent / "models"
-        for name, shipped in SHIPPED.items():
-            shutil.copy(args.out / name, models / shipped)
-        print(f"shipped: {models / SHIPPED[POLICY]} and {models / SHIPPED[RECORD]} replaced")
+        shipped = {POLICY: task["policy"], RECORD: task["record"]}
+        for name, target in shipped.items():
+            shutil.copy(args.out / name, models / target)
+        print(f"shipped: {models / shipped[POLICY]} and {models / shipped[RECORD]} replaced")
     spec = f"baselines.ppo:NumpyPolicy.load(path={(out + '/' + POLICY)!r})"
     print(f'benchmark it: diffdrive-bench --controller "{spec}"')
 
