@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from deduction import Trajectory, drift_attribution, drift_summary, rpe
-from diffdrive_env.sim.scenes import ARENA_BOUNDS, free_space_grid
+from diffdrive_env.sim.scenes import ARENA_BOUNDS, free_space_grid, grid_distances
 
 COVERAGE_RESOLUTION = 0.1  # [m] grid cell
 COVERAGE_RADIUS = 0.15  # [m] a cell is covered when the robot's midpoint passed this close
@@ -112,13 +112,79 @@ def episode_score(metrics: dict[str, Any] | None) -> float:
     )
 
 
-def controller_score(episodes: list[dict[str, Any]]) -> float:
-    """Median episode score over every episode of the protocol, failures as -inf."""
-    scores = sorted(
-        episode_score(e.get("metrics") if e["status"] == "ok" else None) for e in episodes
-    )
+def controller_score(episodes: list[dict[str, Any]], score: Any = None) -> float:
+    """Median episode score over every given episode, failures as -inf (``score``: the
+    per-episode score function, ``episode_score`` by default)."""
+    score = score or episode_score
+    scores = sorted(score(e["metrics"] if e["status"] == "ok" else None) for e in episodes)
     if not scores:
         return -math.inf
     n = len(scores)
     low, high = scores[(n - 1) // 2], scores[n // 2]
     return low if low == high or math.isinf(low) else (low + high) / 2
+
+
+def nav_episode_metrics(
+    arrivals: list[dict[str, Any]],
+    goals: np.ndarray,
+    start: np.ndarray,
+    obstacles: tuple[np.ndarray, ...],
+    robot_radius: float,
+    distance: float,
+    onsets: int,
+    duration: float,
+) -> dict[str, float | None]:
+    """The navigation track's metrics of one DiffDriveNav-v0 episode.
+
+    ``arrivals`` are the env's ``info["arrival"]`` records with the true position ``xy`` and the
+    true path length ``path_m`` since the previous arrival (or the start) added. SPL (Anderson
+    et al. 2018) is the mean over all goals of S_i l_i / max(p_i, l_i): S_i 1 for a hit, l_i the
+    shortest path on the free-space grid from where the robot truly was when it set off for goal
+    i to the goal, p_i the true path it drove; a goal never arrived at counts 0.
+    """
+    centres, free = free_space_grid(obstacles, robot_radius)
+    res = float(centres[0, 1, 0] - centres[0, 0, 0])
+    flat = centres.reshape(-1, 2)
+    mask = free.reshape(-1)
+
+    def cell(xy: np.ndarray) -> tuple[int, int]:
+        d = np.hypot(flat[:, 0] - xy[0], flat[:, 1] - xy[1])
+        d[~mask] = np.inf
+        return tuple(int(v) for v in np.unravel_index(int(np.argmin(d)), free.shape))
+
+    spl, origin = 0.0, np.asarray(start, dtype=np.float64)
+    for a in arrivals:
+        goal = goals[a["goal"]]
+        field = grid_distances(free, cell(goal), res)
+        shortest = float(field[cell(origin)])
+        if a["hit"] and np.isfinite(shortest):
+            spl += shortest / max(a["path_m"], shortest, 1e-9)
+        origin = np.asarray(a["xy"], dtype=np.float64)
+    n = len(goals)
+    hits = sum(a["hit"] for a in arrivals)
+    misses = [a["miss_m"] for a in arrivals]
+    drifts = [a["drift_m"] for a in arrivals]
+    return {
+        "goals_hit": float(hits),
+        "hit_fraction": hits / n,
+        "spl": spl / n,
+        "arrivals": float(len(arrivals)),
+        "miss_m": float(np.median(misses)) if arrivals else None,
+        "time_per_goal_s": duration / len(arrivals) if arrivals else None,
+        "drift_at_arrival_m": float(np.mean(drifts)) if arrivals else None,
+        "collisions_per_100m": 100.0 * onsets / max(distance, 1.0),
+        "distance_m": distance,
+    }
+
+
+NAV_SCORE_FORMULA = (
+    "nav score = median over the odometry-frame episodes of (100 x SPL - collisions_per_100m), "
+    "a failed episode counting as -inf"
+)
+
+
+def nav_episode_score(metrics: dict[str, Any] | None) -> float:
+    """One navigation episode's score (NAV_SCORE_FORMULA); a failed episode (None) is -inf."""
+    if metrics is None:
+        return -math.inf
+    return float(100.0 * metrics["spl"] - metrics["collisions_per_100m"])

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 SHIPPED = "ppo_diffdrive.npz"
+SHIPPED_NAV = "ppo_nav.npz"
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 
 
@@ -54,6 +55,11 @@ class NumpyPolicy:
                 float(data["low"]),
                 float(data["high"]),
             )
+
+    @classmethod
+    def load_nav(cls) -> NumpyPolicy:
+        """The shipped navigation policy for DiffDriveNav-v0 (``diffdrive-train --task nav``)."""
+        return cls.load(resources.files("baselines") / "models" / SHIPPED_NAV)
 
     def save(self, path: str | Path) -> None:
         arrays = {f"w{i}": w for i, w in enumerate(self.weights)}

@@ -9,20 +9,24 @@ from pathlib import Path
 
 from baselines.benchmark.controllers import BUILTINS, SPEC_FORMS, ControllerSpecError
 from baselines.benchmark.paper import PAPER_STEPS, paper_lines, run_paper
-from baselines.benchmark.protocol import PROTOCOL_V0, PROTOCOL_V0_QUICK, protocol_text
-from baselines.benchmark.report import render_markdown
+from baselines.benchmark.protocol import BUILTIN_PAIRS, PROTOCOLS, protocol_text
+from baselines.benchmark.report import render_markdown, render_markdown_v1
 from baselines.benchmark.run import DEFAULT_EPISODE_TIMEOUT, OutputFolderError, run_benchmark
 
 DESCRIPTION = (
     "Rank controllers on motor-control quality, judged by trajectory deduction: each controller "
-    "drives DiffDrive-v0 over the fixed protocol (protocol v0: scenes paper and clutter, seeds "
-    "0-19, 1000 control periods), every episode in a worker process, and the leaderboard "
-    "(leaderboard.md, leaderboard.json, a true-vs-deduced picture per controller) is written to "
-    "--out."
+    "runs the fixed protocol (v1: the roam track on DiffDrive-v0 and the nav track on "
+    "DiffDriveNav-v0, each on default and realistic robots, scenes paper and clutter, 10 seeds; "
+    "v0: roam on the default robot, seeds 0-19), every controller in a worker process of its "
+    "own, and the leaderboard (leaderboard.md, leaderboard.json, a true-vs-deduced picture per "
+    "controller) is written to --out."
 )
 EPILOG = f"""\
 controllers:
-  builtins: {", ".join(f"{k} ({v})" for k, v in BUILTINS.items())}
+  builtins (v0): {", ".join(f"{k} ({v})" for k, v in BUILTINS.items())}
+  builtins (v1, roam and nav): {", ".join(f"{k} ({r}, {n})" for k, (r, n) in BUILTIN_PAIRS.items())}
+  in v1 a --controller SPEC drives both tracks: its predict gets roam observations (num_rays + 2
+  entries) and nav ones (num_rays + 4, the goal last)
   SPEC forms: {SPEC_FORMS}
   example: diffdrive-bench --controller examples/wall_follower.py:WallFollower
   your trained policy:
@@ -91,7 +95,16 @@ def bench_main(argv: list[str]) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
-        "--quick", action="store_true", help="3 seeds per scene and 600 periods (about 10 s)"
+        "--protocol",
+        choices=list(PROTOCOLS),
+        default="v1",
+        help="v1 (default): tracks roam and nav on default and realistic robots, seeds from "
+        "10,000,000 (never drawn by training); v0: the roam track of version 0.1, seeds 0-19",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="3 seeds per scene and shorter episodes (v0: about 10 s, v1: about a minute)",
     )
     parser.add_argument(
         "--workers",
@@ -128,7 +141,7 @@ def bench_main(argv: list[str]) -> int:
     specs = ([] if args.no_builtins else list(BUILTINS)) + args.controller
     if not specs:
         parser.error("no controllers: drop --no-builtins or add --controller SPEC")
-    protocol = PROTOCOL_V0_QUICK if args.quick else PROTOCOL_V0
+    protocol = PROTOCOLS[args.protocol][1 if args.quick else 0]
     print(protocol_text(protocol), flush=True)
     start = time.perf_counter()
     try:
@@ -137,7 +150,7 @@ def bench_main(argv: list[str]) -> int:
         )
     except (ControllerSpecError, OutputFolderError) as e:
         parser.error(str(e))
-    print(render_markdown(board))
+    print((render_markdown_v1 if args.protocol == "v1" else render_markdown)(board))
     print(
         f"wrote {args.out}/leaderboard.md, leaderboard.json and per-controller pictures "
         f"in {time.perf_counter() - start:.0f} s"

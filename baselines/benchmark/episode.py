@@ -15,7 +15,7 @@ import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
 from baselines.benchmark.controllers import load_controller
-from baselines.metrics import episode_metrics, summarise
+from baselines.metrics import episode_metrics, nav_episode_metrics, summarise
 from deduction import DeadReckoning
 
 
@@ -42,20 +42,39 @@ class Episode:
 
     def __init__(self, task: dict[str, Any]):
         self.task = task
+        self.nav = task.get("env", "DiffDrive-v0") == "DiffDriveNav-v0"
+        kwargs = {"goal_frame": task["goal_frame"]} if self.nav else {}
         self.env = DeadReckoning(
-            gym.make("DiffDrive-v0", scene=task["scene"], max_episode_steps=task["steps"]),
+            gym.make(
+                task.get("env", "DiffDrive-v0"),
+                scene=task["scene"],
+                preset=task.get("preset", "default"),
+                max_episode_steps=task["steps"],
+                **kwargs,
+            ),
             method=task["method"],
             source=task["source"],
         )
         self.total, self.actions, self.clearance = 0.0, [], float("inf")
+        self.arrivals: list[dict[str, Any]] = []
+        self._leg = 0.0  # [m] true path since the last arrival
 
     def reset(self) -> np.ndarray:
-        obs, _ = self.env.reset(seed=self.task["seed"])
+        obs, info = self.env.reset(seed=self.task["seed"])
+        self._pose = info["pose"]
         return obs
 
     def step(self, action: np.ndarray) -> np.ndarray | None:
         self.actions.append(np.clip(action, -1.0, 1.0))
-        obs, reward, terminated, truncated, _ = self.env.step(action)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if self.nav:
+            self._leg += float(np.hypot(*(info["pose"][:2] - self._pose[:2])))
+            self._pose = info["pose"]
+            if "arrival" in info:
+                self.arrivals.append(
+                    {**info["arrival"], "xy": info["pose"][:2].tolist(), "path_m": self._leg}
+                )
+                self._leg = 0.0
         self.total += reward
         base = self.env.unwrapped
         self.clearance = min(self.clearance, float(base.world.sensor.cast(*base.robot.pose).min()))
@@ -65,17 +84,17 @@ class Episode:
     def result(self, failure: str | None = None) -> dict[str, Any]:
         """The episode's record (closes the env): its metrics, or the failure and its step."""
         task = self.task
-        out: dict[str, Any] = {
-            "controller": task["name"],
-            "scene": task["scene"],
-            "seed": task["seed"],
-        }
+        out = _header(task)
         try:
             if failure is not None:
                 out.update(status="failed", reason=failure, step=len(self.actions))
                 return out
             base = self.env.unwrapped
             traj = self.env.trajectory()
+            if self.nav:
+                metrics = self._nav_metrics(traj)
+                out.update(status="ok", metrics=_rounded(metrics))
+                return out
             metrics = episode_metrics(
                 traj,
                 self.total,
@@ -91,17 +110,35 @@ class Episode:
         finally:
             self.env.close()
 
+    def _nav_metrics(self, traj: Any) -> dict[str, float | None]:
+        base = self.env.unwrapped
+        onsets = int(np.sum(traj.collision[1:] & ~traj.collision[:-1]) + traj.collision[:1].sum())
+        distance = float(np.sum(np.linalg.norm(np.diff(traj.true[:, :2], axis=0), axis=1)))
+        return nav_episode_metrics(
+            self.arrivals,
+            base.goals,
+            traj.true[0, :2],
+            base.scene.obstacles,
+            base.robot.bounding_radius,
+            distance,
+            onsets,
+            float(traj.t[-1]),
+        )
+
+
+def _header(task: dict[str, Any]) -> dict[str, Any]:
+    """Which episode a record is: controller, scene, seed (and in v1 track, robot, goal frame)."""
+    out = {"controller": task["name"], "scene": task["scene"], "seed": task["seed"]}
+    if "track" in task:
+        out.update(track=task["track"], robot=task["preset"])
+        if task.get("goal_frame"):
+            out["goal_frame"] = task["goal_frame"]
+    return out
+
 
 def failed_result(task: dict[str, Any], failure: str) -> dict[str, Any]:
     """The record of an episode that failed before it started."""
-    return {
-        "controller": task["name"],
-        "scene": task["scene"],
-        "seed": task["seed"],
-        "status": "failed",
-        "reason": failure,
-        "step": 0,
-    }
+    return {**_header(task), "status": "failed", "reason": failure, "step": 0}
 
 
 def run_episode(task: dict[str, Any], controller: Any = None) -> dict[str, Any]:

@@ -143,3 +143,188 @@ def write_episode_files(
     save_tum(folder / f"{prefix}deduced.tum", traj.t, traj.deduced)
     name = f"{prefix}replication.png" if prefix else "trajectory.png"
     plot_trajectory(traj, folder / name, title=title, extra=extra)
+
+
+NAV_COLUMNS = [
+    ("goals_hit", "goals hit (of 5)", "{:.1f}"),
+    ("spl", "SPL", "{:.3f}"),
+    ("miss_m", "miss at arrival [m]", "{:.2f}"),
+    ("time_per_goal_s", "time per goal [s]", "{:.1f}"),
+    ("collisions_per_100m", "collisions/100 m", "{:.1f}"),
+    ("drift_at_arrival_m", "drift at arrival [m]", "{:.2f}"),
+]
+OVERALL_RULE = (
+    "overall rank = the mean of a controller's ranks in the four tables (roam and nav, default "
+    "and realistic robots), ties broken by name"
+)
+ODOMETRY_GAP_NOTE = (
+    "odometry gap: goals hit per episode with goal_frame='true' (the oracle) minus goals hit "
+    "with the robot's own odometry, on the same seeds: what dead reckoning costs the controller"
+)
+
+
+def leaderboard_v1(
+    names: list[str], episodes: dict[str, list], protocol: dict[str, Any]
+) -> dict[str, Any]:
+    """The JSON record of a protocol v1 run: a table per (track, robot) and the overall rank."""
+    from baselines.benchmark.protocol import BUILTIN_PAIRS
+    from baselines.metrics import NAV_SCORE_FORMULA, nav_episode_score
+
+    order = {
+        (t, r, s, seed, f): i
+        for i, (t, r, s, seed, f) in enumerate(
+            (t, r, s, seed, f)
+            for t, cfg in protocol["tracks"].items()
+            for r in protocol["robots"]
+            for s in protocol["scenes"]
+            for seed in protocol["seeds"]
+            for f in cfg.get("goal_frames", [None])
+        )
+    }
+
+    def key(e: dict[str, Any]) -> int:
+        return order[(e["track"], e["robot"], e["scene"], e["seed"], e.get("goal_frame"))]
+
+    tables: dict[str, dict[str, Any]] = {}
+    for track in protocol["tracks"]:
+        for robot in protocol["robots"]:
+            entries = {}
+            for name in names:
+                eps = [e for e in episodes[name] if e["track"] == track and e["robot"] == robot]
+                ranked = [e for e in eps if e.get("goal_frame", "odometry") == "odometry"]
+                scorer = nav_episode_score if track == "nav" else None
+                score = controller_score(ranked, scorer)
+                entry = {
+                    "summary": summarise(ranked),
+                    "per_scene": {
+                        s: summarise([e for e in ranked if e["scene"] == s])
+                        for s in protocol["scenes"]
+                    },
+                    "success_fraction": (
+                        sum(e["status"] == "ok" for e in ranked) / len(ranked) if ranked else 0.0
+                    ),
+                    "failures": [
+                        {k: e.get(k) for k in ("scene", "seed", "goal_frame", "reason")}
+                        for e in sorted(eps, key=key)
+                        if e["status"] != "ok"
+                    ],
+                    "score": None if math.isinf(score) else round(score, 6),
+                }
+                if track == "nav":
+                    entry["odometry_gap"] = _odometry_gap(eps)
+                entries[name] = entry
+            ranking = sorted(names, key=lambda n: (-_score(entries[n]), n))
+            tables[f"{track}/{robot}"] = {"ranking": ranking, "controllers": entries}
+    ranks = {n: {t: tables[t]["ranking"].index(n) + 1 for t in tables} for n in names}
+    mean_rank = {n: sum(r.values()) / len(r) for n, r in ranks.items()}
+    overall = sorted(names, key=lambda n: (mean_rank[n], n))
+    return {
+        "protocol": protocol,
+        "protocol_text": protocol_text(protocol),
+        "versions": _versions(),
+        "score_formula": SCORE_FORMULA,
+        "nav_score_formula": NAV_SCORE_FORMULA,
+        "overall_rule": OVERALL_RULE,
+        "odometry_gap_note": ODOMETRY_GAP_NOTE,
+        "metric_notes": METRIC_NOTES,
+        "controllers": {
+            n: {
+                "specs": dict(zip(("roam", "nav"), BUILTIN_PAIRS.get(n, (n, n)))),
+                "folder": folder_name(n),
+                "ranks": ranks[n],
+                "mean_rank": mean_rank[n],
+                "episodes": sorted(episodes[n], key=key),
+            }
+            for n in names
+        },
+        "tables": tables,
+        "ranking": overall,
+    }
+
+
+def _odometry_gap(eps: list[dict[str, Any]]) -> float | None:
+    """Mean over (scene, seed) of oracle hits minus odometry hits; failed episodes count 0 hits."""
+    hits: dict[tuple[str, int], dict[str, float]] = {}
+    for e in eps:
+        got = e["metrics"]["goals_hit"] if e["status"] == "ok" else 0.0
+        hits.setdefault((e["scene"], e["seed"]), {})[e["goal_frame"]] = got
+    pairs = [h for h in hits.values() if len(h) == 2]
+    if not pairs:
+        return None
+    return round(sum(h["true"] - h["odometry"] for h in pairs) / len(pairs), 6)
+
+
+def render_markdown_v1(board: dict[str, Any]) -> str:
+    """The protocol v1 leaderboard as Markdown: overall ranking, then one table per track and
+    robot."""
+    lines = [
+        "# DiffDrive leaderboard",
+        "",
+        f"**Protocol.** {board['protocol_text']}.",
+        "",
+        "**Versions.** " + ", ".join(f"{k} {v}" for k, v in board["versions"].items()) + ".",
+        "",
+        f"**Ranking.** Roam: {board['score_formula']}. Nav: {board['nav_score_formula']}. "
+        f"Overall: {board['overall_rule']}. Cells: median (IQR) over the successful episodes. "
+        f"{board['metric_notes']} The {board['odometry_gap_note']}.",
+        "",
+        "## Overall",
+        "",
+        "| rank | controller | mean rank | " + " | ".join(board["tables"]) + " |",
+        "|---" * (3 + len(board["tables"])) + "|",
+    ]
+    for rank, name in enumerate(board["ranking"], 1):
+        entry = board["controllers"][name]
+        cells = " | ".join(str(entry["ranks"][t]) for t in board["tables"])
+        lines.append(f"| {rank} | `{name}` | {entry['mean_rank']:.2f} | {cells} |")
+    for table_name, table in board["tables"].items():
+        track = table_name.split("/")[0]
+        columns = NAV_COLUMNS if track == "nav" else TABLE_COLUMNS
+        extra = ["odometry gap"] if track == "nav" else []
+        lines += [
+            "",
+            f"## {table_name}",
+            "",
+            "| rank | controller | score | " + " | ".join([c[1] for c in columns] + extra) + " |",
+            "|---" * (3 + len(columns) + len(extra)) + "|",
+        ]
+        for rank, name in enumerate(table["ranking"], 1):
+            entry = table["controllers"][name]
+            cells = []
+            for key_, _, fmt in columns:
+                stat = entry["summary"].get(key_)
+                cells.append(
+                    "-"
+                    if stat is None
+                    else f"{fmt.format(stat['median'])} ({fmt.format(stat['iqr'])})"
+                )
+            if track == "nav":
+                gap = entry["odometry_gap"]
+                cells.append("-" if gap is None else f"{gap:+.1f}")
+            ok = entry["success_fraction"]
+            label = f"`{name}`" + ("" if ok == 1 else f" ({100 * ok:.0f} % episodes ok)")
+            score = "failed" if entry["score"] is None else f"{entry['score']:.2f}"
+            lines.append(f"| {rank} | {label} | {score} | " + " | ".join(cells) + " |")
+    failures = [
+        (n, t, f)
+        for t, table in board["tables"].items()
+        for n in table["ranking"]
+        for f in table["controllers"][n]["failures"]
+    ]
+    if failures:
+        lines += ["", "## Failed episodes", ""]
+        lines += [
+            f"- `{n}` {t} {f['scene']} seed {f['seed']}"
+            + (f" ({f['goal_frame']} frame)" if f.get("goal_frame") else "")
+            + f": {f['reason']}"
+            for n, t, f in failures
+        ]
+    rep = board["protocol"]["representative_episode"]
+    lines += [
+        "",
+        f"Per controller, the representative roam episode (realistic robot, scene {rep['scene']}, "
+        f"seed {rep['seed']}) is in its folder: `trajectory.png` (true vs deduced), `true.tum`, "
+        "`deduced.tum` (evo reads them).",
+        "",
+    ]
+    return "\n".join(lines)

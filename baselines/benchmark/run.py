@@ -10,8 +10,14 @@ from typing import Any
 
 from baselines.benchmark import runner
 from baselines.benchmark.controllers import ControllerSpecError, folder_name
-from baselines.benchmark.protocol import episode_tasks, protocol_text
-from baselines.benchmark.report import leaderboard, render_markdown, write_episode_files
+from baselines.benchmark.protocol import episode_tasks, protocol_text, v1_specs
+from baselines.benchmark.report import (
+    leaderboard,
+    leaderboard_v1,
+    render_markdown,
+    render_markdown_v1,
+    write_episode_files,
+)
 
 DEFAULT_EPISODE_TIMEOUT = 300.0  # [s] wall clock per episode (a builtin needs well under 1 s)
 RUN_RECORD = "run.json"  # marks a folder as this tool's output and says how far the run got
@@ -63,9 +69,6 @@ def check_specs(specs: list[str]) -> None:
     errors = runner.check_specs(specs)
     if errors:
         raise ControllerSpecError("\n".join(errors[s] for s in specs if s in errors))
-    names = [folder_name(s) for s in specs]
-    if len(set(names)) != len(names):
-        raise ControllerSpecError(f"two controllers map to one output folder: {names}")
 
 
 def run_benchmark(
@@ -86,7 +89,11 @@ def run_benchmark(
 
     specs = list(dict.fromkeys(specs))
     tasks = episode_tasks(specs, protocol)
-    check_specs(specs)
+    v1 = "tracks" in protocol
+    check_specs(v1_specs(specs) if v1 else specs)
+    names = [folder_name(s) for s in specs]
+    if len(set(names)) != len(names):
+        raise ControllerSpecError(f"two controllers map to one output folder: {names}")
     prepare_output(out)
     record = {
         "tool": "diffdrive-bench",
@@ -124,9 +131,9 @@ def run_benchmark(
         record["status"] = "interrupted"
         write_record(out, record)
         raise
-    board = leaderboard(specs, episodes, protocol)
+    board = (leaderboard_v1 if v1 else leaderboard)(specs, episodes, protocol)
     (out / "leaderboard.json").write_text(json.dumps(board, indent=2, sort_keys=True) + "\n")
-    (out / "leaderboard.md").write_text(render_markdown(board))
+    (out / "leaderboard.md").write_text((render_markdown_v1 if v1 else render_markdown)(board))
     record.update(status="complete", seconds=round(time.perf_counter() - started, 1))
     write_record(out, record)
     return board

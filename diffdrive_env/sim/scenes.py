@@ -170,3 +170,27 @@ def build_scene(name: str, rng: np.random.Generator, robot_radius: float) -> Sce
     if name == "clutter":
         return clutter_scene(rng, robot_radius)
     raise ValueError(f"unknown scene {name!r}; allowed: {list(SCENES)}")
+
+
+def grid_distances(free: np.ndarray, source: tuple[int, int], resolution: float) -> np.ndarray:
+    """Shortest path lengths [m] from the source cell to every cell through free cells, moving
+    to the 8 neighbours (diagonals cost sqrt(2) cells); inf where unreachable.
+
+    Used as the shortest path of SPL (Anderson et al. 2018) on the free-space grid.
+    """
+    h, w = free.shape
+    dist = np.full((h + 2, w + 2), np.inf)
+    inner = dist[1:-1, 1:-1]
+    inner[source] = 0.0
+    blocked = ~free
+    steps = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx]
+    costs = [resolution * math.hypot(dy, dx) for dy, dx in steps]
+    while True:
+        best = inner.copy()
+        for (dy, dx), cost in zip(steps, costs):
+            np.minimum(best, dist[1 + dy : h + 1 + dy, 1 + dx : w + 1 + dx] + cost, out=best)
+        best[blocked] = np.inf
+        best[source] = 0.0
+        if np.array_equal(best, inner):
+            return best
+        inner[...] = best
