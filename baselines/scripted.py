@@ -87,6 +87,7 @@ class ScriptedAvoider:
 
     # Entries after the range fan in the observation: DiffDrive-v0 has the two wheel speeds.
     trailing = 2
+    gap_margin = math.radians(20)  # [rad] aim at least this far inside a gap's edges
 
     def _heading_goal(self, obs: np.ndarray) -> tuple[float, float] | None:
         """(bearing [rad], distance [m]) of where to go, None to roam (the avoider's case)."""
@@ -142,7 +143,7 @@ class ScriptedAvoider:
                 if width < cfg.min_gap_width:
                     continue
                 # aim inside the gap, as near the heading as its edges allow
-                margin = min(width / 2, math.radians(20))
+                margin = min(width / 2, self.gap_margin)
                 aim = float(np.clip(prefer, lo + margin, hi - margin))
                 score = abs(aim - prefer) - cfg.width_weight * width
                 if best is None or score < best[0]:
@@ -216,6 +217,7 @@ class GoToGoal(ScriptedAvoider):
     """
 
     trailing = 4  # wheel speeds, then the goal [forward, left] / 6 m
+    gap_margin = math.radians(35)  # gaps toward a goal are often beside an obstacle: keep off it
 
     def _heading_goal(self, obs: np.ndarray) -> tuple[float, float] | None:
         forward, left = float(obs[-2]) * 6.0, float(obs[-1]) * 6.0
