@@ -54,7 +54,7 @@ def test_scripted_avoider_drifts_by_realistic_percents_that_differ_between_robot
             action, _ = controller.predict(obs)
             obs, _, _, _, info = env.step(action)
         drifts.append(100 * info["odometry"]["drift_ratio"])
-    # README: median 2-4 % of the path (default robot: 0.03-0.05 %), 0.4-10 % over robots.
+    # README: 0.4-9.8 % of the path, median 1.9 % (default robot: 0.03-0.05 %).
     assert 1.0 < np.median(drifts) < 5.0
     assert max(drifts) > 3 * min(drifts)
 
