@@ -117,6 +117,68 @@ def _env_factory(scene: str, env_id: str = "DiffDrive-v0", preset: str = "defaul
     return make
 
 
+WARM_START_STEPS = 60_000  # [-] GoToGoal transitions cloned before PPO starts (nav only)
+WARM_START_EPOCHS = 30
+WARM_START_LOG_STD = -1.0  # the cloned policy's exploration: std 0.37 of the command range
+
+
+def _warm_start(model, scenes, presets, seed: int) -> dict[str, float]:
+    """Behaviour cloning for the navigation task: PPO's actor starts as a copy of the scripted
+    GoToGoal (its mean action fitted by least squares to GoToGoal's actions on states that
+    GoToGoal, with some noise on its commands, visits), so that PPO fine-tunes a policy that
+    already reaches goals instead of discovering navigation from random wheel commands."""
+    import torch
+
+    from baselines.scripted import GoToGoal
+
+    rng = np.random.default_rng(seed)
+    observations, actions = [], []
+    per_env = WARM_START_STEPS // len(scenes)
+    for i, (scene, preset) in enumerate(zip(scenes, presets)):
+        env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset)
+        expert = GoToGoal()
+        obs, _ = env.reset(seed=seed + i)
+        for _ in range(per_env):
+            action, _ = expert.predict(obs)
+            observations.append(obs)
+            actions.append(action)
+            noisy = np.clip(action + rng.normal(0.0, 0.2, 2), -1.0, 1.0)
+            obs, _, terminated, truncated, _ = env.step(noisy)
+            if terminated or truncated:
+                expert.reset()
+                obs, _ = env.reset()
+    x = torch.as_tensor(np.array(observations), dtype=torch.float32)
+    y = torch.as_tensor(np.array(actions), dtype=torch.float32)
+    policy = model.policy
+    optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    generator = torch.Generator().manual_seed(seed)
+    for _ in range(WARM_START_EPOCHS):
+        for batch in torch.randperm(len(x), generator=generator).split(256):
+            mean = policy.action_net(
+                policy.mlp_extractor.forward_actor(
+                    policy.extract_features(x[batch], policy.pi_features_extractor)
+                )
+            )
+            loss = ((mean - y[batch]) ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    with torch.no_grad():
+        policy.log_std.fill_(WARM_START_LOG_STD)
+        mean = policy.action_net(
+            policy.mlp_extractor.forward_actor(
+                policy.extract_features(x, policy.pi_features_extractor)
+            )
+        )
+        rms = float(((mean - y) ** 2).mean().sqrt())
+    return {
+        "samples": len(x),
+        "epochs": WARM_START_EPOCHS,
+        "rms_error": round(rms, 4),
+        "log_std": WARM_START_LOG_STD,
+    }
+
+
 def _nav_scores(actor, seeds) -> dict[str, dict[str, float]]:
     """Goals hit per episode (mean over seeds) of the exported navigation policy."""
     scores = {}
@@ -335,8 +397,15 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         device="cpu",
         verbose=0,
     )
-    evaluation, callbacks = _callbacks(cfg, args.out, eval_env, planned)
     start = time.perf_counter()
+    warm = None
+    if args.task == "nav":
+        warm = _warm_start(model, cfg.scenes, NAV_PRESETS, TRAIN_SEED_STRIDE * args.seed + 700)
+        print(
+            f"warm start: behaviour cloning of GoToGoal on {warm['samples']:,} steps, action "
+            f"RMS error {warm['rms_error']:.3f}"
+        )
+    evaluation, callbacks = _callbacks(cfg, args.out, eval_env, planned)
     model.learn(total_timesteps=args.timesteps, callback=callbacks)
     wall = time.perf_counter() - start
     model.save(args.out / "final_model.zip")
@@ -379,6 +448,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         "wall_time_s": round(wall, 1),
         "config": asdict(cfg),
         "exported": exported,
+        "warm_start": warm,
         "evaluations": [{"timesteps": t, "mean_return": round(m, 3)} for t, m in zip(steps, means)],
         "final_scores": scores,
         "versions": {
