@@ -111,3 +111,21 @@ def test_training_smoke(tmp_path, capsys):
     loaded = load_controller(spec)
     np.testing.assert_array_equal(loaded.weights[0], policy.weights[0])
     assert {p.name: _digest(p) for p in MODELS.iterdir() if p.is_file()} == shipped
+
+
+@pytest.mark.slow
+def test_navigation_training_smoke_starts_from_the_cloned_navigator(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    before = hashlib.sha256((MODELS / "ppo_nav.npz").read_bytes()).hexdigest()
+    train.main(["--task", "nav", "--timesteps", "2048", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "warm start: behaviour cloning of GoToGoal" in out
+    record = json.loads((tmp_path / "policy.json").read_text())
+    assert record["warm_start"]["samples"] == train.WARM_START_STEPS
+    assert record["warm_start"]["rms_error"] < 0.2
+    hits = [v["goals_hit_mean"] for v in record["final_scores"].values()]
+    assert sum(hits) / len(hits) > 1.0  # the clone already reaches goals
+    policy = NumpyPolicy.load(path=tmp_path / "policy.npz")
+    action, _ = policy.predict(np.zeros(36, dtype=np.float32))
+    assert action.shape == (2,)
+    assert hashlib.sha256((MODELS / "ppo_nav.npz").read_bytes()).hexdigest() == before
