@@ -103,21 +103,8 @@ def render_markdown(board: dict[str, Any]) -> str:
         f"**Ranking.** {board['score_formula']}. Cells: median (IQR) over the successful "
         f"episodes. {board['metric_notes']}",
         "",
-        "| rank | controller | score | " + " | ".join(c[1] for c in TABLE_COLUMNS) + " |",
-        "|---" * (3 + len(TABLE_COLUMNS)) + "|",
     ]
-    for rank, name in enumerate(board["ranking"], 1):
-        entry = board["controllers"][name]
-        cells = []
-        for key, _, fmt in TABLE_COLUMNS:
-            stat = entry["summary"].get(key)
-            cells.append(
-                "-" if stat is None else f"{fmt.format(stat['median'])} ({fmt.format(stat['iqr'])})"
-            )
-        ok = entry["success_fraction"]
-        label = f"`{name}`" + ("" if ok == 1 else f" ({100 * ok:.0f} % episodes ok)")
-        score = "failed" if entry["score"] is None else f"{entry['score']:.2f}"
-        lines.append(f"| {rank} | {label} | {score} | " + " | ".join(cells) + " |")
+    lines += _table(board["ranking"], board["controllers"], TABLE_COLUMNS)
     failures = [(n, f) for n in board["ranking"] for f in board["controllers"][n]["failures"]]
     if failures:
         lines += ["", "## Failed episodes", ""]
@@ -280,31 +267,9 @@ def render_markdown_v1(board: dict[str, Any]) -> str:
     for table_name, table in board["tables"].items():
         track = table_name.split("/")[0]
         columns = NAV_COLUMNS if track == "nav" else TABLE_COLUMNS
-        extra = ["odometry gap"] if track == "nav" else []
-        lines += [
-            "",
-            f"## {table_name}",
-            "",
-            "| rank | controller | score | " + " | ".join([c[1] for c in columns] + extra) + " |",
-            "|---" * (3 + len(columns) + len(extra)) + "|",
-        ]
-        for rank, name in enumerate(table["ranking"], 1):
-            entry = table["controllers"][name]
-            cells = []
-            for key_, _, fmt in columns:
-                stat = entry["summary"].get(key_)
-                cells.append(
-                    "-"
-                    if stat is None
-                    else f"{fmt.format(stat['median'])} ({fmt.format(stat['iqr'])})"
-                )
-            if track == "nav":
-                gap = entry["odometry_gap"]
-                cells.append("-" if gap is None else f"{gap:+.1f}")
-            ok = entry["success_fraction"]
-            label = f"`{name}`" + ("" if ok == 1 else f" ({100 * ok:.0f} % episodes ok)")
-            score = "failed" if entry["score"] is None else f"{entry['score']:.2f}"
-            lines.append(f"| {rank} | {label} | {score} | " + " | ".join(cells) + " |")
+        extra = {"odometry gap": _gap_cell} if track == "nav" else {}
+        lines += ["", f"## {table_name}", ""]
+        lines += _table(table["ranking"], table["controllers"], columns, extra)
     failures = [
         (n, t, f)
         for t, table in board["tables"].items()
@@ -328,3 +293,36 @@ def render_markdown_v1(board: dict[str, Any]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _table(
+    ranking: list[str], entries: dict[str, Any], columns: list, extra: dict | None = None
+) -> list[str]:
+    """A Markdown table: rank, controller (with its share of successful episodes when below
+    100 %), score, the median (IQR) of each column, then any ``extra`` cells (name: function
+    of the entry)."""
+    extra = extra or {}
+    names = [c[1] for c in columns] + list(extra)
+    lines = [
+        "| rank | controller | score | " + " | ".join(names) + " |",
+        "|---" * (3 + len(names)) + "|",
+    ]
+    for rank, name in enumerate(ranking, 1):
+        entry = entries[name]
+        cells = []
+        for key, _, fmt in columns:
+            stat = entry["summary"].get(key)
+            cells.append(
+                "-" if stat is None else f"{fmt.format(stat['median'])} ({fmt.format(stat['iqr'])})"
+            )
+        cells += [cell(entry) for cell in extra.values()]
+        ok = entry["success_fraction"]
+        label = f"`{name}`" + ("" if ok == 1 else f" ({100 * ok:.0f} % episodes ok)")
+        score = "failed" if entry["score"] is None else f"{entry['score']:.2f}"
+        lines.append(f"| {rank} | {label} | {score} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _gap_cell(entry: dict[str, Any]) -> str:
+    gap = entry["odometry_gap"]
+    return "-" if gap is None else f"{gap:+.1f}"
