@@ -25,7 +25,7 @@ import math
 import shutil
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -119,7 +119,10 @@ def _env_factory(scene: str, env_id: str = "DiffDrive-v0", preset: str = "defaul
 
 WARM_START_STEPS = 60_000  # [-] GoToGoal transitions cloned before PPO starts (nav only)
 WARM_START_EPOCHS = 30
-WARM_START_LOG_STD = -1.0  # the cloned policy's exploration: std 0.37 of the command range
+WARM_START_LOG_STD = -1.5  # the cloned policy's exploration: std 0.22 of the command range
+# Fine-tuning a cloned policy: a small step size, so that the first updates, made while the
+# value function is still untrained, do not undo the clone.
+NAV_LEARNING_RATE = 5e-5
 
 
 def _warm_start(model, scenes, presets, seed: int) -> dict[str, float]:
@@ -365,7 +368,11 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     from baselines.benchmark import evaluate_controller
     from baselines.ppo import export_actor
 
-    cfg = PPOConfig()
+    cfg = (
+        PPOConfig()
+        if args.task == "roam"
+        else replace(PPOConfig(), learning_rate=NAV_LEARNING_RATE)
+    )
     planned = cfg.planned_timesteps(args.timesteps)
     if planned != args.timesteps:
         print(
