@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -41,6 +42,13 @@ other command:
   diffdrive-bench paper [--steps N] [--seed S] [--out DIR]
     the seed paper's {PAPER_STEPS:,}-period run (diffdrive-bench paper --help for its options)
 """
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """The epilog as written; options wrapped at 100 columns."""
+
+    def __init__(self, prog: str):
+        super().__init__(prog, width=100, max_help_position=26)
 
 
 def _positive_float(text: str) -> float:
@@ -90,21 +98,21 @@ def paper_main(argv: list[str]) -> int:
 def bench_main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="diffdrive-bench",
-        description=DESCRIPTION,
+        description=textwrap.fill(DESCRIPTION, 100),
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=_Formatter,
     )
     parser.add_argument(
         "--protocol",
         choices=list(PROTOCOLS),
         default="v1",
-        help="v1 (default): tracks roam and nav on default and realistic robots, seeds from "
-        "10,000,000 (never drawn by training); v0: the roam track of version 0.1, seeds 0-19",
+        help="v1: tracks roam and nav on default and realistic robots, seeds from 10,000,000 "
+        "(never drawn by training); v0: the roam track of version 0.1, seeds 0-19 (default: v1)",
     )
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="3 seeds per scene and shorter episodes (v0: about 10 s, v1: about a minute)",
+        help="3 seeds per scene and shorter episodes (v0: about 10 s, v1: about 30 s)",
     )
     parser.add_argument(
         "--workers",

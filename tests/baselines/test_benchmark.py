@@ -103,6 +103,8 @@ def test_readme_plugin_command_works_from_the_clone_root_as_typed(tmp_path, spec
     done = subprocess.run(
         [
             *command,
+            "--protocol",
+            "v0",
             "--quick",
             "--no-builtins",
             "--no-progress",
@@ -303,21 +305,26 @@ def test_full_benchmark_and_paper_replication_reproduce_the_readme(tmp_path, cap
             "regenerate them with diffdrive-bench and diffdrive-bench paper"
         )
     readme = (Path(__file__).parents[2] / "README.md").read_text()
-    main(["--out", str(tmp_path), "--no-progress"])
-    board = json.loads((tmp_path / "leaderboard.json").read_text())
-    assert board["protocol"]["version"] == "v0"
-    assert set(board["ranking"]) == {"scripted", "ppo", "random"}
-    rows = [r for r in (tmp_path / "leaderboard.md").read_text().splitlines() if r.startswith("|")]
-    for row in rows:
-        assert row in readme, f"README's leaderboard is stale: {row}"
+    for protocol in ("v1", "v0"):
+        out = tmp_path / protocol
+        assert (
+            main(["--protocol", protocol, "--out", str(out), "--no-progress", "--workers", "2"])
+            == 0
+        )
+        board = json.loads((out / "leaderboard.json").read_text())
+        assert board["protocol"]["version"] == protocol
+        assert set(board["ranking"]) == {"scripted", "ppo", "random"}
+        rows = [r for r in (out / "leaderboard.md").read_text().splitlines() if r.startswith("|")]
+        for row in rows:
+            assert row in readme, f"README's {protocol} leaderboard is stale: {row}"
     capsys.readouterr()
-    main(["paper", "--out", str(tmp_path)])
+    main(["paper", "--out", str(tmp_path / "paper"), "--no-progress"])
     printed = capsys.readouterr().out.splitlines()
     for line in printed[:2]:
         assert line in readme, f"README's paper numbers are stale: {line}"
-    result = json.loads((tmp_path / "paper_replication.json").read_text())
+    result = json.loads((tmp_path / "paper" / "paper_replication.json").read_text())
     assert result["steps"] == 21000 and result["paper_method"]["path_length_m"] > 100
-    assert (tmp_path / "paper_replication.png").stat().st_size > 50_000
+    assert (tmp_path / "paper" / "paper_replication.png").stat().st_size > 50_000
 
 
 def test_paper_run_bar_ends_full_and_json_reports_rpe(tmp_path, capsys):
@@ -341,3 +348,25 @@ def test_leaderboard_json_reports_rpe_and_says_ate_is_unaligned(tmp_path):
     assert metrics["rpe_pct"] is not None and metrics["rpe_pct"] >= 0
     assert "without any alignment" in board["metric_notes"]
     assert "ATE, unaligned" in (tmp_path / "leaderboard.md").read_text()
+
+
+def test_help_names_every_option_with_its_default_the_paper_command_and_the_builtins(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    for option in (
+        "--protocol",
+        "--quick",
+        "--workers",
+        "--controller",
+        "--episode-timeout",
+        "--out",
+    ):
+        assert option in text
+    for default in ("default: 1)", "default: 300)", "default: bench-out)"):
+        assert default in text
+    assert "diffdrive-bench paper" in text and "GoToGoal" in text and "``" not in text
+    with pytest.raises(SystemExit):
+        main(["paper", "--help"])
+    text = capsys.readouterr().out
+    assert "(default: 21000)" in text and "(default: paper-out)" in text

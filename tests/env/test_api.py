@@ -45,9 +45,13 @@ def test_check_env_with_rgb_array_rendering(env_id):
 
 
 @pytest.mark.parametrize("env_id", diffdrive_env.ENV_IDS)
-def test_sb3_check_env_without_warnings(env_id):
-    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make(env_id)
+@pytest.mark.parametrize("preset", ["default", "ideal", "realistic"])
+def test_sb3_check_env_without_warnings(env_id, preset):
+    sb3_env_checker = pytest.importorskip(
+        "stable_baselines3.common.env_checker",
+        reason="needs stable-baselines3: install the train extra, pip install -e '.[train]'",
+    )
+    env = gym.make(env_id, preset=preset)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3_env_checker.check_env(env.unwrapped, warn=True)

@@ -163,3 +163,14 @@ def test_copy_and_pickle_mid_episode_continue_identically():
 def test_bad_nav_arguments_name_the_problem(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("DiffDriveNav-v0", **kwargs)
+
+
+def test_same_seed_same_navigation_bit_for_bit():
+    runs = []
+    for _ in range(2):
+        env = gym.make("DiffDriveNav-v0", scene="clutter", preset="realistic")
+        infos, observations = _drive(env, GoToGoal(), seed=9, steps=300)
+        runs.append((observations, [i["odometry_pose"] for i in infos], infos[0]["goals"]))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(np.array(runs[0][1]), np.array(runs[1][1]))
+    np.testing.assert_array_equal(runs[0][2], runs[1][2])
