@@ -13,8 +13,9 @@ paper scenes); the best evaluated model is exported. Written into OUT:
   best_model.zip     that model for stable-baselines3; final_model.zip the last one
   eval/evaluations.npz, checkpoints/   every evaluation's returns; a checkpoint every 100,000 steps
 
---ship also copies policy.npz and policy.json over the shipped policy
-(baselines/models/ppo_diffdrive.npz and .json). Needs the train extra: pip install -e ".[train]".
+--ship also copies policy.npz and policy.json over the shipped policy of the task
+(baselines/models/ppo_diffdrive.npz and .json for roam, ppo_nav.npz and .json for nav).
+Needs the train extra: pip install -e ".[train]".
 """
 
 from __future__ import annotations

@@ -53,7 +53,10 @@ def build_parser(prog: str = "python -m deduction.demo") -> argparse.ArgumentPar
 
 
 def main(argv: list[str] | None = None, prog: str = "python -m deduction.demo") -> None:
-    args = build_parser(prog).parse_args(argv)
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out {str(args.out)!r} is a file; give the folder the pictures go into")
     from PIL import Image  # matplotlib depends on pillow, so it is always there
 
     from baselines.scripted import ScriptedAvoider

@@ -68,7 +68,10 @@ def build_parser(prog: str = "diffdrive-demo") -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None, prog: str = "diffdrive-demo") -> None:
-    args = build_parser(prog).parse_args(argv)
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out {str(args.out)!r} is a file; give the folder the pictures go into")
     from diffdrive_env.rendering import pygame_available, render_frame
 
     env = gym.make("DiffDrive-v0", scene=args.scene, render_mode="rgb_array")

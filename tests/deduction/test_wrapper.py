@@ -139,8 +139,9 @@ def test_works_in_gymnasium_vector_env_and_sb3_monitor():
     for _ in range(5):
         _, _, _, _, info = envs.step(np.full((2, 2), 0.5))
     assert info["drift_m"].shape == (2,) and info["odometry"]["pose"].shape == (2, 3)
-    monitor = pytest.importorskip("stable_baselines3.common.monitor")
-    vec = pytest.importorskip("stable_baselines3.common.vec_env")
+    why = "needs stable-baselines3: install the train extra, pip install -e '.[train]'"
+    monitor = pytest.importorskip("stable_baselines3.common.monitor", reason=why)
+    vec = pytest.importorskip("stable_baselines3.common.vec_env", reason=why)
     venv = vec.DummyVecEnv(
         [
             lambda: monitor.Monitor(

@@ -37,7 +37,8 @@ def test_gymnasium_check_env_without_warnings(env_id, scene, preset):
 
 @pytest.mark.parametrize("env_id", diffdrive_env.ENV_IDS)
 def test_check_env_with_rgb_array_rendering(env_id):
-    pytest.importorskip("pygame")
+    why = "needs pygame: install the render extra, pip install -e '.[render]'"
+    pytest.importorskip("pygame", reason=why)
     env = gym.make(env_id, render_mode="rgb_array")
     with warnings.catch_warnings():
         warnings.simplefilter("error")

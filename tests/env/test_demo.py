@@ -65,3 +65,13 @@ def test_help_describes_every_option_with_its_default(capsys):
     options = text.split("options:")[1]
     for option in ("--scene", "--steps", "--seed", "--out"):
         assert "(default:" in options.split(option, 1)[1].split("\n  -", 1)[0], option
+
+
+def test_out_that_is_a_file_is_a_clear_error(tmp_path, capsys):
+    from diffdrive_env.demo import main
+
+    target = tmp_path / "demo.png"
+    target.write_bytes(b"not a folder")
+    with pytest.raises(SystemExit):
+        main(["--out", str(target), "--steps", "5"])
+    assert "is a file" in capsys.readouterr().err
