@@ -135,7 +135,14 @@ class RobotConfig:
                 f"{self.wheel_inertia / self.wheel_radius**2:.4g} kg) must be {low} to {high} "
                 f"times mass ({self.mass} kg), got {ratio:.4g} times: change wheel_inertia"
             )
-        stall = 2 * self.motor_max_torque / self.wheel_radius / (self.mass * GRAVITY)
+        for name in ("wheel_radius_error", "motor_gain_error"):
+            object.__setattr__(self, name, _error_pair(getattr(self, name), name))
+        object.__setattr__(
+            self, "track_width_error", _error(self.track_width_error, "track_width_error")
+        )
+        # The strongest wheel: the larger motor gain error on the smaller actual radius.
+        torque = self.motor_max_torque * (1 + max(self.motor_gain_error))
+        stall = 2 * torque / min(self.actual_wheel_radii) / (self.mass * GRAVITY)
         if stall > MAX_STALL_FORCE_PER_WEIGHT:
             raise ValueError(
                 f"motor_max_torque {self.motor_max_torque} N m gives a stall force (2 T / r) of "
@@ -143,11 +150,6 @@ class RobotConfig:
                 "times is accepted (contacts cannot hold more): lower motor_max_torque or raise "
                 "mass"
             )
-        for name in ("wheel_radius_error", "motor_gain_error"):
-            object.__setattr__(self, name, _error_pair(getattr(self, name), name))
-        object.__setattr__(
-            self, "track_width_error", _error(self.track_width_error, "track_width_error")
-        )
         if self.track_width * (1 + self.track_width_error) >= self.chassis_width:
             raise ValueError(
                 f"track_width {self.track_width} (actual, with error) must be smaller than "
@@ -361,4 +363,30 @@ def make_config(preset: str = "default", **overrides: Any) -> EnvConfig:
                 f"{', '.join(clash)}: a fleet robot (fleet=True, the realistic preset) draws "
                 "these at every reset; drop them, or use another preset to set them by hand"
             )
-    return EnvConfig(**{g: replace(cls(), **per_group[g]) for g, cls in _GROUP_CLASSES.items()})
+    cfg = EnvConfig(**{g: replace(cls(), **per_group[g]) for g, cls in _GROUP_CLASSES.items()})
+    if cfg.fleet.fleet:
+        _check_fleet_extremes(cfg)
+    return cfg
+
+
+def _check_fleet_extremes(cfg: EnvConfig) -> None:
+    """Refuse now a robot whose fleet draws could be refused at some reset: build the robots at
+    the edges of the fleet's distributions and validate them as the draws would be."""
+    from diffdrive_env.sim import fleet
+
+    radius = fleet.MEAN_RADIUS_CLIP + fleet.RADIUS_DIFF_CLIP / 2
+    gain = fleet.MOTOR_GAIN_CLIP
+    for sign in (1.0, -1.0):
+        try:
+            robot = replace(
+                cfg.robot,
+                wheel_radius_error=(-sign * radius, sign * radius),
+                track_width_error=sign * fleet.TRACK_WIDTH_CLIP,
+                motor_gain_error=(gain, gain),
+            )
+            replace(cfg, robot=robot)
+        except ValueError as e:
+            raise ValueError(
+                f"a fleet robot (fleet=True, the realistic preset) at the edge of the fleet's "
+                f"spread would be refused: {e}"
+            ) from None

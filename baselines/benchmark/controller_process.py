@@ -35,12 +35,18 @@ def serve(conn: Connection, spec: str) -> None:
         _error(conn, str(e))
         return
     conn.send_bytes(b"K")
+    fresh = True  # the controller just built has seen no episode yet
     state, start = None, np.ones((1,), dtype=bool)
     while True:
         message = conn.recv_bytes(MAX_MESSAGE)
         kind, body = message[:1], message[1:]
         try:
             if kind == b"R":
+                # A fresh controller for every episode, so that no state carries from one
+                # episode to the next and the results do not depend on which worker ran what.
+                if not fresh:
+                    controller = load_controller(spec)
+                fresh = False
                 seed = int(np.frombuffer(body, dtype=np.int64)[0])
                 state, start = None, np.ones((1,), dtype=bool)
                 if callable(getattr(controller, "reset", None)):

@@ -22,6 +22,7 @@ from baselines.benchmark.report import (
 DEFAULT_EPISODE_TIMEOUT = 300.0  # [s] wall clock per episode (a builtin needs well under 1 s)
 RUN_RECORD = "run.json"  # marks a folder as this tool's output and says how far the run got
 RUN_FILES = {RUN_RECORD, "leaderboard.json", "leaderboard.md", "episodes.jsonl"}
+EPISODE_FILES = {"true.tum", "deduced.tum", "trajectory.png"}  # in each controller's folder
 
 
 class OutputFolderError(ValueError):
@@ -37,8 +38,22 @@ def _earlier_run(out: Path) -> bool:
         return False
     if not isinstance(record, dict) or record.get("tool") not in ("diffdrive-bench", "paper"):
         return False
-    ours = set(RUN_FILES) | set(record.get("folders", [])) | set(record.get("files", []))
-    return all(entry.name in ours for entry in out.iterdir())
+    folders, files = record.get("folders", []), record.get("files", [])
+    if not all(
+        isinstance(v, list) and all(isinstance(n, str) for n in v) for v in (folders, files)
+    ):
+        return False
+    for entry in out.iterdir():
+        if entry.is_symlink():
+            return False
+        if entry.is_dir():
+            if entry.name not in folders:
+                return False
+            if not all(f.is_file() and f.name in EPISODE_FILES for f in entry.iterdir()):
+                return False
+        elif entry.name not in RUN_FILES and entry.name not in files:
+            return False
+    return True
 
 
 def prepare_output(out: Path) -> None:

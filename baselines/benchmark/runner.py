@@ -51,7 +51,11 @@ class Worker:
         return self.conn.recv_bytes(MAX_MESSAGE)
 
     def death(self) -> str:
-        self.process.join(timeout=5)
+        """Why the worker is gone; a worker whose pipe broke while it lives on is killed."""
+        self.process.join(timeout=0.5)
+        if self.process.is_alive():
+            self.kill()
+            return "the controller's process broke its pipe to the benchmark; worker killed"
         code = self.process.exitcode
         if code is not None and code < 0:
             try:
@@ -63,6 +67,8 @@ class Worker:
 
     def kill(self) -> None:
         """End the worker and every process of its group (what its controller started)."""
+        if self.conn.closed:
+            return
         pid = self.process.pid
         try:
             os.killpg(pid, signal.SIGKILL)  # the worker leads its own process group
@@ -78,10 +84,12 @@ def check_specs(specs: list[str], timeout: float = BUILD_TIMEOUT) -> dict[str, s
     """Build each spec's controller once, each in a worker of its own, all at once; return the
     error message of every spec that failed (a worker that dies or hangs fails its spec)."""
     ctx = multiprocessing.get_context("spawn")
-    workers = {spec: Worker(ctx, spec) for spec in specs}
+    workers: dict[str, Worker] = {}
     errors: dict[str, str] = {}
     deadline = time.monotonic() + timeout
     try:
+        for spec in specs:
+            workers[spec] = Worker(ctx, spec)
         pending = dict(workers)
         while pending:
             left = deadline - time.monotonic()
@@ -136,8 +144,13 @@ def run_episodes(
         while queue or any(s.stage != "idle" for s in slots):
             for slot in slots:
                 if slot.stage == "idle" and queue:
-                    _assign(slot, *queue.popleft(), ctx)
+                    failure = _assign(slot, *queue.popleft(), ctx)
+                    if failure is not None:  # its kept worker died while idle
+                        yield slot.index, slot.episode.result(failure)
+                        _finish(slot)
             busy = [s for s in slots if s.stage != "idle"]
+            if not busy:
+                continue
             now = time.monotonic()
             left = min(timeout - (now - s.started) for s in busy)
             ready = set(
@@ -184,24 +197,34 @@ def run_episodes(
                 slot.worker.kill()
 
 
-def _assign(slot: _Slot, index: int, task: dict[str, Any], ctx: Any) -> None:
-    """Give an idle slot its next episode; a worker serves one spec only."""
+def _assign(slot: _Slot, index: int, task: dict[str, Any], ctx: Any) -> str | None:
+    """Give an idle slot its next episode (a worker serves one spec only, and one that died
+    while idle is replaced); the failure if the episode could not even start."""
     slot.index, slot.task, slot.started = index, task, time.monotonic()
-    if slot.worker is not None and slot.worker.spec != task["spec"]:
-        slot.worker.kill()
+    worker = slot.worker
+    if worker is not None and (worker.spec != task["spec"] or not worker.process.is_alive()):
+        worker.kill()
         slot.worker = None
     if slot.worker is None:
         slot.worker = Worker(ctx, task["spec"])
         slot.stage = "building"
-    else:
-        _start_episode(slot)
+        return None
+    return _start_episode(slot)
 
 
-def _start_episode(slot: _Slot) -> None:
+def _start_episode(slot: _Slot) -> str | None:
+    """Open the measured episode and ask the worker to reset; the failure if it cannot."""
     slot.episode = Episode(slot.task)
     slot.obs = slot.episode.reset()
     slot.stage = "resetting"
-    slot.worker.send(b"R" + np.int64(slot.task["seed"]).tobytes())
+    try:
+        slot.worker.send(b"R" + np.int64(slot.task["seed"]).tobytes())
+    except OSError:
+        failure = slot.worker.death()
+        slot.worker.kill()
+        slot.worker = None
+        return failure
+    return None
 
 
 def _finish(slot: _Slot) -> None:
@@ -223,8 +246,8 @@ def _advance(slot: _Slot, message: bytes) -> tuple[str | None, bool, bool]:
             return f"reset(seed): {text}", True, False
         return text, True, False
     if slot.stage == "building" and message == b"K":
-        _start_episode(slot)
-        return None, True, False
+        failure = _start_episode(slot)
+        return failure, False, False
     if slot.stage == "resetting" and message == b"K":
         slot.stage = "stepping"
         slot.worker.send(b"P" + slot.obs.astype(np.float32).tobytes())

@@ -10,7 +10,7 @@ effective track width is uncertain). The distributions below are of that size:
 
 | drawn | distribution | realises |
 |---|---|---|
-| mean wheel radius error | normal, sd 0.4 %, clipped at 1.2 % | tyre wear, inflation, tolerance |
+| mean wheel radius error | normal, sd 0.15 %, clipped at 0.4 % | after a distance calibration |
 | right minus left radius error | normal, sd 0.2 %, clipped at 0.6 % | E_d - 1: tenths of a % |
 | track width error | normal, sd 2 %, clipped at 5 % | E_b - 1 of a few percent |
 | motor gain error, per wheel | normal, sd 3 %, clipped at 10 % | gearbox and driver spread |

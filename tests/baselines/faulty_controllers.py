@@ -144,3 +144,28 @@ class LeavesAChild:
 class ComplexAction:
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         return np.array([1j, 1.0]), state
+
+
+class DiesAfterRaising:
+    """Raises in predict, and its process ends a moment later, while the worker is idle."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        import os
+        import threading
+
+        threading.Timer(0.3, os._exit, args=(0,)).start()
+        raise RuntimeError("overheated")
+
+
+class Stateful:
+    """Slows down with every episode it has seen and has no reset(): its results must still not
+    depend on which worker ran which episode."""
+
+    def __init__(self):
+        self.episodes = 0
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        if episode_start is not None and episode_start.any():
+            self.episodes += 1
+        speed = 0.6 / self.episodes
+        return np.array([speed, speed]), state

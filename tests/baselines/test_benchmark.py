@@ -18,6 +18,7 @@ from baselines.benchmark import (
     run_benchmark,
 )
 from baselines.benchmark.controllers import folder_name
+from baselines.benchmark.protocol import episode_tasks
 
 ROOT = Path(__file__).parents[2]
 SMALL = {**PROTOCOL_V0, "version": "test", "seeds": [0, 1], "episode_steps": 150}
@@ -370,3 +371,43 @@ def test_help_names_every_option_with_its_default_the_paper_command_and_the_buil
         main(["paper", "--help"])
     text = capsys.readouterr().out
     assert "(default: 21000)" in text and "(default: paper-out)" in text
+
+
+def test_a_worker_dying_between_episodes_fails_nothing_else_and_the_run_completes(tmp_path):
+    import time as clock
+
+    from baselines.benchmark import runner
+
+    spec = f"{FAULTY}:DiesAfterRaising"
+    board = run_benchmark(["scripted", spec], TINY, tmp_path, workers=1, progress=False)
+    failures = board["controllers"][spec]["failures"]
+    assert len(failures) == 2 and all("overheated" in f["reason"] for f in failures)
+    assert board["controllers"]["scripted"]["success_fraction"] == 1.0
+    # and when the consumer is slow, so that the worker is surely dead before its next episode
+    tasks = [{**t, "keep_trajectory": False} for t in episode_tasks([spec], TINY)]
+    results = []
+    for _, result in runner.run_episodes(tasks, 1, 30):
+        results.append(result)
+        clock.sleep(1.0)
+    assert len(results) == 2 and all(r["status"] == "failed" for r in results)
+
+
+def test_results_do_not_depend_on_the_number_of_workers_even_for_stateful_controllers(tmp_path):
+    specs = [f"{FAULTY}:Stateful", "scripted"]
+    three = {**TINY, "seeds": [0, 1, 2]}
+    run_benchmark(specs, three, tmp_path / "a", workers=1, progress=False)
+    run_benchmark(specs, three, tmp_path / "b", workers=2, progress=False)
+    a = (tmp_path / "a" / "leaderboard.json").read_bytes()
+    assert a == (tmp_path / "b" / "leaderboard.json").read_bytes()
+    board = json.loads(a)
+    distances = [e["metrics"]["distance_m"] for e in board["controllers"][specs[0]]["episodes"]]
+    assert len(set(distances)) <= 2  # one per scene: every episode starts a fresh controller
+
+
+def test_a_user_file_inside_an_earlier_runs_controller_folder_keeps_the_folder(tmp_path):
+    out = tmp_path / "out"
+    run_benchmark(["scripted"], TINY, out, progress=False)
+    (out / "scripted" / "my_notes.txt").write_text("mine")
+    with pytest.raises(OutputFolderError, match="not empty"):
+        run_benchmark(["scripted"], TINY, out, progress=False)
+    assert (out / "scripted" / "my_notes.txt").exists()

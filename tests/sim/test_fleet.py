@@ -121,6 +121,9 @@ def test_floor_patches_are_drawn_under_the_scene():
 
 
 def test_fleet_settings_that_cannot_mean_anything_are_refused():
+    # a robot whose widest drawn track would not fit its chassis is refused at make, not reset
+    with pytest.raises(ValueError, match="at the edge of the fleet's spread"):
+        gym.make("DiffDrive-v0", preset="realistic", track_width=0.25)
     with pytest.raises(ValueError, match="track_width_error: a fleet robot"):
         gym.make("DiffDrive-v0", preset="realistic", track_width_error=0.01)
     with pytest.raises(ValueError, match="floor_patches need a finite friction"):
