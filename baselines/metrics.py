@@ -158,7 +158,8 @@ def nav_episode_metrics(
         field = grid_distances(free, cell(goal), res)
         shortest = float(field[cell(origin)])
         if a["hit"] and np.isfinite(shortest):
-            spl += shortest / max(a["path_m"], shortest, 1e-9)
+            # set off in the goal's own cell: nothing shorter was possible
+            spl += 1.0 if shortest == 0 else shortest / max(a["path_m"], shortest)
         origin = np.asarray(a["xy"], dtype=np.float64)
     n = len(goals)
     hits = sum(a["hit"] for a in arrivals)

@@ -136,7 +136,8 @@ def bench_main(argv: list[str]) -> int:
         type=_positive_float,
         default=DEFAULT_EPISODE_TIMEOUT,
         metavar="S",
-        help=f"wall-clock limit per episode in seconds (default: {DEFAULT_EPISODE_TIMEOUT:g})",
+        help="wall-clock limit per episode in seconds, counted from the episode's start "
+        f"(building its controller included) (default: {DEFAULT_EPISODE_TIMEOUT:g})",
     )
     parser.add_argument(
         "--out",
