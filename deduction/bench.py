@@ -18,6 +18,7 @@ import numpy as np
 
 from deduction.wrapper import DeadReckoning
 from diffdrive_env.bench import compare, report
+from diffdrive_env.cli_types import positive_int
 
 
 class PassThrough(gym.Wrapper):
@@ -63,13 +64,6 @@ PARTS = {
 }
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return value
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m deduction.bench",
@@ -79,8 +73,8 @@ def main(argv: list[str] | None = None) -> None:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("--steps", type=_positive_int, default=5000, help="steps per round")
-    parser.add_argument("--rounds", type=_positive_int, default=7, help="interleaved rounds")
+    parser.add_argument("--steps", type=positive_int, default=5000, help="steps per round")
+    parser.add_argument("--rounds", type=positive_int, default=7, help="interleaved rounds")
     parser.add_argument(
         "--breakdown", action="store_true", help="also time wrappers that do only parts of the job"
     )

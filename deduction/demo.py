@@ -20,7 +20,8 @@ import diffdrive_env  # noqa: F401
 from deduction.kinematics import METHODS
 from deduction.plot import plot_trajectory
 from deduction.wrapper import DeadReckoning
-from diffdrive_env.demo import HelpFormatter, positive_int
+from diffdrive_env.cli_types import positive_int
+from diffdrive_env.demo import HelpFormatter
 
 RENDER, PLOT = "deduction_render.png", "deduction_plot.png"
 

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
+from diffdrive_env.cli_types import positive_int
 
 
 def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> float:
@@ -112,13 +113,6 @@ def breakdown(scene: str, steps: int = 5000) -> str:
     return "\n".join(f"{name:34s} {us:6.1f} us" for name, us in parts.items())
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return value
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m diffdrive_env.bench",
@@ -128,8 +122,8 @@ def main(argv: list[str] | None = None) -> None:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("--steps", type=_positive_int, default=5000, help="steps per round")
-    parser.add_argument("--rounds", type=_positive_int, default=7, help="interleaved rounds")
+    parser.add_argument("--steps", type=positive_int, default=5000, help="steps per round")
+    parser.add_argument("--rounds", type=positive_int, default=7, help="interleaved rounds")
     parser.add_argument(
         "--scene", default="paper", choices=["paper", "clutter", "empty"], help="scene stepped"
     )

@@ -18,23 +18,13 @@ import gymnasium as gym
 import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
+from diffdrive_env.cli_types import positive_int
 
 PICTURE = "demo.png"
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """Defaults after every option's help, and the description as written."""
-
-
-def positive_int(text: str) -> int:
-    """An argparse type: an integer of at least 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
 
 
 def heuristic(obs: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from baselines.benchmark.paper import PAPER_STEPS, paper_lines, run_paper
 from baselines.benchmark.protocol import BUILTIN_PAIRS, PROTOCOLS, protocol_text
 from baselines.benchmark.report import render_markdown, render_markdown_v1
 from baselines.benchmark.run import DEFAULT_EPISODE_TIMEOUT, OutputFolderError, run_benchmark
+from diffdrive_env.cli_types import positive_float, positive_int
 
 DESCRIPTION = (
     "Rank controllers on motor-control quality, judged by trajectory deduction: each controller "
@@ -51,20 +52,6 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
         super().__init__(prog, width=100, max_help_position=26)
 
 
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return value
-
-
 def paper_main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="diffdrive-bench paper",
@@ -75,7 +62,7 @@ def paper_main(argv: list[str]) -> int:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("--steps", type=_positive_int, default=PAPER_STEPS, help="control periods")
+    parser.add_argument("--steps", type=positive_int, default=PAPER_STEPS, help="control periods")
     parser.add_argument("--seed", type=int, default=0, help="reset seed")
     parser.add_argument(
         "--out",
@@ -116,7 +103,7 @@ def bench_main(argv: list[str]) -> int:
     )
     parser.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=1,
         help="worker processes running episodes in parallel (default: 1); results are "
         "byte-identical for any number",
@@ -133,7 +120,7 @@ def bench_main(argv: list[str]) -> int:
     )
     parser.add_argument(
         "--episode-timeout",
-        type=_positive_float,
+        type=positive_float,
         default=DEFAULT_EPISODE_TIMEOUT,
         metavar="S",
         help="wall-clock limit per episode in seconds, counted from the episode's start "
