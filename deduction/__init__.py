@@ -25,6 +25,10 @@ def __getattr__(name: str):
         from deduction.wrapper import DeadReckoning
 
         return DeadReckoning
+    if name == "DeadReckoningVector":
+        from deduction.vector_wrapper import DeadReckoningVector
+
+        return DeadReckoningVector
     raise AttributeError(f"module 'deduction' has no attribute {name!r}")
 
 
@@ -32,6 +36,7 @@ __all__ = [
     "METHODS",
     "Calibration",
     "DeadReckoning",
+    "DeadReckoningVector",
     "Trajectory",
     "UMBmarkResult",
     "ate",

@@ -1,0 +1,489 @@
+"""``DeadReckoningVector``: the ``DeadReckoning`` wrapper for a whole vector env, in numpy."""
+
+from __future__ import annotations
+
+import math
+import operator
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
+
+from deduction.kinematics import METHODS, SMALL_TURN, _radii, _track, wrap_angle
+from deduction.trajectory import Trajectory
+from deduction.wrapper import SOURCES
+
+PI = math.pi
+TWO_PI = 2 * math.pi
+# A step record, as DeadReckoning's: t, true x y theta, deduced x y theta, measured L R,
+# commanded L R, collision. History is chunks of (rows, num_envs, _RECORD) float64.
+_RECORD = 12
+_CHUNK_BYTES = 1 << 21
+_NONE = np.iinfo(np.int64).max  # "no finished episode" as a row index
+ODOMETRY_KEYS = ("pose", "position_error", "heading_error", "distance", "drift_ratio")
+MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
+
+
+class DeadReckoningVector(VectorWrapper):
+    """``DeadReckoning`` for a vector env: every sub-env's deduced pose and drift, batched.
+
+    The same deduction as ``DeadReckoning`` (and, per env, the same numbers: the pose and
+    heading error bit for bit; the hypot-based entries to an ulp, see below), for all envs at
+    once with numpy. Every ``reset`` and ``step`` adds, in Gymnasium's vector ``info``
+    convention (an array over envs and a boolean mask ``"_" + key``)::
+
+        info["odometry"] = {"pose": (N, 3), "position_error": (N,), "heading_error": (N,),
+                            "distance": (N,), "drift_ratio": (N,)}   # each with its mask
+        info["drift_m"] = info["odometry"]["position_error"]         # a copy
+
+    Autoresets follow ``env.metadata["autoreset_mode"]``:
+
+    - ``NEXT_STEP`` (Gymnasium's default): the step after a done carries the reset's info; it
+      integrates nothing for that env, whose deduction restarts at the reset's true pose.
+    - ``SAME_STEP``: the done step's wheel speeds (in ``info["final_info"]``) finish the old
+      episode, whose odometry goes to ``info["final_info"]["odometry"]`` (and ``drift_m``);
+      the top-level entries are the new episode's start.
+    - ``DISABLED``: episodes restart on ``reset(options={"reset_mask": ...})``.
+
+    Masked-out entries are 0, as Gymnasium fills them. ``trajectory(i)`` is env i's episode
+    that its last ``info`` belongs to, ``final_trajectory(i)`` its last finished one.
+
+    The nominal wheel radius and track width come from the env's ``config`` (an
+    ``EnvConfig``: ``env.unwrapped.config``, else each sub-env's via ``get_attr("config")``)
+    unless given. ``np.hypot`` is the C library's and ``math.hypot``, which ``DeadReckoning``
+    uses, CPython's own: they differ in the last bit for about 1 input in 200, so
+    ``position_error``, ``drift_m``, ``distance`` and ``drift_ratio`` can differ from
+    ``DeadReckoning``'s by an ulp or so (the pose, which never uses them, does not).
+
+    Example:
+        >>> import gymnasium as gym, numpy as np, diffdrive_env
+        >>> from deduction import DeadReckoningVector
+        >>> envs = DeadReckoningVector(
+        ...     gym.make_vec("DiffDrive-v0", num_envs=2, vectorization_mode="sync", scene="empty")
+        ... )
+        >>> _ = envs.reset(seed=[0, 1])
+        >>> for _ in range(10):
+        ...     *_, info = envs.step(np.full((2, 2), 0.5))
+        >>> info["odometry"]["pose"].shape, info["drift_m"].shape, len(envs.trajectory(1))
+        ((2, 3), (2,), 10)
+    """
+
+    def __init__(
+        self,
+        env: VectorEnv,
+        method: str = "paper",
+        source: str = "measured",
+        wheel_radius: float | tuple[float, float] | None = None,
+        track_width: float | None = None,
+    ):
+        if not isinstance(env, VectorEnv):
+            raise ValueError(
+                f"DeadReckoningVector wraps a gymnasium.vector.VectorEnv (gym.make_vec(...)), "
+                f"got {type(env).__name__}; wrap a single env with DeadReckoning instead"
+            )
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+        if source not in SOURCES:
+            raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
+        self.autoreset_mode = _autoreset_mode(env)
+        n = env.num_envs
+        radius_override = None if wheel_radius is None else _radii(wheel_radius)
+        track_override = None if track_width is None else _track(track_width)
+        super().__init__(env)
+        self.method = method
+        self._method_code = METHODS.index(method)  # paper, euler, midpoint, exact
+        self.source = source
+        self._commanded = source == "commanded"
+        self._n = n
+        self._radii, self._track = _nominal(env, n, radius_override, track_override)
+        self._inv_track = 1.0 / self._track
+        self._k = np.zeros((n, 2))  # wheel travel per rad/s: radius x dt, set at each reset
+        self._chunk_rows = max(16, _CHUNK_BYTES // (8 * _RECORD * n))
+        self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        self._next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
+        self._ready = np.zeros(n, dtype=bool)
+        self._pose: np.ndarray | None = None  # (n, 3) deduced; often a view of the last record
+
+    @property
+    def wheel_radius(self) -> np.ndarray:
+        """(num_envs, 2) left and right wheel radii the deduction uses [m]."""
+        return self._radii.copy()
+
+    @property
+    def track_width(self) -> np.ndarray:
+        """(num_envs,) track widths the deduction uses [m]."""
+        return self._track.copy()
+
+    # -- Gymnasium API ------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        # read before the env pops it from options
+        partial = options is not None and options.get("reset_mask") is not None
+        obs, info = self.env.reset(seed=seed, options=options)
+        if "odometry" in info or "drift_m" in info:
+            raise ValueError(
+                "the env's info already has odometry: are its sub-envs wrapped in DeadReckoning?"
+            )
+        n = self._n
+        started = np.asarray(info.get("_pose", np.ones(n, dtype=bool)), dtype=bool)
+        if not partial or self._pose is None:
+            self._start_history()
+        else:  # the others keep their episodes: their state must not alias the history
+            self._pose = self._pose.copy()
+            self._prev = self._prev.copy()
+        self._pending = self._pending_without(started)
+        idx = np.flatnonzero(started)
+        odometry = {
+            "pose": np.zeros((n, 3)),
+            "position_error": np.zeros(n),
+            "heading_error": np.zeros(n),
+            "distance": np.zeros(n),
+            "drift_ratio": np.zeros(n),
+        }
+        info["drift_m"] = np.zeros(n)
+        self._restart(idx, info, odometry)
+        _add_masks(odometry, started)
+        info["odometry"], info["_odometry"], info["_drift_m"] = odometry, started.copy(), started
+        self._trim()
+        return obs, info
+
+    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        if not self._ready.all():
+            raise gym.error.ResetNeeded(
+                "step() called before every env was reset: call env.reset() first"
+            )
+        resetting = self._pending  # NEXT_STEP: the envs this step resets instead of stepping
+        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        done = terminated | truncated
+        any_done = done.any()
+        row = self._next_row()
+        row[:, 0] = info["t"]
+        row[:, 1:4] = info["pose"]
+        row[:, 7:9] = info["wheel_speeds"]
+        row[:, 9:11] = info["wheel_speeds_cmd"]
+        row[:, 11] = info["collision"]
+        if any_done and self._same_step:
+            # the top level is the reset's; the finished step is in final_info
+            ended = np.flatnonzero(done)
+            final = info["final_info"]
+            row[ended, 0] = final["t"][ended]
+            row[ended, 1:4] = final["pose"][ended]
+            row[ended, 7:9] = final["wheel_speeds"][ended]
+            row[ended, 9:11] = final["wheel_speeds_cmd"][ended]
+            row[ended, 11] = final["collision"][ended]
+        odometry, drift = self._integrate(row)
+        mask = np.ones(self._n, dtype=bool)  # one mask for every key: all envs report
+        if resetting is not None:
+            # Their row holds the reset's pose and zero speeds: not part of any episode.
+            self._restart(resetting, info, odometry, drift)
+        self._pending = None
+        if any_done:
+            ended = np.flatnonzero(done)
+            self._finish(ended)
+            if self._same_step:
+                self._final_odometry(info, ended, done, odometry, drift)
+                self._pose = self._pose.copy()  # the record keeps the finished step's pose
+                self._prev = self._prev.copy()
+                self._restart(ended, info, odometry, drift)
+            elif self._next_step:
+                self._pending = ended
+        if resetting is not None or any_done:
+            self._trim()
+        odometry["_pose"] = odometry["_position_error"] = odometry["_heading_error"] = mask
+        odometry["_distance"] = odometry["_drift_ratio"] = mask
+        info["odometry"], info["_odometry"], info["drift_m"], info["_drift_m"] = (
+            odometry,
+            mask,
+            drift,
+            mask,
+        )
+        return obs, rewards, terminated, truncated, info
+
+    # -- trajectories -------------------------------------------------------------------------
+    def trajectory(self, i: int) -> Trajectory:
+        """Env ``i``'s episode that its last ``info`` belongs to.
+
+        With ``NEXT_STEP`` that is the finished episode until the step that resets env ``i``;
+        with ``SAME_STEP`` the done step's ``info`` is the new episode's (empty) start, and the
+        finished one is ``final_trajectory(i)``.
+        """
+        i = self._env_index(i)
+        return self._trajectory(i, self._ep_start[i], self._g, self._t0[i], self._pose0[i])
+
+    def final_trajectory(self, i: int) -> Trajectory | None:
+        """Env ``i``'s last finished episode (from its done step on), or None if none has."""
+        i = self._env_index(i)
+        if self._fin_start[i] == _NONE:
+            return None
+        start, end = self._fin_start[i], self._fin_end[i]
+        return self._trajectory(i, start, end, self._fin_t0[i], self._fin_pose0[i], final=True)
+
+    # -- internals ----------------------------------------------------------------------------
+    def _integrate(self, row: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Advance every env's pose by one step into ``row``: the hot path, all envs at once.
+
+        The arithmetic of ``DeadReckoning.step`` in the same order, so each env's pose is the
+        same float64 result (numpy's cos and sin equal math's; tests pin it).
+        """
+        speeds = row[:, 9:11] if self._commanded else row[:, 7:9]
+        travel = speeds * self._k  # wheel travel [m]
+        d_l, d_r = travel[:, 0], travel[:, 1]
+        s = (d_l + d_r) * 0.5
+        dtheta = (d_r - d_l) * self._inv_track
+        pose = self._pose
+        x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]
+        th1 = row[:, 6]
+        np.add(th, dtheta, out=th1)
+        method = self._method_code
+        if method == 0:  # paper
+            np.add(x, s * np.cos(th1), out=row[:, 4])
+            np.add(y, s * np.sin(th1), out=row[:, 5])
+        elif method == 1:  # euler
+            np.add(x, s * np.cos(th), out=row[:, 4])
+            np.add(y, s * np.sin(th), out=row[:, 5])
+        else:  # midpoint, and exact for tiny turns
+            mid = th + 0.5 * dtheta
+            dx, dy = s * np.cos(mid), s * np.sin(mid)
+            if method == 3:
+                turning = np.abs(dtheta) >= SMALL_TURN
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = s / dtheta
+                    dx = np.where(turning, ratio * (np.sin(th1) - np.sin(th)), dx)
+                    dy = np.where(turning, ratio * (np.cos(th) - np.cos(th1)), dy)
+            np.add(x, dx, out=row[:, 4])
+            np.add(y, dy, out=row[:, 5])
+        if th1.max() > PI or th1.min() <= -PI:  # rare: only the envs that cross +-pi
+            for j in np.flatnonzero((th1 > PI) | (th1 <= -PI)).tolist():
+                th1[j] = wrap_angle(float(th1[j]))
+        self._pose = row[:, 4:7]
+        offset = row[:, 4:6] - row[:, 1:3]
+        error = np.hypot(offset[:, 0], offset[:, 1])
+        moved = row[:, 1:3] - self._prev
+        distance = self._distance
+        distance += np.hypot(moved[:, 0], moved[:, 1])
+        self._prev = row[:, 1:3]
+        heading_error = th1 - row[:, 3]
+        if heading_error.max() > PI or heading_error.min() <= -PI:
+            # both headings are in (-pi, pi], so one 2 pi is math.remainder's answer, exactly
+            heading_error[heading_error > PI] -= TWO_PI
+            heading_error[heading_error <= -PI] += TWO_PI
+        ratio = np.zeros(self._n)
+        np.divide(error, distance, out=ratio, where=distance > 0)
+        odometry = {
+            "pose": row[:, 4:7].copy(),
+            "position_error": error,
+            "heading_error": heading_error,
+            "distance": distance.copy(),
+            "drift_ratio": ratio,
+        }
+        return odometry, error.copy()
+
+    def _start_history(self) -> None:
+        n = self._n
+        self._chunks: list[np.ndarray] = []
+        self._first_chunk = 0  # chunk index of self._chunks[0]
+        self._g = 0  # global index of the next record
+        self._pose = np.zeros((n, 3))
+        self._prev = np.zeros((n, 2))
+        self._distance = np.zeros(n)
+        self._ep_start = np.zeros(n, dtype=np.int64)
+        self._t0 = np.zeros(n)
+        self._pose0 = np.zeros((n, 3))
+        self._obstacles: list[tuple[np.ndarray, ...]] = [()] * n
+        self._fin_start = np.full(n, _NONE, dtype=np.int64)
+        self._fin_end = np.zeros(n, dtype=np.int64)
+        self._fin_t0 = np.zeros(n)
+        self._fin_pose0 = np.zeros((n, 3))
+        self._fin_obstacles: list[tuple[np.ndarray, ...]] = [()] * n
+        self._pending: np.ndarray | None = None
+        self._ready[:] = False
+
+    def _pending_without(self, started: np.ndarray) -> np.ndarray | None:
+        """The pending NEXT_STEP autoresets, less the envs a reset just restarted."""
+        if self._pending is None:
+            return None
+        left = self._pending[~started[self._pending]]
+        return left if len(left) else None
+
+    def _next_row(self) -> np.ndarray:
+        chunk, row = divmod(self._g, self._chunk_rows)
+        if row == 0:
+            self._chunks.append(np.empty((self._chunk_rows, self._n, _RECORD)))
+        self._g += 1
+        return self._chunks[chunk - self._first_chunk][row]
+
+    def _restart(
+        self,
+        idx: np.ndarray,
+        info: dict[str, Any],
+        odometry: dict[str, np.ndarray],
+        drift: np.ndarray | None = None,
+    ) -> None:
+        """Start env ``idx``'s episodes at the true pose of ``info``, a reset's, like
+        ``DeadReckoning.reset``; the step's odometry of those envs becomes the start's."""
+        pose = info["pose"][idx]
+        start = np.array([(x, y, wrap_angle(th)) for x, y, th in pose.tolist()]).reshape(-1, 3)
+        self._pose[idx] = start
+        self._prev[idx] = start[:, :2]
+        self._distance[idx] = 0.0
+        self._k[idx] = self._radii[idx] * np.asarray(info["dt"], dtype=np.float64)[idx, None]
+        self._ep_start[idx] = self._g
+        self._t0[idx] = info["t"][idx]
+        self._pose0[idx] = start
+        for i in idx.tolist():
+            self._obstacles[i] = self._scene_obstacles(i)
+        odometry["pose"][idx] = start
+        for key in ODOMETRY_KEYS[1:]:
+            odometry[key][idx] = 0.0
+        (info["drift_m"] if drift is None else drift)[idx] = 0.0
+        self._ready[idx] = True
+
+    def _finish(self, idx: np.ndarray) -> None:
+        """Env ``idx``'s current episodes, done this step, become their final ones."""
+        self._fin_start[idx] = self._ep_start[idx]
+        self._fin_end[idx] = self._g
+        self._fin_t0[idx] = self._t0[idx]
+        self._fin_pose0[idx] = self._pose0[idx]
+        for i in idx.tolist():
+            self._fin_obstacles[i] = self._obstacles[i]
+
+    def _final_odometry(
+        self,
+        info: dict[str, Any],
+        idx: np.ndarray,
+        done: np.ndarray,
+        odometry: dict[str, np.ndarray],
+        drift: np.ndarray,
+    ) -> None:
+        """SAME_STEP: the finished steps' odometry into ``final_info``, as DeadReckoning's would
+        be there (masked by ``done``, 0 elsewhere)."""
+        final_odometry: dict[str, np.ndarray] = {}
+        for key in ODOMETRY_KEYS:
+            value = np.zeros_like(odometry[key])
+            value[idx] = odometry[key][idx]
+            final_odometry[key] = value
+        _add_masks(final_odometry, done)
+        final_drift = np.zeros(self._n)
+        final_drift[idx] = drift[idx]
+        final = info["final_info"]
+        final["odometry"], final["_odometry"] = final_odometry, done.copy()
+        final["drift_m"], final["_drift_m"] = final_drift, done.copy()
+
+    def _trim(self) -> None:
+        """Drop the history chunks no current or final episode reaches back to."""
+        keep = min(int(self._ep_start.min()), int(self._fin_start.min()))
+        rows = self._chunk_rows
+        while len(self._chunks) > 1 and (self._first_chunk + 1) * rows <= keep:
+            del self._chunks[0]
+            self._first_chunk += 1
+
+    def _records(self, i: int, start: int, end: int) -> np.ndarray:
+        """Env ``i``'s records ``start:end`` (global indices) as an (n, _RECORD) array."""
+        rows = self._chunk_rows
+        parts = [np.empty((0, _RECORD))]
+        for c in range(start // rows, (end - 1) // rows + 1 if end > start else start // rows):
+            lo, hi = max(start - c * rows, 0), min(end - c * rows, rows)
+            parts.append(self._chunks[c - self._first_chunk][lo:hi, i])
+        return np.concatenate(parts)
+
+    def _trajectory(
+        self, i: int, start: int, end: int, t0: float, pose0: np.ndarray, final: bool = False
+    ) -> Trajectory:
+        records = self._records(i, int(start), int(end))
+        start_pose = pose0.copy()
+        return Trajectory(
+            t=np.concatenate(([float(t0)], records[:, 0])),
+            true=np.vstack((start_pose, records[:, 1:4])),
+            deduced=np.vstack((start_pose, records[:, 4:7])),
+            wheel_speeds=records[:, 7:9].copy(),
+            wheel_speeds_cmd=records[:, 9:11].copy(),
+            collision=records[:, 11].astype(bool),
+            wheel_radius=(float(self._radii[i, 0]), float(self._radii[i, 1])),
+            track_width=float(self._track[i]),
+            method=self.method,
+            source=self.source,
+            bounds=self._bounds(i),
+            obstacles=self._fin_obstacles[i] if final else self._obstacles[i],
+        )
+
+    def _env_index(self, i: int) -> int:
+        if self._pose is None:
+            raise gym.error.ResetNeeded("trajectory() needs an episode: call env.reset() first")
+        i = operator.index(i)
+        if not -self._n <= i < self._n:
+            raise IndexError(f"env index {i} out of range for num_envs={self._n}")
+        return i % self._n
+
+    def _sub_env(self, i: int) -> Any:
+        """Sub-env ``i`` of a SyncVectorEnv-like env (a list ``envs``), else None."""
+        envs = getattr(self.env.unwrapped, "envs", None)
+        if isinstance(envs, (list, tuple)) and len(envs) == self._n:
+            return envs[i].unwrapped
+        return None
+
+    def _bounds(self, i: int) -> tuple[float, float, float, float] | None:
+        bounds = getattr(self.env.unwrapped, "arena_bounds", None)
+        if bounds is None:
+            bounds = getattr(self._sub_env(i), "arena_bounds", None)
+        return bounds
+
+    def _scene_obstacles(self, i: int) -> tuple[np.ndarray, ...]:
+        """Sub-env ``i``'s obstacles for pictures, when the vector env exposes its sub-envs."""
+        sub = self._sub_env(i)
+        try:
+            return tuple(sub.scene.obstacles) if sub is not None else ()
+        except (AttributeError, gym.error.ResetNeeded):
+            return ()
+
+
+def _autoreset_mode(env: VectorEnv) -> AutoresetMode:
+    mode = env.metadata.get("autoreset_mode")
+    if mode is None:
+        raise ValueError(
+            "the vector env's metadata has no 'autoreset_mode', so the steps that carry a "
+            f"reset can't be told apart; allowed: {[m.name for m in MODES]}"
+        )
+    try:
+        return AutoresetMode(mode)
+    except ValueError:
+        raise ValueError(
+            f"unsupported autoreset_mode {mode!r}; allowed: {[m.name for m in MODES]}"
+        ) from None
+
+
+def _nominal(
+    env: VectorEnv,
+    n: int,
+    radius: tuple[float, float] | None,
+    track: float | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) wheel radii and (n,) track widths: the given ones, else each env's nominal."""
+    configs: Any = None
+    if radius is None or track is None:
+        config = getattr(env.unwrapped, "config", None)  # a native vector env's own
+        if config is not None:
+            configs = [config] * n
+        else:
+            try:
+                configs = env.get_attr("config")  # SyncVectorEnv: each sub-env's
+            except AttributeError:
+                configs = None
+        try:
+            nominal = [(c.robot.wheel_radius, c.robot.track_width) for c in configs]
+        except (AttributeError, TypeError):
+            raise ValueError(
+                "can't find the robot's nominal wheel_radius and track_width (no EnvConfig as "
+                "env.unwrapped.config or the sub-envs' config): pass wheel_radius= and "
+                "track_width="
+            ) from None
+    radii = np.array([(r, r) for r, _ in nominal] if radius is None else [radius] * n)
+    tracks = np.array([t for _, t in nominal] if track is None else [track] * n)
+    return radii.astype(np.float64).reshape(n, 2), tracks.astype(np.float64).reshape(n)
+
+
+def _add_masks(values: dict[str, np.ndarray], mask: np.ndarray) -> None:
+    """Gymnasium's ``_key`` masks, one shared array, for a dict of per-env arrays."""
+    for key in list(values):
+        values["_" + key] = mask
