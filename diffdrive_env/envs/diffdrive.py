@@ -13,7 +13,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from diffdrive_env.config import EnvConfig, make_config
-from diffdrive_env.sim.fleet import draw_floor, draw_robot
+from diffdrive_env.sim.fleet import FloorPatch, draw_floor, draw_robot
 from diffdrive_env.sim.robot import Robot
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, SCENES, Scene, build_scene
 from diffdrive_env.sim.world import World
@@ -186,22 +186,9 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
             raise
 
     def _start_episode(self, options: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
-        cfg = self.config
-        if cfg.fleet.fleet:  # a robot of the fleet: from robot_seed if given, else the reset's
-            seed = cfg.fleet.robot_seed
-            fleet_rng = self.np_random if seed is None else np.random.default_rng(seed)
-            drawn = draw_robot(fleet_rng)
-            noise = drawn.pop("encoder_noise_std")
-            cfg = replace(
-                cfg,
-                robot=replace(cfg.robot, **drawn),
-                encoder=replace(cfg.encoder, encoder_noise_std=noise),
-            )
-        scene = build_scene(self.scene_name, self.np_random, cfg.robot.bounding_radius)
-        floor = draw_floor(self.np_random, cfg.floor.floor_patches)
-        start = scene.start_pose
-        if "start_pose" in options:
-            start = _validate_pose(options["start_pose"])
+        cfg, scene, floor, start = draw_episode(
+            self.config, self.scene_name, self.np_random, options.get("start_pose")
+        )
         self.episode_config = cfg
         self._world = World(cfg, scene, start, floor)
         self._steps = 0
@@ -221,18 +208,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _robot_info(self) -> dict[str, Any]:
         """The physical robot and floor of this episode, for analysis (never observed)."""
-        robot = self.episode_config.robot
-        return {
-            "wheel_radius_error": robot.wheel_radius_error,
-            "track_width_error": robot.track_width_error,
-            "motor_gain_error": robot.motor_gain_error,
-            "encoder_noise_std": self.episode_config.encoder.encoder_noise_std,
-            "friction": robot.friction,
-            "floor_patches": [
-                {"x": p.x, "y": p.y, "radius": p.radius, "friction": p.friction}
-                for p in self._world.floor
-            ],
-        }
+        return robot_info(self.episode_config, self._world.floor)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._world is None:
@@ -261,7 +237,9 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         wl, wr = world.encoders.measure(robot.angle_l, robot.angle_r, self._dt, self.np_random)
 
         rewards, terminated = self._task_step((x0, y0, th0), (a_l, a_r), collision, (wl, wr))
-        reward = sum(rewards.values())
+        reward = 0.0
+        for term in rewards.values():  # in order, plainly: sum() is compensated on Python 3.12+
+            reward += term
         obs = self._observe(wl, wr)
         info = self._info(np.array((wl, wr)), np.array((cmd_l, cmd_r)), collision, rewards)
         self._task_info(info)
@@ -385,6 +363,47 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
 
 
 REWARD_TERMS = DiffDriveEnv.reward_terms
+
+
+def draw_episode(
+    config: EnvConfig, scene_name: str, rng: np.random.Generator, start_pose: Any = None
+) -> tuple[EnvConfig, Scene, tuple[FloorPatch, ...], tuple[float, float, float]]:
+    """Everything random about a new episode, drawn from ``rng`` in a fixed order.
+
+    Returns the episode's config (a fleet robot's own radii, track and noise), the scene, the
+    floor patches and the start pose (``start_pose`` if given). Shared by ``DiffDriveEnv`` and
+    the batched ``DiffDriveVectorEnv``, so both draw the same episode from the same seed.
+    """
+    cfg = config
+    if cfg.fleet.fleet:  # a robot of the fleet: from robot_seed if given, else the reset's
+        seed = cfg.fleet.robot_seed
+        fleet_rng = rng if seed is None else np.random.default_rng(seed)
+        drawn = draw_robot(fleet_rng)
+        noise = drawn.pop("encoder_noise_std")
+        cfg = replace(
+            cfg,
+            robot=replace(cfg.robot, **drawn),
+            encoder=replace(cfg.encoder, encoder_noise_std=noise),
+        )
+    scene = build_scene(scene_name, rng, cfg.robot.bounding_radius)
+    floor = draw_floor(rng, cfg.floor.floor_patches)
+    start = scene.start_pose if start_pose is None else _validate_pose(start_pose)
+    return cfg, scene, floor, start
+
+
+def robot_info(episode_config: EnvConfig, floor: tuple[FloorPatch, ...]) -> dict[str, Any]:
+    """``info["robot"]`` at reset: the physical robot and floor of the episode."""
+    robot = episode_config.robot
+    return {
+        "wheel_radius_error": robot.wheel_radius_error,
+        "track_width_error": robot.track_width_error,
+        "motor_gain_error": robot.motor_gain_error,
+        "encoder_noise_std": episode_config.encoder.encoder_noise_std,
+        "friction": robot.friction,
+        "floor_patches": [
+            {"x": p.x, "y": p.y, "radius": p.radius, "friction": p.friction} for p in floor
+        ],
+    }
 
 
 def _validate_pose(pose: Any) -> tuple[float, float, float]:

@@ -26,6 +26,107 @@ def arena_edges(bounds: tuple[float, float, float, float]) -> tuple[np.ndarray, 
     return corners, np.roll(corners, -1, axis=0) - corners
 
 
+def fan_angles(cfg: RangeSensorConfig) -> np.ndarray:
+    """The ray directions [rad] in the robot frame, right to left (0 = straight ahead)."""
+    fov, n = cfg.field_of_view, cfg.num_rays
+    if n == 1:
+        return np.zeros(1)
+    if fov >= 2 * math.pi:  # a full circle: the first and last ray would coincide
+        return -math.pi + 2 * math.pi * np.arange(n) / n
+    return np.linspace(-fov / 2, fov / 2, n)
+
+
+class EdgeTable:
+    """The static edges each of B sensors casts against, as (B, S) coefficient rows.
+
+    Ray P + t D meets edge A + u E (u in [0, 1]) at t = (AP x E) / (D x E), with AP = A - P.
+    Only an edge facing the sensor (AP x E < 0) can be hit first, and then only with D x E < 0
+    and D x E <= AP x D <= 0, i.e. |2 AP x D - D x E| < -(D x E). Both cross products are
+    linear in D, so they are products of per-edge coefficients and the ray components; the
+    sensor position enters as a per-edge offset. Row b holds sensor b's own scene (a batch of
+    robots each in its own room), padded with edges that never face any sensor, so the cost
+    grows with the edges of one scene, not of every scene.
+    """
+
+    # A padding edge far away, pointing -x along y = 1e6: it faces away from every sensor in
+    # the arena (AP x E > 0), so it is never hit and never divides by zero.
+    _PAD = (1e6, 1e6, -1.0, 0.0)
+
+    def __init__(self, batch: int, size: int):
+        self.size = size
+        self.ex = np.empty((batch, size))
+        self.ey = np.empty((batch, size))
+        self.u0 = np.empty((batch, size))
+        self.u1 = np.empty((batch, size))
+        self.k = np.empty((batch, size))
+        for row in range(batch):
+            self.set_row(row, (np.empty((0, 2)), np.empty((0, 2))))
+
+    def set_row(self, row: int, edges: tuple[np.ndarray, np.ndarray]) -> None:
+        """Put one sensor's edges (starts (S, 2), vectors (S, 2)) into row ``row``."""
+        starts, vectors = edges
+        count = len(starts)
+        if count > self.size:
+            raise ValueError(f"{count} edges do not fit an edge table of {self.size}")
+        pad = self.size - count
+        ax = np.concatenate([starts[:, 0], np.full(pad, self._PAD[0])])
+        ay = np.concatenate([starts[:, 1], np.full(pad, self._PAD[1])])
+        ex = np.concatenate([vectors[:, 0], np.full(pad, self._PAD[2])])
+        ey = np.concatenate([vectors[:, 1], np.full(pad, self._PAD[3])])
+        self.ex[row], self.ey[row] = ex, ey
+        self.u0[row] = -2 * ay - ey  # 2 AP x D - D x E at P = 0, coefficient of D.x
+        self.u1[row] = 2 * ax + ex  # ... and of D.y
+        self.k[row] = ax * ey - ay * ex  # AP x E at P = 0
+
+
+def cast_fans(
+    table: EdgeTable,
+    rays: tuple[np.ndarray, np.ndarray],
+    px: np.ndarray,
+    py: np.ndarray,
+    c: np.ndarray,
+    s: np.ndarray,
+    inv_max: float,
+    min_range: float,
+) -> np.ndarray:
+    """Noise-free distances (B, n) along each sensor's fan, max range where nothing is hit.
+
+    ``px, py`` are the sensors' positions and ``c, s`` the cosine and sine of their headings,
+    each (B,); ``rays`` the fan's (cos, sin) in the robot frame. Elementwise arithmetic only
+    (no matrix products), so that a batch of one and a batch of many give the same bits.
+    """
+    lx, ly = rays
+    c, s = c[:, None], s[:, None]
+    rx = c * lx - s * ly  # (B, n) world ray directions
+    ry = s * lx + c * ly
+    rx, ry = rx[:, None, :], ry[:, None, :]
+    ex, ey = table.ex, table.ey
+    px, py = px[:, None], py[:, None]
+    cross_de = ey[:, :, None] * rx  # D x E, (B, S, n)
+    cross_de -= ex[:, :, None] * ry
+    u_test = (table.u0 + 2 * py)[:, :, None] * rx
+    u_test += (table.u1 - 2 * px)[:, :, None] * ry
+    t_num = table.k - (ey * px - ex * py)  # AP x E, (B, S)
+    inv_t_num = (t_num < 0) / t_num  # 1 / (AP x E) on edges facing the sensor, else 0
+    hit = np.abs(u_test, out=u_test) < np.negative(cross_de)
+    inv_t = np.multiply(cross_de, inv_t_num[:, :, None], out=cross_de)  # 1/t, <= 0 if missed
+    inv_t *= hit
+    nearest = 1.0 / np.maximum(inv_t.max(axis=1), inv_max)
+    return np.maximum(nearest, min_range, out=nearest)
+
+
+def add_reading_noise(
+    dist: np.ndarray, cfg: RangeSensorConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """Measured distances [m] of one sensor: the cast plus noise and dropout drawn from rng."""
+    if cfg.range_noise_std > 0:
+        dist += rng.normal(0.0, cfg.range_noise_std, dist.shape)
+        np.minimum(np.maximum(dist, cfg.min_range, out=dist), cfg.max_range, out=dist)
+    if cfg.dropout > 0:
+        dist[rng.random(dist.shape) < cfg.dropout] = cfg.max_range
+    return dist
+
+
 class RangeSensor:
     """A fan of rays cast against the static scene's edges, all at once with numpy.
 
@@ -38,25 +139,10 @@ class RangeSensor:
     def __init__(self, cfg: RangeSensorConfig, edges: tuple[np.ndarray, np.ndarray], offset: float):
         self.cfg = cfg
         self.offset = offset  # [m] forward of the axle midpoint
-        fov, n = cfg.field_of_view, cfg.num_rays
-        if n == 1:
-            self.angles = np.zeros(1)
-        elif fov >= 2 * math.pi:  # a full circle: the first and last ray would coincide
-            self.angles = -math.pi + 2 * math.pi * np.arange(n) / n
-        else:
-            self.angles = np.linspace(-fov / 2, fov / 2, n)
-        # Ray P + t D meets edge A + u E (u in [0, 1]) at t = (AP x E) / (D x E), with
-        # AP = A - P. Only an edge facing the sensor (AP x E < 0) can be hit first, and then
-        # only with D x E < 0 and D x E <= AP x D <= 0, i.e. |2 AP x D - D x E| < -(D x E).
-        # Both cross products are linear in D, so one matmul against static edge data gives
-        # them for every ray and edge; the sensor position enters as a per-ray offset.
-        starts, vectors = edges
-        ax, ay = starts[:, 0], starts[:, 1]
-        ex, ey = vectors[:, 0], vectors[:, 1]
-        self._e_perp = np.stack([ey, -ex], axis=1)  # (S, 2): D x E = e_perp @ D
-        self._u_part = np.stack([-2 * ay - ey, 2 * ax + ex], axis=1)  # 2 AP x D - D x E at P = 0
-        self._k = ax * ey - ay * ex  # AP x E at P = 0
-        self._rays = np.stack([np.cos(self.angles), np.sin(self.angles)])  # (2, n) robot frame
+        self.angles = fan_angles(cfg)
+        self._rays = (np.cos(self.angles), np.sin(self.angles))
+        self._table = EdgeTable(1, len(edges[0]))
+        self._table.set_row(0, edges)
         self._inv_max = 1.0 / cfg.max_range
 
     def origin(self, x: float, y: float, theta: float) -> tuple[float, float]:
@@ -67,27 +153,22 @@ class RangeSensor:
         """Noise-free distances [m] along each ray, max_range where nothing is hit."""
         c, s = math.cos(theta), math.sin(theta)
         px, py = x + self.offset * c, y + self.offset * s
-        rays = np.array([[c, -s], [s, c]]) @ self._rays  # (2, n) world directions
-        cross_de = self._e_perp @ rays  # (S, n)
-        u_test = (self._u_part + (2 * py, -2 * px)) @ rays
-        t_num = self._k - self._e_perp @ (px, py)
-        inv_t_num = (t_num < 0) / t_num  # 1 / (AP x E) on edges facing the sensor, else 0
-        hit = np.abs(u_test, out=u_test) < np.negative(cross_de)
-        inv_t = np.multiply(cross_de, inv_t_num[:, None], out=cross_de)  # 1/t, <= 0 if missed
-        inv_t *= hit
-        nearest = 1.0 / np.maximum(inv_t.max(axis=0), self._inv_max)
-        return np.maximum(nearest, self.cfg.min_range, out=nearest)
+        one = np.array
+        dist = cast_fans(
+            self._table,
+            self._rays,
+            one((px,)),
+            one((py,)),
+            one((c,)),
+            one((s,)),
+            self._inv_max,
+            self.cfg.min_range,
+        )
+        return dist[0]
 
     def read(self, x: float, y: float, theta: float, rng: np.random.Generator) -> np.ndarray:
         """Measured distances [m]: the cast plus noise and dropout drawn from rng."""
-        dist = self.cast(x, y, theta)
-        cfg = self.cfg
-        if cfg.range_noise_std > 0:
-            dist += rng.normal(0.0, cfg.range_noise_std, dist.shape)
-            np.minimum(np.maximum(dist, cfg.min_range, out=dist), cfg.max_range, out=dist)
-        if cfg.dropout > 0:
-            dist[rng.random(dist.shape) < cfg.dropout] = cfg.max_range
-        return dist
+        return add_reading_noise(self.cast(x, y, theta), self.cfg, rng)
 
 
 class Encoders:

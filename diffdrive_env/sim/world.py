@@ -14,6 +14,42 @@ from diffdrive_env.sim.sensors import Encoders, RangeSensor, arena_edges, polygo
 OBSTACLE_COLLISION_TYPE = 2
 STATIC_CATEGORY = 0b01
 SENSOR_SETBACK = 0.02  # [m] range sensor behind the front bumper
+HASH_CELL = 0.5  # [m] cell of the spatial hash of a many-room space
+
+
+def make_space(hash_buckets: int = 0) -> pymunk.Space:
+    """An empty space with the solver settings every world uses.
+
+    ``hash_buckets > 0`` replaces Chipmunk's default broad phase (a tree) by a spatial hash with
+    that many buckets, for a space that holds many rooms (``diffdrive_env.vector``). Where a
+    robot touches two shapes at once, the order in which the solver takes the two contacts comes
+    from the broad phase; a hash lists one room's shapes in the same order whatever the other
+    rooms hold and whenever they are rebuilt, the tree does not.
+    """
+    space = pymunk.Space()
+    space.iterations = 20
+    # pymunk's defaults are for pixels: 0.1 units of allowed overlap would be 10 cm here.
+    space.collision_slop = 0.0005  # [m]
+    if hash_buckets:
+        space.use_spatial_hash(HASH_CELL, hash_buckets)
+    return space
+
+
+def add_static(
+    space: pymunk.Space, polygons: list[np.ndarray], offset: tuple[float, float] = (0.0, 0.0)
+) -> list[pymunk.Poly]:
+    """Add walls or obstacles (CCW vertex arrays [m], shifted by ``offset``) as static shapes."""
+    shapes = []
+    ox, oy = offset
+    for poly in polygons:
+        shape = pymunk.Poly(space.static_body, [(v[0] + ox, v[1] + oy) for v in poly.tolist()])
+        shape.friction = 0.3
+        shape.elasticity = 0.0
+        shape.collision_type = OBSTACLE_COLLISION_TYPE
+        shape.filter = pymunk.ShapeFilter(categories=STATIC_CATEGORY)
+        shapes.append(shape)
+    space.add(*shapes)
+    return shapes
 
 
 class World:
@@ -33,19 +69,9 @@ class World:
         self.cfg = cfg
         self.scene = scene
         self.floor = floor
-        self.space = pymunk.Space()
-        self.space.iterations = 20
-        # pymunk's defaults are for pixels: 0.1 units of allowed overlap would be 10 cm here.
-        self.space.collision_slop = 0.0005  # [m]
+        self.space = make_space()
         self.walls = wall_boxes()
-        static = self.space.static_body
-        for poly in [*self.walls, *scene.obstacles]:
-            shape = pymunk.Poly(static, [tuple(v) for v in poly])
-            shape.friction = 0.3
-            shape.elasticity = 0.0
-            shape.collision_type = OBSTACLE_COLLISION_TYPE
-            shape.filter = pymunk.ShapeFilter(categories=STATIC_CATEGORY)
-            self.space.add(shape)
+        add_static(self.space, [*self.walls, *scene.obstacles])
 
         self.robot = Robot(self.space, cfg.robot, start_pose, floor)
         self._check_start(start_pose)
