@@ -99,6 +99,8 @@ class DeadReckoningVector(VectorWrapper):
         self._radii, self._track = _nominal(env, n, radius_override, track_override)
         self._inv_track = 1.0 / self._track
         self._k = np.zeros((n, 2))  # wheel travel per rad/s: radius x dt, set at each reset
+        self._turn = np.empty((n, 2))
+        self._work = np.empty((n, 2, 2))
         self._chunk_rows = max(16, _CHUNK_BYTES // (8 * _RECORD * n))
         self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         self._next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
@@ -225,58 +227,68 @@ class DeadReckoningVector(VectorWrapper):
         """Advance every env's pose by one step into ``row``: the hot path, all envs at once.
 
         The arithmetic of ``DeadReckoning.step`` in the same order, so each env's pose is the
-        same float64 result (numpy's cos and sin equal math's; tests pin it).
+        same float64 result (numpy's cos and sin equal math's; tests pin it). x and y go
+        through one (n, 2) array each step: numpy's cost here is per call, not per element.
         """
         speeds = row[:, 9:11] if self._commanded else row[:, 7:9]
         travel = speeds * self._k  # wheel travel [m]
         d_l, d_r = travel[:, 0], travel[:, 1]
-        s = (d_l + d_r) * 0.5
+        s = ((d_l + d_r) * 0.5)[:, None]
         dtheta = (d_r - d_l) * self._inv_track
         pose = self._pose
-        x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]
+        th = pose[:, 2]
         th1 = row[:, 6]
         np.add(th, dtheta, out=th1)
         method = self._method_code
+        turn = self._turn  # (n, 2) work array: cos, sin of the heading the step is taken along
         if method == 0:  # paper
-            np.add(x, s * np.cos(th1), out=row[:, 4])
-            np.add(y, s * np.sin(th1), out=row[:, 5])
+            np.cos(th1, out=turn[:, 0])
+            np.sin(th1, out=turn[:, 1])
         elif method == 1:  # euler
-            np.add(x, s * np.cos(th), out=row[:, 4])
-            np.add(y, s * np.sin(th), out=row[:, 5])
+            np.cos(th, out=turn[:, 0])
+            np.sin(th, out=turn[:, 1])
         else:  # midpoint, and exact for tiny turns
             mid = th + 0.5 * dtheta
-            dx, dy = s * np.cos(mid), s * np.sin(mid)
-            if method == 3:
-                turning = np.abs(dtheta) >= SMALL_TURN
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    ratio = s / dtheta
-                    dx = np.where(turning, ratio * (np.sin(th1) - np.sin(th)), dx)
-                    dy = np.where(turning, ratio * (np.cos(th) - np.cos(th1)), dy)
-            np.add(x, dx, out=row[:, 4])
-            np.add(y, dy, out=row[:, 5])
+            np.cos(mid, out=turn[:, 0])
+            np.sin(mid, out=turn[:, 1])
+        step = s * turn
+        if method == 3:
+            turning = np.abs(dtheta) >= SMALL_TURN
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = s[:, 0] / dtheta
+                ex = ratio * (np.sin(th1) - np.sin(th))
+                ey = ratio * (np.cos(th) - np.cos(th1))
+            step = np.where(turning[:, None], np.stack((ex, ey), axis=1), step)
+        np.add(pose[:, :2], step, out=row[:, 4:6])
         if th1.max() > PI or th1.min() <= -PI:  # rare: only the envs that cross +-pi
             for j in np.flatnonzero((th1 > PI) | (th1 <= -PI)).tolist():
                 th1[j] = wrap_angle(float(th1[j]))
         self._pose = row[:, 4:7]
-        offset = row[:, 4:6] - row[:, 1:3]
-        error = np.hypot(offset[:, 0], offset[:, 1])
-        moved = row[:, 1:3] - self._prev
+        # both hypots in one call: deduced - true (the error), true - previous true (the path)
+        work = self._work
+        np.subtract(row[:, 4:6], row[:, 1:3], out=work[:, 0])
+        np.subtract(row[:, 1:3], self._prev, out=work[:, 1])
+        lengths = np.hypot(work[:, :, 0], work[:, :, 1])
+        error = lengths[:, 0].copy()
         distance = self._distance
-        distance += np.hypot(moved[:, 0], moved[:, 1])
+        distance += lengths[:, 1]
         self._prev = row[:, 1:3]
         heading_error = th1 - row[:, 3]
         if heading_error.max() > PI or heading_error.min() <= -PI:
             # both headings are in (-pi, pi], so one 2 pi is math.remainder's answer, exactly
             heading_error[heading_error > PI] -= TWO_PI
             heading_error[heading_error <= -PI] += TWO_PI
-        ratio = np.zeros(self._n)
-        np.divide(error, distance, out=ratio, where=distance > 0)
+        if distance.min() > 0:  # every robot has moved: no 0 / 0
+            drift_ratio = error / distance
+        else:
+            drift_ratio = np.zeros(self._n)
+            np.divide(error, distance, out=drift_ratio, where=distance > 0)
         odometry = {
             "pose": row[:, 4:7].copy(),
             "position_error": error,
             "heading_error": heading_error,
             "distance": distance.copy(),
-            "drift_ratio": ratio,
+            "drift_ratio": drift_ratio,
         }
         return odometry, error.copy()
 
