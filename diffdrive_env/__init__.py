@@ -17,6 +17,7 @@ ENV_IDS = ("DiffDrive-v0", "DiffDriveNav-v0")
 register(
     id="DiffDrive-v0",
     entry_point="diffdrive_env.envs.diffdrive:DiffDriveEnv",
+    vector_entry_point="diffdrive_env.vector.env:DiffDriveVectorEnv",
     max_episode_steps=1000,
 )
 register(

@@ -267,7 +267,8 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         mid = th0 + turn / 2
         forward = (pose[0] - x0) * math.cos(mid) + (pose[1] - y0) * math.sin(mid)
         a_l, a_r = action
-        jerk = (a_l - self._last_action[0]) ** 2 + (a_r - self._last_action[1]) ** 2
+        d_l, d_r = a_l - self._last_action[0], a_r - self._last_action[1]
+        jerk = d_l * d_l + d_r * d_r  # products, not ** 2: the batched env's numpy gives the same
         self._last_action = action
         rewards = {
             "progress": rcfg.progress_weight * forward,

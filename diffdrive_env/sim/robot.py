@@ -93,6 +93,7 @@ class Robot:
         self.grounds: list[pymunk.Body] = []
         self.traction: list[pymunk.PivotJoint] = []
         self.motors: list[pymunk.GrooveJoint] = []
+        self.constraints: list[pymunk.Constraint] = []  # in the order added (the solver's)
         for radius, side in ((self.radius_l, 1.0), (self.radius_r, -1.0)):
             wheel = pymunk.Body(cfg.wheel_inertia / radius**2, math.inf)
             ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -116,6 +117,7 @@ class Robot:
             # slip the friction limit does not allow) even where a light wheel meets a heavy
             # chassis and the motor's push has not fully spread through them yet.
             space.add(wheel, ground, rolls, motor, friction)
+            self.constraints += [rolls, motor, friction]
             self.wheels.append(wheel)
             self.grounds.append(ground)
             self.traction.append(friction)

@@ -1,0 +1,352 @@
+"""Many rooms in one pymunk space: N robots stepped together, each in its own copy of its scene.
+
+Room ``i`` sits at its own offset on a grid, far enough from the others that nothing of one
+room can touch another; robots never collide with robots (collision categories). All robots
+share one Chipmunk solve per substep, and the per-substep work the single ``Robot.drive`` does
+in Python scalars (motor force limits, rolling directions, wheel speeds) is done here as numpy
+over all robots, with body state read and written in bulk through ``pymunk.batch``. Only the
+four constraint parameters a robot's motors and traction need per substep are set one call at
+a time (pymunk has no bulk setter for constraints).
+
+Bit for bit per room. The arithmetic is the single robot's, in the same order (numpy float64
+``+ - * /``, ``minimum``, ``abs``, ``cos`` and ``sin`` give the same bits as Python's floats and
+``math``; the tests check that on the machine they run on), and rooms do not interact in the
+solver: they share no body, and impulses into the static body change nothing. What is left is
+the order of a robot's own constraints and contacts:
+
+- constraints: Chipmunk removes a constraint by moving the last one into its slot, which
+  would reorder another robot's; after a room is rebuilt all constraints are re-added room by
+  room, in the order each robot added them.
+- contacts: where a robot touches two shapes at once, the broad phase decides which the solver
+  takes first. With more than one room the space uses a spatial hash, which lists a room's
+  shapes in the same order whatever the other rooms hold; a single room keeps Chipmunk's
+  default tree, like ``World``, so that a batch of one equals the single environment exactly.
+
+So room ``i``'s rollout does not depend on what the other rooms do. Rooms other than room 0
+compute in coordinates shifted by their offset, so they equal a single environment with the
+same seed to rounding (about 1e-14 m), not bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+import pymunk.batch as pbatch
+from pymunk._chipmunk import lib as _lib
+
+from diffdrive_env.config import EnvConfig
+from diffdrive_env.sim.fleet import FloorPatch
+from diffdrive_env.sim.robot import ROBOT_COLLISION_TYPE, Robot
+from diffdrive_env.sim.scenes import Scene, wall_boxes
+from diffdrive_env.sim.sensors import arena_edges, polygon_edges
+from diffdrive_env.sim.world import OBSTACLE_COLLISION_TYPE, add_static, make_space
+
+ROOM_SPACING = 10.0  # [m] between room centres: a 6.4 m room with walls, and a margin
+_FIELDS = (
+    pbatch.BodyFields.ANGLE
+    | pbatch.BodyFields.POSITION
+    | pbatch.BodyFields.VELOCITY
+    | pbatch.BodyFields.ANGULAR_VELOCITY
+)  # records [angle, x, y, vx, vy, w]
+_SET_MOVE = pbatch.BodyFields.ANGLE | pbatch.BodyFields.VELOCITY  # [angle, vx, vy]
+_SET_ALL = _SET_MOVE | pbatch.BodyFields.POSITION  # [angle, x, y, vx, vy]
+
+
+def room_offsets(count: int) -> np.ndarray:
+    """(count, 2) room centres [m] on a square grid, room 0 at the origin."""
+    side = math.ceil(math.sqrt(count))
+    index = np.arange(count)
+    return np.stack([index % side, index // side], axis=1) * ROOM_SPACING
+
+
+def hash_buckets(count: int) -> int:
+    """Buckets of the many-room spatial hash: about 64 per room (0: a single room, a tree)."""
+    return 0 if count == 1 else 64 * count + 1000
+
+
+class Room:
+    """One room's content for its current episode: robot, obstacles, floor, sensor edges."""
+
+    def __init__(
+        self,
+        cfg: EnvConfig,
+        scene: Scene,
+        floor: tuple[FloorPatch, ...],
+        robot: Robot,
+        shapes: list[pymunk.Shape],
+        edges: tuple[np.ndarray, np.ndarray],
+    ):
+        self.cfg = cfg
+        self.scene = scene
+        self.floor = floor
+        self.robot = robot
+        self.shapes = shapes
+        self.edges = edges
+
+
+class BatchWorld:
+    """N rooms, one robot each, stepped one control period at a time.
+
+    Args:
+        count: number of rooms.
+        dt: control period [s].
+        substeps: physics steps per control period.
+    """
+
+    def __init__(self, count: int, dt: float, substeps: int):
+        self.count = count
+        self.h = dt / substeps
+        self.substeps = substeps
+        self.offsets = room_offsets(count)
+        self.rooms: list[Room | None] = [None] * count
+        self._space: pymunk.Space | None = None
+        self._walls: list[list[pymunk.Shape]] = []
+        self._slot_of_shape: dict[pymunk.Shape, int] = {}
+        self.contacts = np.zeros(count, dtype=np.int64)
+        self._touched = np.zeros(count, dtype=bool)
+        self._buffer = pbatch.Buffer()
+        # Per robot, nominal order (left, right): actual radii, half track, motor gains.
+        self.omega = np.zeros((count, 2))  # [rad/s] wheel speeds
+        self.wheel_angle = np.zeros((count, 2))  # [rad] what the encoders count
+        self._rolling = np.zeros(count)
+        self._last_spin = np.zeros(count)
+        self._radius = np.ones((count, 2))
+        self._half_track = np.ones(count)
+        self._gain = np.zeros((count, 2))
+        self._tmax = np.zeros((count, 2))
+        if count > 1:
+            self._new_space()
+
+    # -- building rooms ----------------------------------------------------------------------
+    def _new_space(self) -> None:
+        self._space = make_space(hash_buckets(self.count))
+        self._space.on_collision(
+            ROBOT_COLLISION_TYPE,
+            OBSTACLE_COLLISION_TYPE,
+            begin=self._on_begin,
+            separate=self._on_separate,
+        )
+        # A many-room space keeps its walls for good; a single room is rebuilt whole per
+        # episode, as World is (the tree's order depends on what was added and removed).
+        self._walls = [
+            add_static(self._space, wall_boxes(), tuple(o)) if self.count > 1 else []
+            for o in self.offsets
+        ]
+
+    def build(
+        self,
+        slot: int,
+        cfg: EnvConfig,
+        scene: Scene,
+        floor: tuple[FloorPatch, ...],
+        start: tuple[float, float, float],
+    ) -> None:
+        """Replace room ``slot``'s episode by a new one (its start pose already checked)."""
+        self.build_many([(slot, cfg, scene, floor, start)])
+
+    def build_many(self, episodes: list[tuple]) -> None:
+        """Replace the episodes of several rooms, then restore the canonical solver order."""
+        if self.count == 1:
+            self._slot_of_shape.clear()
+            self.rooms[0] = None
+            self._new_space()
+        for slot, cfg, scene, floor, start in episodes:
+            self._remove(slot)
+            ox, oy = self.offsets[slot]
+            if self.count == 1:  # World's order: walls, then obstacles
+                shapes = add_static(self._space, [*wall_boxes(), *scene.obstacles])
+            else:
+                shapes = add_static(self._space, list(scene.obstacles), (ox, oy))
+            # The robot's floor patches stay in its room's frame: traction looks them up there.
+            robot = Robot(self._space, cfg.robot, (start[0] + ox, start[1] + oy, start[2]), floor)
+            self._slot_of_shape[robot.shape] = slot
+            edges = arena_edges_with(scene)
+            self.rooms[slot] = Room(cfg, scene, floor, robot, shapes, edges)
+            self.contacts[slot] = 0
+            self.omega[slot] = 0.0
+            self.wheel_angle[slot] = 0.0
+            self._rolling[slot] = start[2]
+            self._last_spin[slot] = 0.0
+            self._radius[slot] = (robot.radius_l, robot.radius_r)
+            self._half_track[slot] = robot.actual_track / 2
+            (gl, tl), (gr, tr) = robot._motors
+            self._gain[slot] = (gl, gr)
+            self._tmax[slot] = (tl, tr)
+        if self.count > 1:
+            self._reorder_constraints()
+        self._index()
+
+    def _remove(self, slot: int) -> None:
+        room = self.rooms[slot]
+        if room is None or self.count == 1:
+            return
+        robot = room.robot
+        space = self._space
+        space.remove(*room.shapes)
+        space.remove(robot.shape)
+        space.remove(*robot.constraints)
+        space.remove(robot.chassis, *robot.wheels, *robot.grounds)
+        self._slot_of_shape.pop(robot.shape, None)
+        self.rooms[slot] = None
+
+    def _reorder_constraints(self) -> None:
+        """Re-add every constraint room by room, each robot's in the order it added them."""
+        constraints = [c for room in self.rooms if room is not None for c in room.robot.constraints]
+        space_ptr = self._space._space
+        for c in constraints:  # straight to Chipmunk: pymunk's own records stay the same
+            _lib.cpSpaceRemoveConstraint(space_ptr, c._constraint)
+        for c in constraints:
+            _lib.cpSpaceAddConstraint(space_ptr, c._constraint)
+
+    def _index(self) -> None:
+        """Where each robot's bodies are in the space's body records (they move on rebuilds)."""
+        buf = self._buffer
+        buf.clear()
+        pbatch.get_space_bodies(self._space, pbatch.BodyFields.BODY_ID, buf)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.uintp)
+        where = {int(body_id): i for i, body_id in enumerate(ids.tolist())}
+        self._records = len(ids)
+        robots = [room.robot for room in self.rooms]
+        self._chassis_rec = np.array([where[r.chassis.id] for r in robots])
+        self._wheel_rec = np.array([[where[w.id] for w in r.wheels] for r in robots])
+        self._ground_rec = np.array([[where[g.id] for g in r.grounds] for r in robots])
+        self._motor_ptrs = [r._motor_ptrs for r in robots]
+        self._traction_ptrs = [r._traction_ptrs for r in robots]
+        self._patch_slots = [i for i, r in enumerate(robots) if r.floor]
+
+    # -- contacts ----------------------------------------------------------------------------
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        slot = self._slot_of_shape.get(arbiter.shapes[0])
+        if slot is not None:
+            self.contacts[slot] += 1
+            self._touched[slot] = True
+
+    def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        slot = self._slot_of_shape.get(arbiter.shapes[0])
+        if slot is not None:
+            self.contacts[slot] -= 1
+
+    # -- stepping ----------------------------------------------------------------------------
+    def _read(self) -> np.ndarray:
+        buf = self._buffer
+        buf.clear()
+        pbatch.get_space_bodies(self._space, _FIELDS, buf)
+        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self._records, 6).copy()
+
+    def _write(self, fields: pbatch.BodyFields, records: np.ndarray) -> None:
+        buf = pbatch.Buffer()
+        buf.set_float_buf(records)
+        pbatch.set_space_bodies(self._space, fields, buf)
+
+    def step(self, cmd: np.ndarray) -> np.ndarray:
+        """One control period with wheel speed commands ``cmd`` (N, 2) [rad/s].
+
+        Returns (N,) bool: whether each robot touched anything during the period. The same
+        substeps as ``Robot.drive``, for all robots at once.
+        """
+        self._touched[:] = self.contacts > 0
+        h = self.h
+        radius, half_track = self._radius, self._half_track
+        rl, rr = radius[:, 0], radius[:, 1]
+        gain_l, gain_r = self._gain[:, 0], self._gain[:, 1]
+        tmax_l, tmax_r = self._tmax[:, 0], self._tmax[:, 1]
+        cmd_l, cmd_r = cmd[:, 0], cmd[:, 1]
+        wl, wr = self.omega[:, 0].copy(), self.omega[:, 1].copy()
+        al, ar = self.wheel_angle[:, 0].copy(), self.wheel_angle[:, 1].copy()
+        last_spin = self._last_spin
+        ci = self._chassis_rec
+        wli, wri = self._wheel_rec[:, 0], self._wheel_rec[:, 1]
+        gli, gri = self._ground_rec[:, 0], self._ground_rec[:, 1]
+        set_max_force, set_anchor = _lib.cpConstraintSetMaxForce, _lib.cpPivotJointSetAnchorB
+        space_step, space_ptr = _lib.cpSpaceStep, self._space._space
+        motors, traction = self._motor_ptrs, self._traction_ptrs
+
+        rec = self._read()
+        # Re-centre the force-free bodies on the chassis once a period (see Robot.drive).
+        centre = rec[ci, 1:3]
+        rec[wli, 1:3] = centre
+        rec[wri, 1:3] = centre
+        rec[gli, 1:3] = centre
+        rec[gri, 1:3] = centre
+        for slot in self._patch_slots:
+            ox, oy = self.offsets[slot]
+            self.rooms[slot].robot._update_traction(
+                centre[slot, 0] - ox, centre[slot, 1] - oy, rec[ci[slot], 0], half_track[slot]
+            )
+        vl, vr = cmd_l * rl, cmd_r * rr
+        rolling = self._rolling
+        for k in range(self.substeps):
+            al += wl * h
+            ar += wr * h
+            force_l = np.minimum(np.abs(gain_l * (cmd_l - wl)), tmax_l) / rl
+            force_r = np.minimum(np.abs(gain_r * (cmd_r - wr)), tmax_r) / rr
+            spin = rec[ci, 5]
+            ahead = (spin - 0.5 * last_spin) * h
+            last_spin = spin
+            rolling = rec[ci, 0] + spin * h + ahead
+            c, s = np.cos(rolling), np.sin(rolling)
+            anchor_x = -np.sin(ahead) * half_track
+            anchor_y = np.cos(ahead) * half_track
+            for (m_l, m_r), (t_l, t_r), f_l, f_r, ax, ay in zip(
+                motors,
+                traction,
+                force_l.tolist(),
+                force_r.tolist(),
+                anchor_x.tolist(),
+                anchor_y.tolist(),
+            ):
+                set_max_force(m_l, f_l)
+                set_max_force(m_r, f_r)
+                set_anchor(t_l, (ax, ay))
+                set_anchor(t_r, (-ax, -ay))
+            rec[gli, 0] = rolling
+            rec[gri, 0] = rolling
+            rec[gli, 3] = vl * c
+            rec[gli, 4] = vl * s
+            rec[gri, 3] = vr * c
+            rec[gri, 4] = vr * s
+            if k == 0:
+                self._write(_SET_ALL, np.ascontiguousarray(rec[:, :5]))
+            else:
+                self._write(_SET_MOVE, np.ascontiguousarray(rec[:, [0, 3, 4]]))
+            space_step(space_ptr, h)
+            rec = self._read()
+            wl = (rec[wli, 3] * c + rec[wli, 4] * s) / rl
+            wr = (rec[wri, 3] * c + rec[wri, 4] * s) / rr
+        self.omega[:, 0], self.omega[:, 1] = wl, wr
+        self.wheel_angle[:, 0], self.wheel_angle[:, 1] = al, ar
+        self._rolling, self._last_spin = rolling, last_spin
+        self._last_records = rec
+        return self._touched | (self.contacts > 0)
+
+    def poses(self) -> np.ndarray:
+        """(N, 3) true [x, y, theta] of each axle midpoint in its room's frame, theta wrapped."""
+        rec = self._read()
+        return self._poses_from(rec)
+
+    def _poses_from(self, rec: np.ndarray) -> np.ndarray:
+        chassis = rec[self._chassis_rec]
+        pose = np.empty((self.count, 3))
+        pose[:, 0] = chassis[:, 1] - self.offsets[:, 0]
+        pose[:, 1] = chassis[:, 2] - self.offsets[:, 1]
+        a = np.fmod(chassis[:, 0] + math.pi, 2 * math.pi)
+        a = np.where(a <= 0, a + 2 * math.pi, a)
+        pose[:, 2] = a - math.pi
+        return pose
+
+    def last_poses(self) -> np.ndarray:
+        """The poses after the last ``step`` (no extra read)."""
+        return self._poses_from(self._last_records)
+
+
+def arena_edges_with(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The sensor's edges of a room in its own frame: walls, then the scene's obstacles."""
+    from diffdrive_env.sim.scenes import ARENA_BOUNDS
+
+    edges = arena_edges(ARENA_BOUNDS)
+    if scene.obstacles:
+        obstacle_edges = polygon_edges(list(scene.obstacles))
+        edges = tuple(np.concatenate(pair) for pair in zip(edges, obstacle_edges))
+    return edges
