@@ -3,15 +3,15 @@
 python -m deduction.vector_bench                  # N = 64: the native env if it exists, else sync
 python -m deduction.vector_bench --autoreset SameStep --method exact
 
-Two measurements, each the median over interleaved rounds:
+Two measurements, each the median over interleaved rounds, in CPU time of this process:
 
 - ``env``: the vector env stepped with and without the wrapper, the overhead as a percentage of
   a step (what the acceptance asks for; noisy when a step is long, as SyncVectorEnv's is).
 - ``replay``: the wrapper alone, in µs per batched step, on steps recorded from that env and
   replayed by a vector env that does nothing else, to compare with any step time (the native
   env's): every step, and only the steps where no env is done or reset (the common path).
-  The recording's episodes are short (``--replay-steps`` / 4 to / 2 steps), so resets are far
-  more frequent than with 1000-step episodes.
+  The recording's episodes are short (``--replay-steps`` / 4 steps; staggered up to / 2 with
+  SyncVectorEnv), so resets are far more frequent than with 1000-step episodes.
 """
 
 from __future__ import annotations
@@ -29,19 +29,23 @@ import diffdrive_env  # noqa: F401  (registers the ids)
 from deduction.vector_wrapper import DeadReckoningVector
 from diffdrive_env.cli_types import positive_int
 
+# CPU time of this process, not wall time: on a shared machine the time spent descheduled would
+# swamp a wrapper's microseconds
+CLOCK = time.process_time
+
 
 def make_env(num_envs: int, mode: AutoresetMode, **kwargs: Any) -> tuple[VectorEnv, str]:
     """The native batched env if ``DiffDrive-v0`` has a vector entry point, else SyncVectorEnv."""
-    try:
+    try:  # a vector entry point takes its arguments as kwargs only
         env = gym.make_vec(
             "DiffDrive-v0",
             num_envs=num_envs,
             vectorization_mode="vector_entry_point",
-            vector_kwargs={"autoreset_mode": mode},
+            autoreset_mode=mode,
             **kwargs,
         )
         return env, "native (vector_entry_point)"
-    except Exception:  # not there yet (gymnasium.error.Error), or no autoreset_mode argument
+    except gym.error.Error:  # no vector entry point registered
         pass
     env = gym.make_vec(
         "DiffDrive-v0",
@@ -63,7 +67,8 @@ class Replay(VectorEnv):
         self.single_action_space = source.single_action_space
         self.observation_space = source.observation_space
         self.action_space = source.action_space
-        self.config = source.get_attr("config")[0]
+        config = getattr(source.unwrapped, "config", None)
+        self.config = config if config is not None else source.get_attr("config")[0]
         self._reset, self._steps, self._k = reset, steps, 0
 
     def reset(self, *, seed: Any = None, options: Any = None) -> tuple[Any, dict[str, Any]]:
@@ -80,14 +85,19 @@ class Replay(VectorEnv):
         return obs, reward, terminated, truncated, dict(info)
 
 
-def record(num_envs: int, mode: AutoresetMode, steps: int, seed: int) -> tuple[Replay, np.ndarray]:
-    """``steps`` steps of SyncVectorEnv with staggered short episodes, as a ``Replay``; and which
-    steps are on the common path (no env done or reset in them)."""
-    limits = np.linspace(steps // 4, steps // 2, num_envs).astype(int)
-    env = SyncVectorEnv(
-        [lambda m=int(m): gym.make("DiffDrive-v0", max_episode_steps=m) for m in limits],
-        autoreset_mode=mode,
-    )
+def record(
+    num_envs: int, mode: AutoresetMode, steps: int, seed: int, native: bool
+) -> tuple[Replay, np.ndarray]:
+    """``steps`` steps with short episodes (staggered ones with SyncVectorEnv) as a ``Replay``;
+    and which steps are on the common path (no env done or reset in them)."""
+    if native:
+        env = make_env(num_envs, mode, max_episode_steps=steps // 4)[0]
+    else:
+        limits = np.linspace(steps // 4, steps // 2, num_envs).astype(int)
+        env = SyncVectorEnv(
+            [lambda m=int(m): gym.make("DiffDrive-v0", max_episode_steps=m) for m in limits],
+            autoreset_mode=mode,
+        )
     rng = np.random.default_rng(seed)
     reset = env.reset(seed=seed)
     recorded, common, pending = [], [], np.zeros(num_envs, dtype=bool)
@@ -103,10 +113,10 @@ def record(num_envs: int, mode: AutoresetMode, steps: int, seed: int) -> tuple[R
 
 def time_env(env: VectorEnv, actions: np.ndarray) -> float:
     """Seconds per step of ``env`` over ``actions``."""
-    start = time.perf_counter()
+    start = CLOCK()
     for action in actions:
         env.step(action)
-    return (time.perf_counter() - start) / len(actions)
+    return (CLOCK() - start) / len(actions)
 
 
 def per_step(env: VectorEnv, steps: int) -> np.ndarray:
@@ -114,7 +124,7 @@ def per_step(env: VectorEnv, steps: int) -> np.ndarray:
     env.reset(seed=0)
     actions = np.zeros((env.num_envs, 2))
     times = np.empty(steps)
-    clock = time.perf_counter
+    clock = CLOCK
     for k in range(steps):
         start = clock()
         env.step(actions)
@@ -125,8 +135,8 @@ def per_step(env: VectorEnv, steps: int) -> np.ndarray:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--num-envs", type=positive_int, default=64)
-    parser.add_argument("--rounds", type=positive_int, default=7)
-    parser.add_argument("--steps", type=positive_int, default=10, help="env steps a round")
+    parser.add_argument("--rounds", type=positive_int, default=15)
+    parser.add_argument("--steps", type=positive_int, default=50, help="env steps a round")
     parser.add_argument("--replay-steps", type=positive_int, default=256)
     parser.add_argument("--method", default="paper")
     parser.add_argument(
@@ -151,7 +161,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"env: {kind}, N = {n}, autoreset {mode.value}, method {args.method}")
     print(f"  step {step_ms:.2f} ms; with the wrapper {100 * statistics.median(ratios):+.2f} %")
 
-    replay, common = record(n, mode, args.replay_steps, seed=1)
+    replay, common = record(n, mode, args.replay_steps, seed=1, native=kind.startswith("native"))
     deduced = DeadReckoningVector(replay, method=args.method)
     every, only_common = [], []
     for _ in range(args.rounds):
