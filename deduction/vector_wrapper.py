@@ -105,6 +105,8 @@ class DeadReckoningVector(VectorWrapper):
         self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         self._next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
         self._ready = np.zeros(n, dtype=bool)
+        self._all_envs = np.ones(n, dtype=bool)
+        self._all_moved = False
         self._pose: np.ndarray | None = None  # (n, 3) deduced; often a view of the last record
 
     @property
@@ -176,7 +178,7 @@ class DeadReckoningVector(VectorWrapper):
             row[ended, 9:11] = final["wheel_speeds_cmd"][ended]
             row[ended, 11] = final["collision"][ended]
         odometry, drift = self._integrate(row)
-        mask = np.ones(self._n, dtype=bool)  # one mask for every key: all envs report
+        mask = self._all_envs.copy()  # one mask for every key: all envs report
         if resetting is not None:
             # Their row holds the reset's pose and zero speeds: not part of any episode.
             self._restart(resetting, info, odometry, drift)
@@ -260,7 +262,7 @@ class DeadReckoningVector(VectorWrapper):
                 ey = ratio * (np.cos(th) - np.cos(th1))
             step = np.where(turning[:, None], np.stack((ex, ey), axis=1), step)
         np.add(pose[:, :2], step, out=row[:, 4:6])
-        if th1.max() > PI or th1.min() <= -PI:  # rare: only the envs that cross +-pi
+        if np.abs(th1).max() >= PI:  # rare: only the envs that cross +-pi (or sit on pi)
             for j in np.flatnonzero((th1 > PI) | (th1 <= -PI)).tolist():
                 th1[j] = wrap_angle(float(th1[j]))
         self._pose = row[:, 4:7]
@@ -274,15 +276,17 @@ class DeadReckoningVector(VectorWrapper):
         distance += lengths[:, 1]
         self._prev = row[:, 1:3]
         heading_error = th1 - row[:, 3]
-        if heading_error.max() > PI or heading_error.min() <= -PI:
+        if np.abs(heading_error).max() >= PI:
             # both headings are in (-pi, pi], so one 2 pi is math.remainder's answer, exactly
             heading_error[heading_error > PI] -= TWO_PI
             heading_error[heading_error <= -PI] += TWO_PI
-        if distance.min() > 0:  # every robot has moved: no 0 / 0
+        if self._all_moved:  # no 0 / 0 (distances only grow, until a restart zeroes them)
             drift_ratio = error / distance
         else:
             drift_ratio = np.zeros(self._n)
-            np.divide(error, distance, out=drift_ratio, where=distance > 0)
+            moved = distance > 0
+            np.divide(error, distance, out=drift_ratio, where=moved)
+            self._all_moved = bool(moved.all())
         odometry = {
             "pose": row[:, 4:7].copy(),
             "position_error": error,
@@ -340,6 +344,7 @@ class DeadReckoningVector(VectorWrapper):
         self._pose[idx] = start
         self._prev[idx] = start[:, :2]
         self._distance[idx] = 0.0
+        self._all_moved = False
         self._k[idx] = self._radii[idx] * np.asarray(info["dt"], dtype=np.float64)[idx, None]
         self._ep_start[idx] = self._g
         self._t0[idx] = info["t"][idx]

@@ -23,12 +23,15 @@ def make_fns(limits, **kwargs):
     return [lambda m=m: gym.make("DiffDrive-v0", max_episode_steps=m, **kwargs) for m in limits]
 
 
-def assert_same_trajectory(got, want):
+def assert_same_trajectory(got, want, obstacles=True):
     assert got is not None
     for name in TRAJECTORY_ARRAYS:
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
     for name in ("wheel_radius", "track_width", "method", "source", "bounds"):
         assert getattr(got, name) == getattr(want, name), name
+    if not obstacles:  # the native env has no public per-env scene: pictures lack them
+        assert got.obstacles == ()
+        return
     assert len(got.obstacles) == len(want.obstacles)
     for a, b in zip(got.obstacles, want.obstacles):
         np.testing.assert_array_equal(a, b)
@@ -263,3 +266,42 @@ def test_refuses_sub_envs_wrapped_already_and_steps_before_reset():
         envs.trajectory(0)
     with pytest.raises(ValueError, match="already has odometry"):
         envs.reset(seed=0)
+
+
+@pytest.mark.parametrize("mode", [NEXT, SAME])
+def test_native_vector_env_with_one_env_equals_single_wrapper(mode):
+    try:  # the native env equals gym.make bit for bit with num_envs=1
+        native = gym.make_vec(
+            "DiffDrive-v0",
+            num_envs=1,
+            vectorization_mode="vector_entry_point",
+            autoreset_mode=mode,
+            max_episode_steps=30,
+            scene="clutter",
+        )
+    except gym.error.Error:
+        pytest.skip("DiffDrive-v0 has no vector entry point")
+    envs = DeadReckoningVector(native, method="exact")
+    single = DeadReckoning(gym.make("DiffDrive-v0", max_episode_steps=30, scene="clutter"), "exact")
+    _, vinfo = envs.reset(seed=5)
+    _, info = single.reset(seed=5)
+    rng, pending, finished = np.random.default_rng(0), False, 0
+    for k in range(70):
+        action = rng.uniform(-1, 1, (1, 2))
+        _, _, _, _, vinfo = envs.step(action)
+        if pending:
+            _, info = single.reset()
+            pending = False
+        else:
+            _, _, term, trunc, info = single.step(action[0])
+            if term or trunc:
+                finished += 1
+                want = single.trajectory()
+                assert_same_trajectory(envs.final_trajectory(0), want, obstacles=False)
+                if mode == SAME:
+                    assert_same_odometry(info, vinfo["final_info"], 0, f"step {k} (final)")
+                    _, info = single.reset()
+                pending = mode == NEXT
+        assert_same_odometry(info, vinfo, 0, f"step {k}")
+    assert finished == 2
+    np.testing.assert_array_equal(envs.trajectory(0).deduced, single.trajectory().deduced)
