@@ -376,7 +376,7 @@ class DiffDriveVectorEnv(VectorEnv):
 
     def _reset_envs(self, slots: list[int], info: dict[str, Any]) -> None:
         """Autoreset: new episodes for ``slots``; their obs and info become the reset's."""
-        episodes = self._draw(slots, self._rngs, [None] * len(slots))
+        episodes = self._draw(slots, self._rngs, [None] * self.num_envs)
         self._install(episodes)
         self._reset_obs_all()
         for i in slots:
@@ -486,8 +486,11 @@ class DiffDriveVectorEnv(VectorEnv):
             floor=room.floor,
             walls=wall_boxes(),
             scene=room.scene,
-            robot=SimpleNamespace(pose=pose, cfg=room.cfg.robot),
+            robot=SimpleNamespace(
+                pose=pose, cfg=room.cfg.robot, actual_track=room.robot.actual_track
+            ),
             sensor=sensor,
+            _contacts=int(self._world.contacts[i]),
         )
         return SimpleNamespace(
             world=world,
