@@ -5,6 +5,7 @@ and the median of the per-round ratios::
 
     python -m diffdrive_env.bench            # default settings, 7 rounds of 5000 steps
     python -m diffdrive_env.bench --scene clutter --rounds 11
+    python -m diffdrive_env.bench --vector   # the batched env (diffdrive_env/vector/bench.py)
 """
 
 from __future__ import annotations
@@ -128,7 +129,34 @@ def main(argv: list[str] | None = None) -> None:
         "--scene", default="paper", choices=["paper", "clutter", "empty"], help="scene stepped"
     )
     parser.add_argument("--breakdown", action="store_true", help="also time the step's parts")
+    parser.add_argument(
+        "--vector",
+        action="store_true",
+        help="the batched env instead: SyncVectorEnv and the native env at N = 1, 8, 64, 256, "
+        "with and without DeadReckoningVector (--steps counts robot-steps per configuration)",
+    )
+    parser.add_argument(
+        "--plot", metavar="PNG", help="with --vector: draw us per robot-step against N to PNG"
+    )
     args = parser.parse_args(argv)
+    if args.plot and not args.vector:
+        parser.error("--plot goes with --vector")
+    if args.vector:
+        from diffdrive_env.vector import bench as vector_bench
+
+        print(
+            f"{args.rounds} interleaved rounds x {args.steps} robot-steps per configuration, "
+            f"scene {args.scene}, numpy {np.__version__}",
+            flush=True,
+        )
+        rates = vector_bench.run(
+            args.scene, args.steps, args.rounds, progress=lambda m: print(m, flush=True)
+        )
+        print(vector_bench.report(rates))
+        if args.plot:
+            vector_bench.plot(rates, args.plot)
+            print(f"plot: {args.plot}")
+        return
     makers = {
         "CartPole-v1": lambda: gym.make("CartPole-v1"),
         f"DiffDrive-v0 ({args.scene})": lambda: gym.make("DiffDrive-v0", scene=args.scene),

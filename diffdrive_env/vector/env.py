@@ -18,12 +18,11 @@ from diffdrive_env.sim.scenes import ARENA_BOUNDS, SCENES, wall_boxes
 from diffdrive_env.sim.sensors import (
     EdgeTable,
     RangeSensor,
-    add_reading_noise,
-    cast_fans,
     fan_angles,
 )
 from diffdrive_env.sim.world import SENSOR_SETBACK, World
 from diffdrive_env.vector.batch_world import BatchWorld
+from diffdrive_env.vector.raycast import cast_many
 
 _MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
 
@@ -436,6 +435,8 @@ class DiffDriveVectorEnv(VectorEnv):
 
     def _observe(self, slots: np.ndarray, measured: np.ndarray) -> np.ndarray:
         """Write the observations of ``slots`` (range fan and wheel speeds) into ``self._obs``."""
+        if len(slots) == 0:  # every env is being reset this step
+            return self._obs
         cfg = self.config.sensor
         pose = self._poses[slots]
         th = pose[:, 2]
@@ -443,12 +444,25 @@ class DiffDriveVectorEnv(VectorEnv):
         offset = self._sensor_offset[slots]
         px, py = pose[:, 0] + offset * c, pose[:, 1] + offset * s
         table = self._table if len(slots) == self.num_envs else _rows(self._table, slots)
-        dist = cast_fans(table, self._rays, px, py, c, s, 1.0 / cfg.max_range, cfg.min_range)
-        if cfg.range_noise_std > 0 or cfg.dropout > 0:  # each env's own generator, in order
-            for row, i in enumerate(slots.tolist()):
-                add_reading_noise(dist[row], cfg, self._rngs[i])
-        obs = self._obs
+        dist = cast_many(table, self._rays, px, py, c, s, 1.0 / cfg.max_range, cfg.min_range)
+        # Noise and dropout as add_reading_noise: each env's own generator, the same draws in
+        # the same order; the arithmetic on the draws is batched (clipping and dropout commute).
         n = dist.shape[1]
+        rngs = [self._rngs[i] for i in slots.tolist()]
+        if cfg.range_noise_std > 0:
+            std = cfg.range_noise_std
+            if cfg.dropout > 0:
+                draws = [(rng.normal(0.0, std, n), rng.random(n)) for rng in rngs]
+                dist += np.array([d[0] for d in draws])
+                dropped = np.array([d[1] for d in draws]) < cfg.dropout
+            else:
+                dist += np.array([rng.normal(0.0, std, n) for rng in rngs])
+            np.minimum(np.maximum(dist, cfg.min_range, out=dist), cfg.max_range, out=dist)
+        elif cfg.dropout > 0:
+            dropped = np.array([rng.random(n) for rng in rngs]) < cfg.dropout
+        if cfg.dropout > 0:
+            dist[dropped] = cfg.max_range
+        obs = self._obs
         obs[slots, :n] = dist / cfg.max_range
         speed = self._max_speed
         obs[slots, n] = np.minimum(np.maximum(measured[:, 0] / speed, -1.0), 1.0)
