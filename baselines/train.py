@@ -2,8 +2,10 @@
 
     diffdrive-train --timesteps 1000000 --seed 0 --out runs/ppo
 
-(also python -m baselines.train). Training runs in whole rollouts of 2,048 steps (512 per
-environment, 4 environments), so the step count is rounded up to a multiple of 2,048. The policy
+(also python -m baselines.train). Roaming trains on the batched env (16 robots in one process,
+baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs), navigation on a
+DummyVecEnv of 4. Training runs in whole rollouts of 2,048 steps (2,048 / N per environment), so
+the step count is rounded up to a multiple of 2,048. The policy
 is evaluated every 50,000 steps and once more at the end of training (10 episodes, clutter and
 paper scenes); the best evaluated model is exported. Written into OUT:
 
@@ -59,6 +61,7 @@ class PPOConfig:
     # One scene per training env: random clutter layouts, and the paper room from random start
     # poses (the benchmark's paper episodes start from the room's fixed start instead).
     scenes: tuple[str, ...] = ("clutter", "clutter", "clutter", "paper")
+    num_envs: int = 4
     n_steps: int = 512  # per env and rollout: 2048 transitions per update
     batch_size: int = 256
     n_epochs: int = 10
@@ -75,7 +78,7 @@ class PPOConfig:
     @property
     def rollout(self) -> int:
         """Transitions per rollout: PPO trains in whole rollouts of this many steps."""
-        return self.n_steps * len(self.scenes)
+        return self.n_steps * self.num_envs
 
     def planned_timesteps(self, requested: int) -> int:
         """The steps that will run for ``requested``: rounded up to whole rollouts."""
@@ -230,6 +233,60 @@ def _timesteps(text: str) -> int:
     return value
 
 
+DEFAULT_NUM_ENVS = 16
+
+
+def _num_envs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if n < 4 or n % 4 or 2048 % n:
+        raise argparse.ArgumentTypeError(
+            f"{n}: the number of envs must be a multiple of 4 that divides 2048 (4, 8, 16, ..., "
+            "2048), so that every rollout holds 2048 transitions and a quarter of the envs are "
+            "paper rooms"
+        )
+    return n
+
+
+def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: int) -> Any:
+    """The training VecEnv: the batched env (``native``) or a DummyVecEnv of single envs, with
+    the scene mix of ``cfg.scenes`` (3 clutter : 1 paper), seeded 1000 x seed + i."""
+    env_id = TASKS[task]["env_id"]
+    if vec_env == "native":
+        from baselines.sb3_vec import VectorEnvAdapter
+
+        quarter = num_envs // 4
+        groups = [("clutter", 3 * quarter, False), ("paper", quarter, True)]
+        venv = VectorEnvAdapter(
+            [
+                gym.make_vec(
+                    env_id,
+                    num_envs=n,
+                    vectorization_mode="vector_entry_point",
+                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+                    scene=scene,
+                    random_start=random_start,
+                )
+                for scene, n, random_start in groups
+            ]
+        )
+    else:
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        presets = NAV_PRESETS if task == "nav" else ("default",) * len(cfg.scenes)
+        scenes = [cfg.scenes[i % len(cfg.scenes)] for i in range(num_envs)]
+        presets = [presets[i % len(presets)] for i in range(num_envs)]
+        venv = DummyVecEnv([_env_factory(sc, env_id, p) for sc, p in zip(scenes, presets)])
+    venv.seed(TRAIN_SEED_STRIDE * seed)  # env i: 1000 seed + i (SB3 adds i)
+    if vec_env == "native":  # episode returns for SB3's logs, as Monitor gives single envs
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        venv = VecMonitor(venv)
+    return venv
+
+
 def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
     cfg = PPOConfig()
     parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=_HelpFormatter)
@@ -262,6 +319,23 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         help="output folder, created if missing; files of an earlier run are overwritten",
     )
     parser.add_argument(
+        "--num-envs",
+        type=_num_envs,
+        default=None,
+        help=f"training envs, a multiple of 4 dividing 2048 (3/4 clutter, 1/4 paper from random "
+        f"starts); PPO's rollout stays 2048 transitions (2048 / N steps per env) (default: "
+        f"{DEFAULT_NUM_ENVS} with --vec-env native, 4 with dummy)",
+    )
+    parser.add_argument(
+        "--vec-env",
+        choices=["native", "dummy"],
+        default=None,
+        metavar="{native,dummy}",
+        help="native: the batched env in one process (baselines.sb3_vec; roam only, the "
+        "default there); dummy: SB3's DummyVecEnv of single envs (the default for nav, which "
+        "has no batched env)",
+    )
+    parser.add_argument(
         "--ship",
         action="store_true",
         help="also copy policy.npz and policy.json over the shipped policy in baselines/models",
@@ -288,7 +362,7 @@ def _callbacks(cfg: PPOConfig, out: Path, eval_env: Any, planned: int) -> tuple[
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
     from tqdm import tqdm
 
-    n_envs = len(cfg.scenes)
+    n_envs = cfg.num_envs
 
     class Progress(BaseCallback):
         """A progress bar whose total is the number of steps that will run."""
@@ -374,6 +448,12 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         if args.task == "roam"
         else replace(PPOConfig(), learning_rate=NAV_LEARNING_RATE)
     )
+    vec_env = args.vec_env or ("native" if args.task == "roam" else "dummy")
+    if vec_env == "native" and args.task != "roam":
+        print(f"{prog}: --vec-env native is for --task roam (DiffDriveNav-v0 has no batched env)")
+        raise SystemExit(2)
+    num_envs = args.num_envs or (DEFAULT_NUM_ENVS if vec_env == "native" else 4)
+    cfg = replace(cfg, n_steps=cfg.rollout // num_envs, num_envs=num_envs)
     planned = cfg.planned_timesteps(args.timesteps)
     if planned != args.timesteps:
         print(
@@ -384,9 +464,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     task = TASKS[args.task]
     env_id = task["env_id"]
-    presets = NAV_PRESETS if args.task == "nav" else ("default",) * len(cfg.scenes)
-    venv = DummyVecEnv([_env_factory(sc, env_id, p) for sc, p in zip(cfg.scenes, presets)])
-    venv.seed(TRAIN_SEED_STRIDE * args.seed)  # env i: 1000 seed + i (SB3 adds i)
+    venv = training_envs(cfg, args.task, num_envs, vec_env, args.seed)
     eval_env = DummyVecEnv([_env_factory(scene, env_id) for scene in ("clutter", "paper")])
     eval_env.seed(TRAIN_SEED_STRIDE * args.seed + 500)
     model = PPO(
@@ -455,6 +533,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         "seed": args.seed,
         "wall_time_s": round(wall, 1),
         "config": asdict(cfg),
+        "vec_env": vec_env,
         "exported": exported,
         "warm_start": warm,
         "evaluations": [{"timesteps": t, "mean_return": round(m, 3)} for t, m in zip(steps, means)],

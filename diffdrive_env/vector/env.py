@@ -14,7 +14,7 @@ from gymnasium.vector.utils import batch_space
 
 from diffdrive_env.config import EnvConfig, make_config
 from diffdrive_env.envs.diffdrive import DiffDriveEnv, _validate_pose, draw_episode, robot_info
-from diffdrive_env.sim.scenes import ARENA_BOUNDS, SCENES, wall_boxes
+from diffdrive_env.sim.scenes import ARENA_BOUNDS, SCENES, free_space_grid, wall_boxes
 from diffdrive_env.sim.sensors import (
     EdgeTable,
     RangeSensor,
@@ -60,7 +60,9 @@ class DiffDriveVectorEnv(VectorEnv):
     ## Arguments
 
     ``num_envs``, ``max_episode_steps``, ``autoreset_mode``, ``render_mode``, ``scene``,
-    ``preset`` and every config override ``gym.make("DiffDrive-v0", ...)`` takes.
+    ``preset`` and every config override ``gym.make("DiffDrive-v0", ...)`` takes; and, for
+    training, ``random_start=True``: every episode starts at a random free pose of its scene
+    (0.4 m clear, any heading) drawn from the env's generator, instead of the scene's start.
     ``reset(seed=int | list, options={"start_pose": [x, y, theta] or (N, 3)})``.
     ``render()`` returns every env's frame (a tuple, as ``SyncVectorEnv``); ``render_env(i)``
     one env's.
@@ -81,8 +83,11 @@ class DiffDriveVectorEnv(VectorEnv):
         render_mode: str | None = None,
         scene: str = "paper",
         preset: str = "default",
+        random_start: bool = False,
         **overrides: Any,
     ):
+        if not isinstance(random_start, bool):
+            raise ValueError(f"random_start must be True or False, got {random_start!r}")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if num_envs < 1:
@@ -114,6 +119,7 @@ class DiffDriveVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = render_mode
         self.scene_name = scene
+        self.random_start = random_start
         self.arena_bounds = ARENA_BOUNDS
 
         cfg = self.config
@@ -236,6 +242,8 @@ class DiffDriveVectorEnv(VectorEnv):
                 )
                 if starts[i] is not None:  # a user pose: refused here if it is in a wall
                     World(cfg, scene, start, floor)
+                elif self.random_start:
+                    start = _free_pose(scene, rngs[i])
                 episodes.append((i, cfg, scene, floor, start))
         except BaseException:
             for i, state in zip(slots, saved):
@@ -544,6 +552,17 @@ class DiffDriveVectorEnv(VectorEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+RANDOM_START_CLEARANCE = 0.4  # [m] from walls and obstacles, as training's RandomStartPose
+
+
+def _free_pose(scene: Any, rng: np.random.Generator) -> tuple[float, float, float]:
+    """A random start: a free cell of the scene (0.4 m clear), any heading, from ``rng``."""
+    centres, free = free_space_grid(scene.obstacles, RANDOM_START_CLEARANCE)
+    cells = centres[free]
+    x, y = cells[rng.integers(len(cells))]
+    return float(x), float(y), float(rng.uniform(-math.pi, math.pi))
 
 
 def _row(info: dict[str, Any], i: int) -> dict[str, Any]:
