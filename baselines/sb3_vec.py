@@ -24,6 +24,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+import diffdrive_env  # noqa: F401  (registers the ids)
+
 
 class VectorEnvAdapter(VecEnv):
     """One SB3 ``VecEnv`` over Gymnasium vector envs in ``SAME_STEP`` mode (same spaces)."""
