@@ -14,7 +14,7 @@ from diffdrive_env.sim.sensors import Encoders, RangeSensor, arena_edges, polygo
 OBSTACLE_COLLISION_TYPE = 2
 STATIC_CATEGORY = 0b01
 SENSOR_SETBACK = 0.02  # [m] range sensor behind the front bumper
-HASH_CELL = 0.5  # [m] cell of the spatial hash of a many-room space
+HASH_CELL = 2.0  # [m] cell of the spatial hash of a many-room space (see hash_buckets)
 
 
 def make_space(hash_buckets: int = 0) -> pymunk.Space:

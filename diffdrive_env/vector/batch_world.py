@@ -62,8 +62,12 @@ def room_offsets(count: int) -> np.ndarray:
 
 
 def hash_buckets(count: int) -> int:
-    """Buckets of the many-room spatial hash: about 64 per room (0: a single room, a tree)."""
-    return 0 if count == 1 else 64 * count + 1000
+    """Buckets of the many-room spatial hash, 4 a room (0: a single room keeps the tree).
+
+    Chipmunk clears the dynamic table every substep, so buckets cost time too. Measured once
+    at N = 64 (a loaded machine, so roughly): 2 m cells with 4 buckets a room stepped about as
+    fast as Chipmunk's tree, 0.5 m cells with 64 buckets a room about twice as slow."""
+    return 0 if count == 1 else 4 * count + 101
 
 
 class Room:
