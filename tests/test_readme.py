@@ -1,5 +1,6 @@
 """The README's Python examples run as written."""
 
+import importlib.util
 import re
 from pathlib import Path
 
@@ -22,6 +23,8 @@ def test_readme_examples_run():
 
 def _namespace_of(block: str) -> dict:
     namespace: dict = {}
+    if "stable_baselines3" in block and importlib.util.find_spec("stable_baselines3") is None:
+        return namespace  # the train extra's example; the rest of the suite skips it too
     exec(compile(block, str(README), "exec"), namespace)
     return namespace
 
