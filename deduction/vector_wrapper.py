@@ -447,9 +447,12 @@ class DeadReckoningVector(VectorWrapper):
         return bounds
 
     def _scene_obstacles(self, i: int) -> tuple[np.ndarray, ...]:
-        """Sub-env ``i``'s obstacles for pictures, when the vector env exposes its sub-envs."""
+        """Env ``i``'s obstacles for pictures: the native env's ``scene(i)``, or a sub-env's."""
         sub = self._sub_env(i)
         try:
+            scene_of = getattr(self.env.unwrapped, "scene", None)
+            if sub is None and callable(scene_of):  # the native batched env: scene(i)
+                return tuple(scene_of(i).obstacles)
             return tuple(sub.scene.obstacles) if sub is not None else ()
         except (AttributeError, gym.error.ResetNeeded):
             return ()

@@ -498,6 +498,14 @@ class DiffDriveVectorEnv(VectorEnv):
                 info["_" + key] = every
         return info
 
+    def scene(self, i: int) -> Any:
+        """Env ``i``'s scene of its current episode (geometry in its own room's frame)."""
+        if not self._started:
+            raise gym.error.ResetNeeded("scenes exist after reset(): call envs.reset() first")
+        if not 0 <= i < self.num_envs:
+            raise ValueError(f"env index {i} out of range 0..{self.num_envs - 1}")
+        return self._world.rooms[i].scene
+
     # -- rendering ----------------------------------------------------------------------------
     def _view(self, i: int) -> Any:
         """What the single env's renderer reads, for env ``i`` in its room's frame."""

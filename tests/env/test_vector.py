@@ -165,7 +165,7 @@ def test_seeds_and_determinism():
 def test_clutter_layouts_are_drawn_per_env():
     venv = make_native(3, scene="clutter")
     venv.reset(seed=0)
-    layouts = [venv.unwrapped._world.rooms[i].scene.obstacles for i in range(3)]
+    layouts = [venv.unwrapped.scene(i).obstacles for i in range(3)]
     assert not np.array_equal(np.concatenate(layouts[0]), np.concatenate(layouts[1]))
     single = gym.make("DiffDrive-v0", scene="clutter")
     single.reset(seed=1)
