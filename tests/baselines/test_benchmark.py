@@ -146,14 +146,15 @@ def test_hostile_controllers_fail_their_episodes_and_never_end_the_run(tmp_path)
         f"{FAULTY}:ResetRaises",
     ]
     start = time.monotonic()
-    board = run_benchmark(specs, TINY, tmp_path, workers=2, progress=False, episode_timeout=3)
+    # 10 s: a TINY episode takes well under 1 s, but 3 s failed the scripted one on a loaded machine
+    board = run_benchmark(specs, TINY, tmp_path, workers=2, progress=False, episode_timeout=10)
     assert time.monotonic() - start < 90
     entries = board["controllers"]
     assert entries["scripted"]["success_fraction"] == 1.0
     reasons = {
         "KillsWorker": "the worker process exited with code 3",
         "Segfaults": "killed by SIGSEGV",
-        "Hangs": "timed out after 3 s",
+        "Hangs": "timed out after 10 s",
         "ExitsInPredict": "SystemExit: 0",
         "ResetRaises": "reset(seed): RuntimeError: cannot home the wheels",
     }
