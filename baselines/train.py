@@ -34,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
+from baselines import rllib_train
 from diffdrive_env.sim.scenes import free_space_grid
 
 INSTALL = 'pip install -e ".[train]"'
@@ -266,6 +267,14 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         action="store_true",
         help="also copy policy.npz and policy.json over the shipped policy in baselines/models",
     )
+    parser.add_argument(
+        "--backend",
+        choices=["sb3", "rllib"],
+        default="sb3",
+        help="sb3: stable-baselines3 PPO in this process; rllib: RLlib PPO with env runners on a "
+        "Ray cluster (baselines/rllib_train.py, its options below)",
+    )
+    rllib_train.add_arguments(parser)
     return parser
 
 
@@ -357,6 +366,8 @@ def _scores_line(scene: str, scores: dict[str, dict[str, float]]) -> str:
 
 def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     args = build_parser(prog).parse_args(argv)
+    if args.backend == "rllib":
+        return rllib_train.run(args, argv, prog)
     missing = _missing_dependencies()
     if missing:
         print(f"{prog}: {missing}", file=sys.stderr)

@@ -1,0 +1,465 @@
+"""Train the PPO baseline with RLlib (new API stack) on a Ray cluster, export it for numpy.
+
+    diffdrive-train --backend rllib --env-runners 2 --timesteps 200000 --out runs/rllib
+    diffdrive-train --backend rllib --address auto --env-runners 8 ...   (join a running cluster)
+
+The env runners (Ray actors, one CPU each) sample DiffDrive-v0 wherever the cluster has CPUs;
+the learner updates the policy in this process. Training runs in whole train batches
+(``--train-batch`` steps, split over the env runners), so the step count is rounded up to a
+multiple of the batch. The final policy is exported (RLlib's episode returns are those of the
+stochastic training policy; they are logged per iteration, not used to pick a model). Written
+into OUT:
+
+  policy.npz     the deterministic actor for numpy (baselines.ppo.NumpyPolicy), ranked by
+                 diffdrive-bench --controller like the SB3 policy
+  policy.json    its record: command, steps, seed, wall time, configuration, the episode return
+                 of every iteration, benchmark scores of the exported policy, versions
+  checkpoint/    the RLlib algorithm checkpoint (Algorithm.from_checkpoint resumes it)
+
+Needs the rllib extra, in its own environment since ray[rllib] 2.60 pins gymnasium 1.2.2:
+python -m venv .venv-rllib && .venv-rllib/bin/pip install torch==2.13.0 -e ".[rllib]".
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+INSTALL = (
+    'pip install torch==2.13.0 -e ".[rllib]" in its own venv (ray[rllib] pins gymnasium 1.2.2)'
+)
+ENV_NAME = "diffdrive-rllib"  # the name the env creator is registered under with Ray Tune
+MODULE_ID = "default_policy"
+
+
+@dataclass(frozen=True)
+class RLlibConfig:
+    """Every hyperparameter of an RLlib run, named as in the SB3 trainer where they match."""
+
+    # Scene of each environment, cycled over env runners x envs per runner (as SB3's 4 envs).
+    scenes: tuple[str, ...] = ("clutter", "clutter", "clutter", "paper")
+    env_runners: int = 2
+    envs_per_runner: int = 2
+    train_batch: int = 4000  # transitions per update, summed over all env runners
+    minibatch: int = 256
+    epochs: int = 10
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    # SB3 clips the gradient norm at 0.5 and neither clips the value loss nor adds a KL
+    # penalty; RLlib's defaults differ (vf_clip_param 10 would clip the value loss of most
+    # samples here, where returns reach hundreds), so the SB3 choices are set explicitly.
+    grad_clip: float = 0.5
+    net_arch: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    extra: dict[str, Any] = field(default_factory=dict)  # more PPOConfig.training() keywords
+
+    def iterations(self, timesteps: int) -> int:
+        """Training iterations (whole train batches) that cover ``timesteps``."""
+        return max(1, math.ceil(timesteps / self.train_batch))
+
+
+# -- the environment, as each env runner builds it ----------------------------------------------
+
+_ENVS_MADE = itertools.count()  # per process: which env of this runner is being built
+
+
+class _SeedOffset(gym.Wrapper):
+    """Distinct reset seeds over runners: RLlib seeds runner w's vector env with seed + w, its
+    env i then resets with seed + w + i, which collides across runners (runner 1's env 1 is
+    runner 2's env 0). Adding w x (n - 1) makes env i of runner w reset with seed + w x n + i."""
+
+    def __init__(self, env: gym.Env, offset: int):
+        super().__init__(env)
+        self.offset = offset
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        return self.env.reset(seed=None if seed is None else seed + self.offset, options=options)
+
+
+def make_env(ctx: dict) -> gym.Env:
+    """RLlib's env creator: one DiffDrive env; ``ctx`` (RLlib's EnvContext) carries the env
+    id, the scenes and presets to cycle through and the envs per runner (see train_config)."""
+    import diffdrive_env  # noqa: F401  (registers the ids in this env runner's process)
+    from baselines.train import RandomStartPose
+
+    worker = int(getattr(ctx, "worker_index", 0) or 0)
+    per_runner = int(ctx["envs_per_runner"])
+    index = max(worker - 1, 0) * per_runner + next(_ENVS_MADE) % per_runner
+    scene = ctx["scenes"][index % len(ctx["scenes"])]
+    preset = ctx["presets"][index % len(ctx["presets"])]
+    env = gym.make(ctx["env_id"], scene=scene, preset=preset)
+    if scene == "paper":
+        # As in SB3 training: the paper room from random start poses, not its fixed start.
+        env = RandomStartPose(env)
+    return _SeedOffset(env, worker * (per_runner - 1))
+
+
+def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", presets=("default",)):
+    """The RLlib ``PPOConfig`` (new API stack) for ``cfg``; seeds start at 1000 x seed."""
+    from ray.rllib.algorithms.ppo import PPOConfig as RLlibPPOConfig
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+    from ray.tune.registry import register_env
+
+    from baselines.train import TRAIN_SEED_STRIDE
+
+    register_env(ENV_NAME, make_env)
+    env_config = {
+        "env_id": env_id,
+        "scenes": list(cfg.scenes),
+        "presets": list(presets),
+        "envs_per_runner": cfg.envs_per_runner,
+    }
+    return (
+        RLlibPPOConfig()
+        .environment(
+            env=ENV_NAME,
+            env_config=env_config,
+            # The RLModule outputs actions in [-1, 1], unsquashed to the action space and
+            # clipped there: the export folds that map into the last layer (export_module).
+            normalize_actions=True,
+            clip_actions=False,
+        )
+        .env_runners(
+            num_env_runners=cfg.env_runners,
+            num_envs_per_env_runner=cfg.envs_per_runner,
+            num_cpus_per_env_runner=1,
+        )
+        .training(
+            train_batch_size_per_learner=cfg.train_batch,
+            minibatch_size=cfg.minibatch,
+            num_epochs=cfg.epochs,
+            lr=cfg.learning_rate,
+            gamma=cfg.gamma,
+            lambda_=cfg.gae_lambda,
+            clip_param=cfg.clip_range,
+            entropy_coeff=cfg.ent_coef,
+            use_kl_loss=False,
+            vf_clip_param=float("inf"),
+            grad_clip=cfg.grad_clip,
+            grad_clip_by="global_norm",
+            **cfg.extra,
+        )
+        .rl_module(
+            model_config=DefaultModelConfig(
+                fcnet_hiddens=list(cfg.net_arch),
+                fcnet_activation=cfg.activation,
+                head_fcnet_hiddens=[],
+                vf_share_layers=False,
+            )
+        )
+        .learners(num_learners=0)  # the learner runs in the driver (or the Tune trial)
+        .debugging(seed=TRAIN_SEED_STRIDE * seed)
+    )
+
+
+# -- export to the numpy format -----------------------------------------------------------------
+
+
+def export_module(module: Any, action_space: gym.spaces.Box, path: str | Path | None = None):
+    """The deterministic actor of RLlib's default PPO RLModule as a ``NumpyPolicy`` (saved to
+    ``path`` if given).
+
+    RLlib's deterministic action is the mean of the diagonal Gaussian (the first half of the pi
+    head's output), unsquashed from [-1, 1] to the action space's bounds and clipped there. The
+    actor encoder's MLP and the pi head become NumpyPolicy's layers, with the unsquash (affine)
+    folded into the last one and the clip kept, so NumpyPolicy's action equals RLlib's."""
+    import torch.nn as nn
+
+    from baselines.ppo import NumpyPolicy
+
+    encoder = module.encoder
+    actor = getattr(encoder, "actor_encoder", None) or getattr(encoder, "encoder", None)
+    if actor is None or not hasattr(actor, "net"):
+        raise ValueError(f"cannot export {type(encoder).__name__}: not an MLP encoder")
+    parts = [*actor.net.mlp, *module.pi.net.mlp]
+    names = {nn.Tanh: "tanh", nn.ReLU: "relu"}
+    linears = [m for m in parts if isinstance(m, nn.Linear)]
+    others = [m for m in parts if not isinstance(m, nn.Linear)]
+    kinds = {type(m) for m in others}
+    # NumpyPolicy applies one activation after every layer but the last: the layout must be
+    # Linear, act, Linear, act, ..., Linear with a single activation kind.
+    layout_ok = (
+        len(kinds) <= 1
+        and kinds <= set(names)
+        and len(parts) == 2 * len(linears) - 1
+        and all(isinstance(m, nn.Linear) for m in parts[::2])
+    )
+    if not layout_ok:
+        raise ValueError(
+            "cannot export: NumpyPolicy runs Linear/activation/.../Linear MLPs with one "
+            f"activation (Tanh or ReLU), got {[type(m).__name__ for m in parts]}"
+        )
+    activation = names[next(iter(kinds))] if kinds else "tanh"
+    weights = [m.weight.detach().cpu().numpy().astype(np.float64) for m in linears]
+    biases = [m.bias.detach().cpu().numpy().astype(np.float64) for m in linears]
+    dim = int(np.prod(action_space.shape))
+    if weights[-1].shape[0] not in (dim, 2 * dim):
+        raise ValueError(f"pi head has {weights[-1].shape[0]} outputs for {dim} action values")
+    # the mean: first half of [mean, log_std] (or all outputs with a free log_std)
+    weights[-1], biases[-1] = weights[-1][:dim], biases[-1][:dim]
+    low, high = action_space.low.astype(np.float64), action_space.high.astype(np.float64)
+    scale, shift = (high - low) / 2.0, low + (high - low) / 2.0  # low + (a + 1)(high - low)/2
+    weights[-1] = weights[-1] * scale[:, None]
+    biases[-1] = biases[-1] * scale + shift
+    if not (np.all(low == low.flat[0]) and np.all(high == high.flat[0])):
+        raise ValueError("NumpyPolicy clips to one [low, high] for all action values")
+    policy = NumpyPolicy(weights, biases, activation, float(low.flat[0]), float(high.flat[0]))
+    if path is not None:
+        policy.save(path)
+    return policy
+
+
+def rllib_deterministic_action(module: Any, action_space: gym.spaces.Box, obs: np.ndarray):
+    """What RLlib sends to the env for ``obs`` when acting deterministically (for tests)."""
+    import torch
+    from ray.rllib.core.columns import Columns
+    from ray.rllib.utils.spaces.space_utils import unsquash_action
+
+    with torch.no_grad():
+        out = module.forward_inference({Columns.OBS: torch.as_tensor(obs, dtype=torch.float32)})
+        dist = module.get_inference_action_dist_cls().from_logits(out[Columns.ACTION_DIST_INPUTS])
+        mean = dist.to_deterministic().sample().numpy()
+    return np.stack([unsquash_action(a, action_space) for a in mean])
+
+
+# -- the command line ---------------------------------------------------------------------------
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text.replace("_", "").replace(",", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _non_negative(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``diffdrive-train --backend rllib`` (ignored by the sb3 backend)."""
+    cfg = RLlibConfig()
+    group = parser.add_argument_group(
+        "RLlib backend",
+        "used by --backend rllib only (the sb3 backend ignores them); needs the rllib extra",
+    )
+    group.add_argument(
+        "--env-runners",
+        type=_non_negative,
+        default=cfg.env_runners,
+        help="RLlib env runners (Ray actors, 1 CPU each) sampling in parallel over the cluster;"
+        " 0 samples in this process",
+    )
+    group.add_argument(
+        "--envs-per-runner",
+        type=_positive,
+        default=cfg.envs_per_runner,
+        help="environments each env runner steps as one vector env (batched inference)",
+    )
+    group.add_argument(
+        "--train-batch",
+        type=_positive,
+        default=cfg.train_batch,
+        help="transitions per PPO update, over all env runners; --timesteps rounds up to it",
+    )
+    group.add_argument(
+        "--minibatch", type=_positive, default=cfg.minibatch, help="SGD minibatch size"
+    )
+    group.add_argument(
+        "--epochs", type=_positive, default=cfg.epochs, help="SGD passes over each batch"
+    )
+    group.add_argument("--lr", type=float, default=cfg.learning_rate, help="learning rate")
+    group.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster to join (e.g. auto, or HEAD_IP:6379 of `ray start --head`); without "
+        "it a local cluster of --num-cpus CPUs is started and stopped",
+    )
+    group.add_argument(
+        "--num-cpus",
+        type=_positive,
+        default=None,
+        help="CPUs of the local cluster (without --address); default: one per env runner, so "
+        "that a shared machine is not taken over",
+    )
+
+
+def missing_dependencies() -> str | None:
+    """None if the rllib extra is importable, else a one-line reason."""
+    missing = []
+    for module in ("torch", "ray.rllib"):
+        try:
+            __import__(module)
+        except ImportError:
+            missing.append(module.split(".")[0] + ("[rllib]" if "." in module else ""))
+    if missing:
+        return f"--backend rllib needs {', '.join(missing)} (the rllib extra): {INSTALL}"
+    return None
+
+
+def start_ray(address: str | None, num_cpus: int | None, needed: int) -> None:
+    """Join ``address`` or start a local cluster (no dashboard, bounded CPUs); refuse a
+    cluster with fewer CPUs than the env runners need, where RLlib would wait forever."""
+    import ray
+
+    if address:
+        ray.init(address=address, include_dashboard=False)
+    else:
+        ray.init(num_cpus=num_cpus or max(needed, 1), include_dashboard=False)
+    cpus = ray.cluster_resources().get("CPU", 0)
+    if cpus < needed:
+        ray.shutdown()
+        raise SystemExit(f"the Ray cluster has {cpus:g} CPUs, the env runners need {needed}")
+
+
+def _metric(result: dict, key: str) -> float | None:
+    value = result.get("env_runners", {}).get(key)
+    if value is None or not np.isfinite(value):
+        return None  # e.g. no episode ended yet in this iteration
+    return round(float(value), 3)
+
+
+def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
+    """``diffdrive-train --backend rllib``: train, export, score, write the record."""
+    missing = missing_dependencies()
+    if missing:
+        print(f"{prog}: {missing}", file=sys.stderr)
+        raise SystemExit(2)
+    import ray
+    import torch
+
+    from baselines.benchmark import evaluate_controller
+    from baselines.train import NAV_PRESETS, POLICY, RECORD, TASKS, _scores_line
+
+    from ray.rllib.utils.metrics import (  # isort: skip
+        EPISODE_LEN_MEAN,
+        EPISODE_RETURN_MEAN,
+        NUM_ENV_STEPS_SAMPLED_LIFETIME,
+    )
+
+    cfg = replace(
+        RLlibConfig(),
+        env_runners=args.env_runners,
+        envs_per_runner=args.envs_per_runner,
+        train_batch=args.train_batch,
+        minibatch=min(args.minibatch, args.train_batch),
+        epochs=args.epochs,
+        learning_rate=args.lr,
+    )
+    iterations = cfg.iterations(args.timesteps)
+    planned = iterations * cfg.train_batch
+    if planned != args.timesteps:
+        print(
+            f"training for {planned:,} steps: {args.timesteps:,} rounded up to whole train "
+            f"batches of {cfg.train_batch:,} ({iterations} iterations)"
+        )
+    task = TASKS[args.task]
+    presets = NAV_PRESETS if args.task == "nav" else ("default",)
+    torch.set_num_threads(1)  # the learner shares the machine with the env runners
+    args.out.mkdir(parents=True, exist_ok=True)
+    start_ray(args.address, args.num_cpus, needed=cfg.env_runners)
+    try:
+        cluster = {k: ray.cluster_resources().get(k, 0) for k in ("CPU",)}
+        cluster["nodes"] = len([n for n in ray.nodes() if n.get("Alive")])
+        algo = train_config(cfg, args.seed, task["env_id"], presets).build_algo()
+        start = time.perf_counter()
+        history = []
+        for i in range(iterations):
+            result = algo.train()
+            row = {
+                "iteration": i + 1,
+                "timesteps": int(result["env_runners"][NUM_ENV_STEPS_SAMPLED_LIFETIME]),
+                "episode_return_mean": _metric(result, EPISODE_RETURN_MEAN),
+                "episode_len_mean": _metric(result, EPISODE_LEN_MEAN),
+                "wall_time_s": round(time.perf_counter() - start, 1),
+            }
+            history.append(row)
+            ret = row["episode_return_mean"]
+            print(
+                f"iteration {row['iteration']}/{iterations}: {row['timesteps']:,} steps, "
+                f"episode return mean {'-' if ret is None else f'{ret:.1f}'}, "
+                f"{row['wall_time_s']:.0f} s",
+                flush=True,
+            )
+        wall = time.perf_counter() - start
+        module = algo.get_module(MODULE_ID)
+        actor = export_module(module, module.action_space, args.out / POLICY)
+        checkpoint = args.out / "checkpoint"
+        if checkpoint.exists():
+            shutil.rmtree(checkpoint)
+        algo.save_to_path(checkpoint.resolve())
+        algo.stop()
+    finally:
+        ray.shutdown()
+
+    if args.task == "nav":
+        from baselines.train import _nav_scores
+
+        scores = _nav_scores(actor, seeds=range(1000 * args.seed + 900, 1000 * args.seed + 905))
+    else:
+        scores = {
+            scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000, name="ppo")
+            for scene in ("paper", "clutter")
+        }
+    import ray.rllib  # noqa: F401  (for its version below)
+
+    record = {
+        "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),
+        "backend": "rllib",
+        "timesteps": history[-1]["timesteps"],
+        "timesteps_requested": args.timesteps,
+        "seed": args.seed,
+        "wall_time_s": round(wall, 1),
+        "cluster": cluster,
+        "config": asdict(cfg),
+        "exported": {"model": "final", "iteration": iterations},
+        "warm_start": None,
+        "iterations": history,
+        "final_scores": scores,
+        "versions": {
+            "ray": ray.__version__,
+            "torch": torch.__version__,
+            "gymnasium": gym.__version__,
+        },
+    }
+    (args.out / RECORD).write_text(json.dumps(record, indent=2) + "\n")
+    out = args.out.as_posix()
+    print(f"trained {record['timesteps']:,} steps in {wall:.0f} s on {cluster}")
+    if args.task == "nav":
+        for name, summary in scores.items():
+            print(f"  {name}: {summary['goals_hit_mean']:.1f} of 5 goals hit")
+    else:
+        print("benchmark metrics of the exported policy (medians of 5 seeds x 1000 periods):")
+        for scene, summary in scores.items():
+            print(f"  {_scores_line(scene, summary)}")
+    print(f"wrote {out}/{POLICY} (numpy policy), {out}/{RECORD} (its record), {out}/checkpoint")
+    if args.ship:
+        models = Path(__file__).parent / "models"
+        for name, target in ((POLICY, task["policy"]), (RECORD, task["record"])):
+            shutil.copy(args.out / name, models / target)
+        print(f"shipped: {models / task['policy']} and {models / task['record']} replaced")
+    spec = f"baselines.ppo:NumpyPolicy.load(path={(out + '/' + POLICY)!r})"
+    print(f'benchmark it: diffdrive-bench --controller "{spec}"')
