@@ -26,6 +26,7 @@ import argparse
 import itertools
 import json
 import math
+import os
 import shutil
 import sys
 import time
@@ -295,8 +296,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--address",
         default=None,
-        help="Ray cluster to join (e.g. auto, or HEAD_IP:6379 of `ray start --head`); without "
-        "it a local cluster of --num-cpus CPUs is started and stopped",
+        help="Ray cluster to join (auto, or HEAD_IP:6379 of `ray start --head`; default: "
+        "RAY_ADDRESS if set); without one a local cluster of --num-cpus CPUs is started and "
+        "stopped",
     )
     group.add_argument(
         "--num-cpus",
@@ -320,19 +322,31 @@ def missing_dependencies() -> str | None:
     return None
 
 
-def start_ray(address: str | None, num_cpus: int | None, needed: int) -> None:
-    """Join ``address`` or start a local cluster (no dashboard, bounded CPUs); refuse a
-    cluster with fewer CPUs than the env runners need, where RLlib would wait forever."""
+def start_ray(address: str | None, num_cpus: int | None, needed: int) -> bool:
+    """Connect to Ray: the session already open in this process, else ``address`` (or the
+    RAY_ADDRESS environment variable, as Ray itself reads it), else a new local cluster of
+    ``num_cpus`` CPUs without dashboard. True if this call opened the connection (the caller
+    then shuts it down). Refuses a cluster with fewer CPUs than the env runners need, where
+    RLlib would wait for them forever."""
     import ray
 
-    if address:
-        ray.init(address=address, include_dashboard=False)
-    else:
-        ray.init(num_cpus=num_cpus or max(needed, 1), include_dashboard=False)
+    opened = False
+    if not ray.is_initialized():
+        address = address or os.environ.get("RAY_ADDRESS")
+        if address:
+            ray.init(address=address)
+        else:
+            ray.init(num_cpus=num_cpus or max(needed, 1), include_dashboard=False)
+        opened = True
     cpus = ray.cluster_resources().get("CPU", 0)
     if cpus < needed:
-        ray.shutdown()
-        raise SystemExit(f"the Ray cluster has {cpus:g} CPUs, the env runners need {needed}")
+        if opened:
+            ray.shutdown()
+        raise SystemExit(
+            f"the Ray cluster has {cpus:g} CPUs, the {needed} env runners need one each: "
+            "fewer --env-runners, or more --num-cpus (a local cluster) or nodes"
+        )
+    return opened
 
 
 def _metric(result: dict, key: str) -> float | None:
@@ -380,7 +394,7 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
     presets = NAV_PRESETS if args.task == "nav" else ("default",)
     torch.set_num_threads(1)  # the learner shares the machine with the env runners
     args.out.mkdir(parents=True, exist_ok=True)
-    start_ray(args.address, args.num_cpus, needed=cfg.env_runners)
+    opened = start_ray(args.address, args.num_cpus, needed=cfg.env_runners)
     try:
         cluster = {k: ray.cluster_resources().get(k, 0) for k in ("CPU",)}
         cluster["nodes"] = len([n for n in ray.nodes() if n.get("Alive")])
@@ -411,9 +425,10 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         if checkpoint.exists():
             shutil.rmtree(checkpoint)
         algo.save_to_path(checkpoint.resolve())
-        algo.stop()
+        algo.stop()  # ends the env runner actors
     finally:
-        ray.shutdown()
+        if opened:
+            ray.shutdown()  # stops the local cluster this run started
 
     if args.task == "nav":
         from baselines.train import _nav_scores

@@ -1,0 +1,206 @@
+"""Sweep seeds and hyperparameters of the RLlib PPO trainer over a Ray cluster with Ray Tune.
+
+    python -m baselines.sweep --seeds 0 1 2 --lr 3e-4 1e-4 --timesteps 200000 --out runs/sweep
+    python -m baselines.sweep --address auto --env-runners 2 ...   (join a running cluster)
+
+One Tune trial per combination (the grid of --seeds x --lr x --ent-coef), each an RLlib PPO
+algorithm with its own env runners, scheduled by Tune wherever the cluster has the CPUs (1 for
+the trial's learner + 1 per env runner). Every trial is checkpointed at its end and its final
+deterministic actor exported to the numpy format. Written into OUT:
+
+  <trial>/policy.npz, policy.json   the trial's numpy policy and record (parameters, episode
+                                    return mean of every iteration, final return)
+  sweep.json                        every trial, best first by its last episode return mean
+  tune/                             Tune's experiment folder (results, RLlib checkpoints)
+
+The sweep drives RLlib rather than the SB3 trainer: an RLlib algorithm is a Tune Trainable,
+so each trial's env runners are Ray actors spread over the cluster like a single training run,
+and Tune ships with the rllib extra. On a cluster of several nodes OUT must be on storage that
+every node sees (Tune writes the checkpoints there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from baselines import rllib_train
+
+PROG = "python -m baselines.sweep"
+
+
+def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
+    from baselines.train import MAX_SEED, _HelpFormatter, _seed
+
+    cfg = rllib_train.RLlibConfig()
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=_HelpFormatter)
+    parser.add_argument(
+        "--seeds", type=_seed, nargs="+", default=[0, 1], help=f"seeds, 0 to {MAX_SEED}"
+    )
+    parser.add_argument(
+        "--lr", type=float, nargs="+", default=[cfg.learning_rate], help="learning rates"
+    )
+    parser.add_argument(
+        "--ent-coef", type=float, nargs="+", default=[cfg.ent_coef], help="entropy coefficients"
+    )
+    parser.add_argument(
+        "--timesteps",
+        type=rllib_train._positive,
+        default=100_000,
+        help="environment steps per trial, rounded up to whole train batches",
+    )
+    parser.add_argument(
+        "--env-runners",
+        type=rllib_train._non_negative,
+        default=1,
+        help="env runners per trial (0: the trial samples itself)",
+    )
+    parser.add_argument(
+        "--envs-per-runner", type=rllib_train._positive, default=cfg.envs_per_runner
+    )
+    parser.add_argument("--train-batch", type=rllib_train._positive, default=cfg.train_batch)
+    parser.add_argument("--minibatch", type=rllib_train._positive, default=cfg.minibatch)
+    parser.add_argument("--epochs", type=rllib_train._positive, default=cfg.epochs)
+    parser.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder")
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster to join (default: RAY_ADDRESS if set, else a local cluster)",
+    )
+    parser.add_argument(
+        "--num-cpus",
+        type=rllib_train._positive,
+        default=2,
+        help="CPUs of the local cluster (without --address)",
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None, prog: str = PROG) -> list[dict]:
+    """Run the sweep; returns the trials' summaries, best first."""
+    args = build_parser(prog).parse_args(argv)
+    missing = rllib_train.missing_dependencies()
+    if missing:
+        print(f"{prog}: {missing}", file=sys.stderr)
+        raise SystemExit(2)
+    import ray
+    from ray import tune
+    from ray.rllib.core import (
+        COMPONENT_LEARNER,
+        COMPONENT_LEARNER_GROUP,
+        COMPONENT_RL_MODULE,
+    )
+    from ray.rllib.core.rl_module.rl_module import RLModule
+    from ray.rllib.utils.metrics import (
+        ENV_RUNNER_RESULTS,
+        EPISODE_RETURN_MEAN,
+        NUM_ENV_STEPS_SAMPLED_LIFETIME,
+    )
+
+    from baselines.train import POLICY, RECORD, TRAIN_SEED_STRIDE
+
+    cfg = rllib_train.RLlibConfig(
+        env_runners=args.env_runners,
+        envs_per_runner=args.envs_per_runner,
+        train_batch=args.train_batch,
+        minibatch=min(args.minibatch, args.train_batch),
+        epochs=args.epochs,
+    )
+    steps = cfg.iterations(args.timesteps) * cfg.train_batch
+    # A trial needs 1 CPU for its learner plus one per env runner: the cluster must hold one.
+    opened = rllib_train.start_ray(args.address, args.num_cpus, needed=cfg.env_runners + 1)
+    out = args.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    grid = list(itertools.product(args.seeds, args.lr, args.ent_coef))
+    try:
+        config = rllib_train.train_config(cfg, seed=0).training(
+            lr=tune.grid_search(sorted(set(args.lr))),
+            entropy_coeff=tune.grid_search(sorted(set(args.ent_coef))),
+        )
+        # Tune varies the seed RLlib sees; seeds start at 1000 x seed as in a single run.
+        config = config.debugging(
+            seed=tune.grid_search([TRAIN_SEED_STRIDE * s for s in sorted(set(args.seeds))])
+        )
+        start = time.perf_counter()
+        tuner = tune.Tuner(
+            "PPO",
+            param_space=config,
+            run_config=tune.RunConfig(
+                name="tune",
+                storage_path=str(out),
+                stop={f"{ENV_RUNNER_RESULTS}/{NUM_ENV_STEPS_SAMPLED_LIFETIME}": steps},
+                checkpoint_config=tune.CheckpointConfig(checkpoint_at_end=True),
+                verbose=1,
+            ),
+        )
+        results = tuner.fit()
+        wall = time.perf_counter() - start
+    finally:
+        if opened:
+            ray.shutdown()
+
+    errors = [r.error for r in results if r.error is not None]
+    if errors:
+        raise SystemExit(f"{len(errors)} of {len(grid)} trials failed; first: {errors[0]}")
+    trials = []
+    for result in results:
+        params = result.config
+        seed = int(params["seed"]) // TRAIN_SEED_STRIDE
+        name = f"seed{seed}_lr{params['lr']:g}_ent{params['entropy_coeff']:g}"
+        history = result.metrics_dataframe
+        column = f"{ENV_RUNNER_RESULTS}/{EPISODE_RETURN_MEAN}"
+        returns = [None if not np.isfinite(v) else round(float(v), 3) for v in history[column]]
+        # Export from the checkpoint's RLModule alone: no env runners are started for it.
+        module_path = (
+            Path(result.checkpoint.path)
+            / COMPONENT_LEARNER_GROUP
+            / COMPONENT_LEARNER
+            / COMPONENT_RL_MODULE
+            / rllib_train.MODULE_ID
+        )
+        module = RLModule.from_checkpoint(module_path)
+        folder = out / name
+        folder.mkdir(exist_ok=True)
+        rllib_train.export_module(module, module.action_space, folder / POLICY)
+        summary = {
+            "trial": name,
+            "seed": seed,
+            "lr": params["lr"],
+            "ent_coef": params["entropy_coeff"],
+            "timesteps": int(result.metrics[ENV_RUNNER_RESULTS][NUM_ENV_STEPS_SAMPLED_LIFETIME]),
+            "final_episode_return_mean": next((r for r in reversed(returns) if r), None),
+            "episode_return_mean": returns,
+            "checkpoint": str(result.checkpoint.path),
+            "policy": str(folder / POLICY),
+        }
+        (folder / RECORD).write_text(json.dumps({"backend": "rllib", **summary}, indent=2) + "\n")
+        trials.append(summary)
+    trials.sort(
+        key=lambda t: (
+            -np.inf if t["final_episode_return_mean"] is None else -t["final_episode_return_mean"]
+        )
+    )
+    record = {
+        "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),
+        "wall_time_s": round(wall, 1),
+        "timesteps_per_trial": steps,
+        "config": rllib_train.asdict(cfg),
+        "trials": trials,
+    }
+    (out / "sweep.json").write_text(json.dumps(record, indent=2) + "\n")
+    print(f"{len(trials)} trials of {steps:,} steps in {wall:.0f} s, best first:")
+    for t in trials:
+        ret = t["final_episode_return_mean"]
+        print(f"  {t['trial']}: episode return mean {'-' if ret is None else f'{ret:.1f}'}")
+    print(f"wrote {out}/sweep.json and a numpy policy per trial ({out}/<trial>/{POLICY})")
+    return trials
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,335 @@
+"""diffdrive-train --backend rllib and the Ray Tune sweep: options, the missing extra, the export
+to NumpyPolicy (equal to RLlib's deterministic action), one training iteration on a local Ray
+cluster, and a two-trial sweep.
+
+The tests that need ray[rllib] skip without it: it pins gymnasium 1.2.2, so it lives in its own
+venv (see docs/rllib.md); CI runs this file there. The cluster tests join RAY_ADDRESS when it is
+set (CI starts a cluster with `ray start`), else start a local one of 2 CPUs, no dashboard."""
+
+import json
+import os
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from baselines import rllib_train, train
+from baselines.ppo import NumpyPolicy
+
+NEEDS_RLLIB = (
+    "needs ray[rllib] and torch: install the rllib extra in its own venv "
+    "(pip install torch==2.13.0 -e '.[rllib]'; it pins gymnasium 1.2.2), see docs/rllib.md"
+)
+OBS_DIM = 34
+
+
+def _rllib():
+    pytest.importorskip("torch", reason=NEEDS_RLLIB)
+    return pytest.importorskip("ray.rllib", reason=NEEDS_RLLIB)
+
+
+# -- without ray ---------------------------------------------------------------------------------
+
+
+def test_help_shows_the_backend_and_rllib_options_with_defaults(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--help"], prog="diffdrive-train")
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    assert "--backend {sb3,rllib}" in text
+    options = text.split("RLlib backend")[1]
+    for option in ("--env-runners", "--envs-per-runner", "--train-batch", "--address"):
+        block = options.split(option, 1)[1].split("\n  -", 1)[0]
+        assert "(default:" in block, option
+    assert "(default: 2)" in options.split("--env-runners", 1)[1].split("\n  -", 1)[0]
+
+
+@pytest.mark.parametrize("value", ["-1", "two"])
+def test_bad_env_runners_is_an_argparse_error(value, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--backend", "rllib", "--env-runners", value, "--out", str(tmp_path / "r")])
+    assert exit_info.value.code == 2
+    assert "--env-runners" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("absent", ["ray", "ray.rllib"])
+def test_missing_rllib_extra_is_one_clear_line(absent, monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(sys.modules, absent, None)  # import fails as if not installed
+    if absent == "ray":
+        monkeypatch.setitem(sys.modules, "ray.rllib", None)
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--backend", "rllib", "--timesteps", "4096", "--out", str(tmp_path / "r")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith("diffdrive-train: --backend rllib needs ray[rllib]")
+    assert '".[rllib]"' in err and "gymnasium 1.2.2" in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_env_runners_reset_with_distinct_seeds():
+    """Env i of runner w resets with seed + w x n + i, not RLlib's colliding seed + w + i."""
+
+    class Ctx(dict):
+        def __init__(self, worker_index, **kw):
+            super().__init__(**kw)
+            self.worker_index = worker_index
+
+    n = 3
+    seen = []
+    for worker in (1, 2, 3):
+        for i in range(n):
+            ctx = Ctx(
+                worker,
+                env_id="DiffDrive-v0",
+                scenes=["clutter", "paper"],
+                presets=["default"],
+                envs_per_runner=n,
+            )
+            env = rllib_train.make_env(ctx)
+            # what RLlib's vector env passes to env i of runner w, with a base seed of 1000
+            seen.append(env.offset + 1000 + worker + i)
+            env.close()
+    assert sorted(seen) == list(range(1000 + n, 1000 + 4 * n))
+
+
+# -- the export, on bare RLModules (ray.rllib imported, no cluster) ------------------------------
+
+
+def _module(action_space, **model):
+    _rllib()
+    from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import (
+        DefaultPPOTorchRLModule,
+    )
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+
+    obs_space = gym.spaces.Box(-1.0, 1.0, (OBS_DIM,), np.float32)
+    config = {"fcnet_hiddens": [64, 64], "fcnet_activation": "tanh", **model}
+    return DefaultPPOTorchRLModule(
+        observation_space=obs_space,
+        action_space=action_space,
+        model_config=asdict(DefaultModelConfig(**config)),  # the module reads a dict
+        inference_only=True,
+    )
+
+
+def _perturb(module, seed=0):
+    """Move the weights away from RLlib's init (its pi head starts near 0, where a wrong
+    row choice or a missing unsquash could still match)."""
+    import torch
+
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in module.parameters():
+            p.add_(torch.randn(p.shape, generator=generator) * 0.5)
+
+
+def _observations():
+    rng = np.random.default_rng(7)
+    obs = rng.uniform(-1.0, 1.0, (64, OBS_DIM)).astype(np.float32)
+    env = gym.make("DiffDrive-v0")
+    real, _ = env.reset(seed=3)
+    return np.vstack([obs, real[None].astype(np.float32)])
+
+
+BOX = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+
+@pytest.mark.parametrize(
+    "space, model",
+    [
+        (BOX, {"vf_share_layers": False}),  # the trainer's network
+        (BOX, {"vf_share_layers": True}),  # RLlib's default: one encoder for pi and vf
+        (BOX, {"fcnet_activation": "relu", "fcnet_hiddens": [32]}),
+        (BOX, {"free_log_std": True}),  # log_std a free parameter: pi outputs the mean only
+        # bounds other than [-1, 1]: the unsquash folded into the last layer must be exact
+        (gym.spaces.Box(0.0, 2.0, (2,), np.float32), {}),
+    ],
+)
+def test_numpy_policy_acts_as_rllib_deterministic(space, model):
+    module = _module(space, **model)
+    _perturb(module)
+    policy = rllib_train.export_module(module, space)
+    obs = _observations()
+    expected = rllib_train.rllib_deterministic_action(module, space, obs)
+    actions, _ = policy.predict(obs)
+    assert actions.shape == expected.shape == (len(obs), 2)
+    np.testing.assert_allclose(actions, expected, atol=2e-5, rtol=1e-5)
+    # saturating and non-saturating actions are both compared, not only clipped ones
+    assert np.any(np.abs(expected - space.low) > 1e-3) and np.any(expected != space.high)
+
+
+def test_exported_file_loads_like_an_sb3_export(tmp_path):
+    module = _module(BOX, vf_share_layers=False)
+    _perturb(module, seed=1)
+    rllib_train.export_module(module, BOX, tmp_path / "policy.npz")
+    loaded = NumpyPolicy.load(path=tmp_path / "policy.npz")
+    obs = _observations()
+    np.testing.assert_allclose(
+        loaded.predict(obs)[0],
+        rllib_train.rllib_deterministic_action(module, BOX, obs),
+        atol=2e-5,
+    )
+    assert loaded.predict(obs[0])[0].shape == (2,)
+    with np.load(tmp_path / "policy.npz") as data:
+        assert set(data.files) == {
+            "layers",
+            "activation",
+            "low",
+            "high",
+            "w0",
+            "b0",
+            "w1",
+            "b1",
+        } | {
+            "w2",
+            "b2",
+        }
+
+
+def test_export_refuses_what_numpy_policy_cannot_run():
+    module = _module(BOX, fcnet_use_layernorm=True)
+    with pytest.raises(ValueError, match="LayerNorm"):
+        rllib_train.export_module(module, BOX)
+    module = _module(BOX, head_fcnet_hiddens=[16], head_fcnet_activation="relu")
+    with pytest.raises(ValueError, match="one\\s+activation"):
+        rllib_train.export_module(module, BOX)
+
+
+# -- on a Ray cluster ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """A Ray session for this module: RAY_ADDRESS's cluster, else a local one (2 CPUs, no
+    dashboard), shut down afterwards."""
+    _rllib()
+    import ray
+
+    if os.environ.get("RAY_ADDRESS"):
+        ray.init(address=os.environ["RAY_ADDRESS"])
+    else:
+        ray.init(num_cpus=2, include_dashboard=False)
+    yield ray
+    ray.shutdown()
+
+
+@pytest.mark.slow
+def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, tmp_path, capsys):
+    out = tmp_path / "missing" / "run"
+    train.main(
+        [
+            "--backend",
+            "rllib",
+            "--timesteps",
+            "2048",
+            "--train-batch",
+            "2048",
+            "--minibatch",
+            "256",
+            "--epochs",
+            "1",
+            "--env-runners",
+            "1",
+            "--out",
+            str(out),
+        ]
+    )
+    captured = capsys.readouterr().out
+    assert "iteration 1/1: 2,048 steps" in captured
+    record = json.loads((out / "policy.json").read_text())
+    assert record["backend"] == "rllib" and len(record["iterations"]) == 1
+    assert record["timesteps"] == 2048 and record["config"]["env_runners"] == 1
+    assert set(record["final_scores"]) == {"paper", "clutter"}
+    assert (out / "checkpoint").is_dir()
+
+    policy = NumpyPolicy.load(path=out / "policy.npz")
+    action, _ = policy.predict(np.full(OBS_DIM, 0.5, dtype=np.float32))
+    assert action.shape == (2,) and np.abs(action).max() <= 1.0
+    assert policy.predict(np.zeros((5, OBS_DIM)))[0].shape == (5, 2)
+    env = gym.make("DiffDrive-v0")
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        obs, *_ = env.step(policy.predict(obs)[0])
+
+    # the printed benchmark command loads it (diffdrive-bench --controller ranks it, no torch)
+    spec = f"baselines.ppo:NumpyPolicy.load(path={(out / 'policy.npz').as_posix()!r})"
+    assert f'diffdrive-bench --controller "{spec}"' in captured
+    from baselines.benchmark import load_controller
+
+    np.testing.assert_array_equal(load_controller(spec).weights[0], policy.weights[0])
+    # the run joined the session it found and left it open for the next test
+    assert ray_cluster.is_initialized()
+
+
+@pytest.mark.slow
+def test_trained_module_export_matches_rllib(ray_cluster, tmp_path):
+    """After a real update (not only at init), the exported policy acts as the algorithm's
+    module does, and that module is the learner's (the env runners' weights are synced)."""
+    cfg = rllib_train.RLlibConfig(env_runners=0, train_batch=512, minibatch=128, epochs=2)
+    algo = rllib_train.train_config(cfg, seed=3).build_algo()
+    try:
+        before = {k: v.copy() for k, v in _weights(algo.get_module()).items()}
+        algo.train()
+        module = algo.get_module()
+        after = _weights(module)
+        assert any(not np.array_equal(before[k], after[k]) for k in before)
+        learner = algo.learner_group.get_weights()[rllib_train.MODULE_ID]
+        for key, value in after.items():
+            np.testing.assert_array_equal(value, np.asarray(learner[key]))
+        policy = rllib_train.export_module(module, module.action_space, tmp_path / "p.npz")
+        obs = _observations()
+        np.testing.assert_allclose(
+            policy.predict(obs)[0],
+            rllib_train.rllib_deterministic_action(module, module.action_space, obs),
+            atol=2e-5,
+        )
+    finally:
+        algo.stop()
+
+
+def _weights(module):
+    return {k: v.detach().cpu().numpy() for k, v in module.state_dict().items()}
+
+
+@pytest.mark.slow
+def test_two_trial_sweep_exports_a_policy_per_trial(ray_cluster, tmp_path, capsys):
+    from baselines import sweep
+
+    out = tmp_path / "sweep"
+    trials = sweep.main(
+        [
+            "--seeds",
+            "0",
+            "1",
+            "--timesteps",
+            "512",
+            "--train-batch",
+            "512",
+            "--minibatch",
+            "128",
+            "--epochs",
+            "1",
+            "--env-runners",
+            "0",
+            "--out",
+            str(out),
+        ]
+    )
+    assert len(trials) == 2 and {t["seed"] for t in trials} == {0, 1}
+    summary = json.loads((out / "sweep.json").read_text())
+    assert [t["trial"] for t in summary["trials"]] == [t["trial"] for t in trials]
+    weights = []
+    for t in trials:
+        assert t["timesteps"] == 512
+        record = json.loads((Path(t["policy"]).parent / "policy.json").read_text())
+        assert record["seed"] == t["seed"] and record["backend"] == "rllib"
+        policy = NumpyPolicy.load(path=t["policy"])
+        assert policy.predict(np.zeros(OBS_DIM, dtype=np.float32))[0].shape == (2,)
+        weights.append(policy.weights[0])
+    assert not np.array_equal(*weights)  # two seeds, two different policies
+    assert "2 trials of 512 steps" in capsys.readouterr().out
