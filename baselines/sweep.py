@@ -155,7 +155,9 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> list[dict]:
         name = f"seed{seed}_lr{params['lr']:g}_ent{params['entropy_coeff']:g}"
         history = result.metrics_dataframe
         column = f"{ENV_RUNNER_RESULTS}/{EPISODE_RETURN_MEAN}"
-        returns = [None if not np.isfinite(v) else round(float(v), 3) for v in history[column]]
+        # The column is missing while no episode of the trial has ended (a short trial).
+        values = history[column] if column in history else [np.nan] * len(history)
+        returns = [None if not np.isfinite(v) else round(float(v), 3) for v in values]
         # Export from the checkpoint's RLModule alone: no env runners are started for it.
         module_path = (
             Path(result.checkpoint.path)
@@ -174,7 +176,9 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> list[dict]:
             "lr": params["lr"],
             "ent_coef": params["entropy_coeff"],
             "timesteps": int(result.metrics[ENV_RUNNER_RESULTS][NUM_ENV_STEPS_SAMPLED_LIFETIME]),
-            "final_episode_return_mean": next((r for r in reversed(returns) if r), None),
+            "final_episode_return_mean": next(
+                (r for r in reversed(returns) if r is not None), None
+            ),
             "episode_return_mean": returns,
             "checkpoint": str(result.checkpoint.path),
             "policy": str(folder / POLICY),

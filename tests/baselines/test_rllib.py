@@ -8,6 +8,7 @@ set (CI starts a cluster with `ray start`), else start a local one of 2 CPUs, no
 
 import json
 import os
+import subprocess
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -219,31 +220,25 @@ def ray_cluster():
 
 
 @pytest.mark.slow
-def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, tmp_path, capsys):
+def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, tmp_path):
+    """The command as a user runs it on a cluster: its own process joins the running cluster
+    with --address, trains one iteration with an env runner there, exports, and leaves."""
+    address = ray_cluster.get_runtime_context().gcs_address
     out = tmp_path / "missing" / "run"
-    train.main(
-        [
-            "--backend",
-            "rllib",
-            "--timesteps",
-            "2048",
-            "--train-batch",
-            "2048",
-            "--minibatch",
-            "256",
-            "--epochs",
-            "1",
-            "--env-runners",
-            "1",
-            "--out",
-            str(out),
-        ]
-    )
-    captured = capsys.readouterr().out
-    assert "iteration 1/1: 2,048 steps" in captured
+    # fmt: off
+    command = [
+        sys.executable, "-m", "baselines.train", "--backend", "rllib", "--address", address,
+        "--timesteps", "2048", "--train-batch", "2048", "--minibatch", "256", "--epochs", "1",
+        "--env-runners", "1", "--out", str(out),
+    ]
+    # fmt: on
+    run = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "iteration 1/1: 2,048 steps" in run.stdout
     record = json.loads((out / "policy.json").read_text())
     assert record["backend"] == "rllib" and len(record["iterations"]) == 1
     assert record["timesteps"] == 2048 and record["config"]["env_runners"] == 1
+    assert record["command"].startswith("python -m baselines.train --backend rllib --address")
     assert set(record["final_scores"]) == {"paper", "clutter"}
     assert (out / "checkpoint").is_dir()
 
@@ -258,12 +253,22 @@ def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, 
 
     # the printed benchmark command loads it (diffdrive-bench --controller ranks it, no torch)
     spec = f"baselines.ppo:NumpyPolicy.load(path={(out / 'policy.npz').as_posix()!r})"
-    assert f'diffdrive-bench --controller "{spec}"' in captured
+    assert f'diffdrive-bench --controller "{spec}"' in run.stdout
     from baselines.benchmark import load_controller
 
     np.testing.assert_array_equal(load_controller(spec).weights[0], policy.weights[0])
-    # the run joined the session it found and left it open for the next test
-    assert ray_cluster.is_initialized()
+    # leaving did not stop the cluster it joined
+    assert ray_cluster.cluster_resources().get("CPU") == 2
+
+
+def test_too_small_a_cluster_is_refused_not_waited_for(monkeypatch):
+    """With fewer CPUs than env runners RLlib would wait forever: a clear error instead."""
+    ray = _rllib() and pytest.importorskip("ray")
+    monkeypatch.setattr(ray, "is_initialized", lambda: True)
+    monkeypatch.setattr(ray, "cluster_resources", lambda: {"CPU": 2.0})
+    with pytest.raises(SystemExit, match="has 2 CPUs, the 3 env runners need one each"):
+        rllib_train.start_ray(None, None, needed=3)
+    assert rllib_train.start_ray(None, None, needed=2) is False  # an open session: not ours
 
 
 @pytest.mark.slow
@@ -293,6 +298,7 @@ def test_trained_module_export_matches_rllib(ray_cluster, tmp_path):
 
 
 def _weights(module):
+    """The module's parameters as numpy arrays, by state_dict key."""
     return {k: v.detach().cpu().numpy() for k, v in module.state_dict().items()}
 
 
@@ -325,7 +331,7 @@ def test_two_trial_sweep_exports_a_policy_per_trial(ray_cluster, tmp_path, capsy
     assert [t["trial"] for t in summary["trials"]] == [t["trial"] for t in trials]
     weights = []
     for t in trials:
-        assert t["timesteps"] == 512
+        assert t["timesteps"] == 512 and len(t["episode_return_mean"]) == 1  # one iteration
         record = json.loads((Path(t["policy"]).parent / "policy.json").read_text())
         assert record["seed"] == t["seed"] and record["backend"] == "rllib"
         policy = NumpyPolicy.load(path=t["policy"])
