@@ -138,6 +138,10 @@ def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", pres
             num_env_runners=cfg.env_runners,
             num_envs_per_env_runner=cfg.envs_per_runner,
             num_cpus_per_env_runner=1,
+            # RLlib discards a sample that takes longer than this (default 60 s) and the
+            # iteration then updates on nothing: on a loaded shared machine a train batch took
+            # longer. A dead env runner is Ray's fault tolerance's business, not this timeout's.
+            sample_timeout_s=600.0,
         )
         .training(
             train_batch_size_per_learner=cfg.train_batch,
@@ -400,16 +404,21 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         cluster["nodes"] = len([n for n in ray.nodes() if n.get("Alive")])
         algo = train_config(cfg, args.seed, task["env_id"], presets).build_algo()
         start = time.perf_counter()
-        history = []
-        for i in range(iterations):
+        history: list[dict] = []
+        empty = 0
+        # Until the planned steps are sampled: an iteration whose samples timed out adds none.
+        while not history or history[-1]["timesteps"] < planned:
             result = algo.train()
             row = {
-                "iteration": i + 1,
-                "timesteps": int(result["env_runners"][NUM_ENV_STEPS_SAMPLED_LIFETIME]),
+                "iteration": len(history) + 1,
+                "timesteps": int(result["env_runners"].get(NUM_ENV_STEPS_SAMPLED_LIFETIME, 0)),
                 "episode_return_mean": _metric(result, EPISODE_RETURN_MEAN),
                 "episode_len_mean": _metric(result, EPISODE_LEN_MEAN),
                 "wall_time_s": round(time.perf_counter() - start, 1),
             }
+            empty = empty + 1 if history and row["timesteps"] == history[-1]["timesteps"] else 0
+            if empty == 3:
+                raise SystemExit("3 iterations in a row sampled nothing: are the env runners up?")
             history.append(row)
             ret = row["episode_return_mean"]
             print(
@@ -450,7 +459,7 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         "wall_time_s": round(wall, 1),
         "cluster": cluster,
         "config": asdict(cfg),
-        "exported": {"model": "final", "iteration": iterations},
+        "exported": {"model": "final", "iteration": len(history)},
         "warm_start": None,
         "iterations": history,
         "final_scores": scores,
