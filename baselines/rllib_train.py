@@ -336,11 +336,19 @@ def start_ray(address: str | None, num_cpus: int | None, needed: int) -> bool:
 
     opened = False
     if not ray.is_initialized():
+        # Ray reports usage statistics over the network unless told not to: a training command
+        # should not, unless the user opts in (RAY_USAGE_STATS_ENABLED=1).
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         address = address or os.environ.get("RAY_ADDRESS")
         if address:
             ray.init(address=address)
         else:
-            ray.init(num_cpus=num_cpus or max(needed, 1), include_dashboard=False)
+            # A local cluster listens on loopback only: nothing outside this machine joins it.
+            ray.init(
+                num_cpus=num_cpus or max(needed, 1),
+                include_dashboard=False,
+                _node_ip_address="127.0.0.1",
+            )
         opened = True
     cpus = ray.cluster_resources().get("CPU", 0)
     if cpus < needed:
