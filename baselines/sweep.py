@@ -62,11 +62,23 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
         help="env runners per trial (0: the trial samples itself)",
     )
     parser.add_argument(
-        "--envs-per-runner", type=rllib_train._positive, default=cfg.envs_per_runner
+        "--envs-per-runner",
+        type=rllib_train._positive,
+        default=cfg.envs_per_runner,
+        help="environments each env runner steps as one vector env",
     )
-    parser.add_argument("--train-batch", type=rllib_train._positive, default=cfg.train_batch)
-    parser.add_argument("--minibatch", type=rllib_train._positive, default=cfg.minibatch)
-    parser.add_argument("--epochs", type=rllib_train._positive, default=cfg.epochs)
+    parser.add_argument(
+        "--train-batch",
+        type=rllib_train._positive,
+        default=cfg.train_batch,
+        help="transitions per PPO update, over a trial's env runners",
+    )
+    parser.add_argument(
+        "--minibatch", type=rllib_train._positive, default=cfg.minibatch, help="SGD minibatch"
+    )
+    parser.add_argument(
+        "--epochs", type=rllib_train._positive, default=cfg.epochs, help="SGD passes per batch"
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder")
     parser.add_argument(
         "--address",

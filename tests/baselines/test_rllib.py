@@ -264,7 +264,9 @@ def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, 
 
 def test_too_small_a_cluster_is_refused_not_waited_for(monkeypatch):
     """With fewer CPUs than env runners RLlib would wait forever: a clear error instead."""
-    ray = _rllib() and pytest.importorskip("ray")
+    _rllib()
+    import ray
+
     monkeypatch.setattr(ray, "is_initialized", lambda: True)
     monkeypatch.setattr(ray, "cluster_resources", lambda: {"CPU": 2.0})
     with pytest.raises(SystemExit, match="has 2 CPUs, the 3 env runners need one each"):
@@ -340,3 +342,22 @@ def test_two_trial_sweep_exports_a_policy_per_trial(ray_cluster, tmp_path, capsy
         weights.append(policy.weights[0])
     assert not np.array_equal(*weights)  # two seeds, two different policies
     assert "2 trials of 512 steps" in capsys.readouterr().out
+
+
+def test_sweep_help_and_missing_extra(monkeypatch, capsys, tmp_path):
+    from baselines import sweep
+
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for option in ("--seeds", "--lr", "--ent-coef", "--timesteps", "--env-runners", "--epochs"):
+        block = text.split("options:")[1].split(option, 1)[1].split("\n  -", 1)[0]
+        assert "(default:" in block, option
+    monkeypatch.setitem(sys.modules, "ray.rllib", None)
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["--out", str(tmp_path / "s")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and '".[rllib]"' in err
+    assert not (tmp_path / "s").exists()
