@@ -109,6 +109,16 @@ def make_env(ctx: dict) -> gym.Env:
     return _SeedOffset(env, worker * (per_runner - 1))
 
 
+def scenes_trained(cfg: RLlibConfig) -> list[str]:
+    """The scene of every training env, runner by runner, as make_env assigns them."""
+    runners = range(1, cfg.env_runners + 1) if cfg.env_runners else [0]
+    return [
+        cfg.scenes[(max(w - 1, 0) * cfg.envs_per_runner + k) % len(cfg.scenes)]
+        for w in runners
+        for k in range(cfg.envs_per_runner)
+    ]
+
+
 def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", presets=("default",)):
     """The RLlib ``PPOConfig`` (new API stack) for ``cfg``; seeds start at 1000 x seed."""
     from ray.rllib.algorithms.ppo import PPOConfig as RLlibPPOConfig
@@ -467,6 +477,7 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         "wall_time_s": round(wall, 1),
         "cluster": cluster,
         "config": asdict(cfg),
+        "scenes_trained": scenes_trained(cfg),
         "exported": {"model": "final", "iteration": len(history)},
         "warm_start": None,
         "iterations": history,

@@ -6,6 +6,7 @@ The tests that need ray[rllib] skip without it: it pins gymnasium 1.2.2, so it l
 venv (see docs/rllib.md); CI runs this file there. The cluster tests join RAY_ADDRESS when it is
 set (CI starts a cluster with `ray start`), else start a local one of 2 CPUs, no dashboard."""
 
+import itertools
 import json
 import os
 import subprocess
@@ -96,6 +97,30 @@ def test_env_runners_reset_with_distinct_seeds():
             seen.append(env.offset + 1000 + worker + i)
             env.close()
     assert sorted(seen) == list(range(1000 + n, 1000 + 4 * n))
+
+
+def test_scenes_cycle_over_runners_as_in_sb3_training(monkeypatch):
+    # a fresh env runner process: its envs are counted from 0
+    monkeypatch.setattr(rllib_train, "_ENVS_MADE", itertools.count())
+    cfg = rllib_train.RLlibConfig(env_runners=2, envs_per_runner=2)
+    assert rllib_train.scenes_trained(cfg) == ["clutter", "clutter", "clutter", "paper"]
+    built = []
+    for worker in (1, 2):
+        for _ in range(2):
+
+            class Ctx(dict):
+                worker_index = worker
+
+            ctx = Ctx(
+                env_id="DiffDrive-v0",
+                scenes=list(cfg.scenes),
+                presets=["default"],
+                envs_per_runner=2,
+            )
+            env = rllib_train.make_env(ctx)
+            built.append(env.unwrapped.scene_name)
+            env.close()
+    assert built == rllib_train.scenes_trained(cfg)
 
 
 # -- the export, on bare RLModules (ray.rllib imported, no cluster) ------------------------------
