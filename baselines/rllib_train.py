@@ -386,15 +386,14 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         raise SystemExit(2)
     import ray
     import torch
-
-    from baselines.benchmark import evaluate_controller
-    from baselines.train import NAV_PRESETS, POLICY, RECORD, TASKS, _scores_line
-
-    from ray.rllib.utils.metrics import (  # isort: skip
+    from ray.rllib.utils.metrics import (
         EPISODE_LEN_MEAN,
         EPISODE_RETURN_MEAN,
         NUM_ENV_STEPS_SAMPLED_LIFETIME,
     )
+
+    from baselines.benchmark import evaluate_controller
+    from baselines.train import NAV_PRESETS, POLICY, RECORD, TASKS, _scores_line
 
     cfg = replace(
         RLlibConfig(),
@@ -440,7 +439,7 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
             history.append(row)
             ret = row["episode_return_mean"]
             print(
-                f"iteration {row['iteration']}/{iterations}: {row['timesteps']:,} steps, "
+                f"iteration {row['iteration']}: {row['timesteps']:,}/{planned:,} steps, "
                 f"episode return mean {'-' if ret is None else f'{ret:.1f}'}, "
                 f"{row['wall_time_s']:.0f} s",
                 flush=True,
@@ -466,8 +465,6 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
             scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000, name="ppo")
             for scene in ("paper", "clutter")
         }
-    import ray.rllib  # noqa: F401  (for its version below)
-
     record = {
         "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),
         "backend": "rllib",

@@ -260,7 +260,7 @@ def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, 
     # fmt: on
     run = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
-    assert "iteration 1/1: 2,048 steps" in run.stdout
+    assert "iteration 1: 2,048/2,048 steps" in run.stdout
     record = json.loads((out / "policy.json").read_text())
     assert record["backend"] == "rllib" and len(record["iterations"]) == 1
     assert record["timesteps"] == 2048 and record["config"]["env_runners"] == 1
