@@ -23,6 +23,7 @@ python -m venv .venv-rllib && .venv-rllib/bin/pip install torch==2.13.0 -e ".[rl
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import math
@@ -378,6 +379,45 @@ def _metric(result: dict, key: str) -> float | None:
     return round(float(value), 3)
 
 
+def train_until(algo: Any, planned: int, start: float) -> list[dict]:
+    """Train ``algo`` until it has sampled ``planned`` env steps, printing a line per
+    iteration; the iterations' records. An iteration whose sample timed out adds no steps;
+    three of them in a row end the run with a message rather than looping forever."""
+    from ray.rllib.utils.metrics import (
+        EPISODE_LEN_MEAN,
+        EPISODE_RETURN_MEAN,
+        NUM_ENV_STEPS_SAMPLED_LIFETIME,
+    )
+
+    history: list[dict] = []
+    empty = 0
+    while not history or history[-1]["timesteps"] < planned:
+        result = algo.train()
+        row = {
+            "iteration": len(history) + 1,
+            "timesteps": int(result["env_runners"].get(NUM_ENV_STEPS_SAMPLED_LIFETIME, 0)),
+            "episode_return_mean": _metric(result, EPISODE_RETURN_MEAN),
+            "episode_len_mean": _metric(result, EPISODE_LEN_MEAN),
+            "wall_time_s": round(time.perf_counter() - start, 1),
+        }
+        previous = history[-1]["timesteps"] if history else 0
+        empty = empty + 1 if row["timesteps"] == previous else 0
+        if empty == 3:
+            raise SystemExit(
+                f"3 training iterations in a row sampled nothing (at {previous:,} steps): are "
+                "the env runners alive and the cluster not overloaded?"
+            )
+        history.append(row)
+        ret = row["episode_return_mean"]
+        print(
+            f"iteration {row['iteration']}: {row['timesteps']:,}/{planned:,} steps, "
+            f"episode return mean {'-' if ret is None else f'{ret:.1f}'}, "
+            f"{row['wall_time_s']:.0f} s",
+            flush=True,
+        )
+    return history
+
+
 def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
     """``diffdrive-train --backend rllib``: train, export, score, write the record."""
     missing = missing_dependencies()
@@ -386,11 +426,6 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         raise SystemExit(2)
     import ray
     import torch
-    from ray.rllib.utils.metrics import (
-        EPISODE_LEN_MEAN,
-        EPISODE_RETURN_MEAN,
-        NUM_ENV_STEPS_SAMPLED_LIFETIME,
-    )
 
     from baselines.benchmark import evaluate_controller
     from baselines.train import NAV_PRESETS, POLICY, RECORD, TASKS, _scores_line
@@ -416,34 +451,15 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
     torch.set_num_threads(1)  # the learner shares the machine with the env runners
     args.out.mkdir(parents=True, exist_ok=True)
     opened = start_ray(args.address, args.num_cpus, needed=cfg.env_runners)
-    try:
+    with contextlib.ExitStack() as stack:
+        if opened:
+            stack.callback(ray.shutdown)  # stops the local cluster this run started (last)
         cluster = {k: ray.cluster_resources().get(k, 0) for k in ("CPU",)}
         cluster["nodes"] = len([n for n in ray.nodes() if n.get("Alive")])
         algo = train_config(cfg, args.seed, task["env_id"], presets).build_algo()
+        stack.callback(algo.stop)  # ends the env runner actors, also after an error
         start = time.perf_counter()
-        history: list[dict] = []
-        empty = 0
-        # Until the planned steps are sampled: an iteration whose samples timed out adds none.
-        while not history or history[-1]["timesteps"] < planned:
-            result = algo.train()
-            row = {
-                "iteration": len(history) + 1,
-                "timesteps": int(result["env_runners"].get(NUM_ENV_STEPS_SAMPLED_LIFETIME, 0)),
-                "episode_return_mean": _metric(result, EPISODE_RETURN_MEAN),
-                "episode_len_mean": _metric(result, EPISODE_LEN_MEAN),
-                "wall_time_s": round(time.perf_counter() - start, 1),
-            }
-            empty = empty + 1 if history and row["timesteps"] == history[-1]["timesteps"] else 0
-            if empty == 3:
-                raise SystemExit("3 iterations in a row sampled nothing: are the env runners up?")
-            history.append(row)
-            ret = row["episode_return_mean"]
-            print(
-                f"iteration {row['iteration']}: {row['timesteps']:,}/{planned:,} steps, "
-                f"episode return mean {'-' if ret is None else f'{ret:.1f}'}, "
-                f"{row['wall_time_s']:.0f} s",
-                flush=True,
-            )
+        history = train_until(algo, planned, start)
         wall = time.perf_counter() - start
         module = algo.get_module(MODULE_ID)
         actor = export_module(module, module.action_space, args.out / POLICY)
@@ -451,10 +467,6 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         if checkpoint.exists():
             shutil.rmtree(checkpoint)
         algo.save_to_path(checkpoint.resolve())
-        algo.stop()  # ends the env runner actors
-    finally:
-        if opened:
-            ray.shutdown()  # stops the local cluster this run started
 
     if args.task == "nav":
         from baselines.train import _nav_scores

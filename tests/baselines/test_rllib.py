@@ -386,3 +386,33 @@ def test_sweep_help_and_missing_extra(monkeypatch, capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and '".[rllib]"' in err
     assert not (tmp_path / "s").exists()
+
+
+class _FakeAlgo:
+    """An algorithm whose iterations sample the given lifetime step counts."""
+
+    def __init__(self, lifetimes):
+        self.lifetimes = list(lifetimes)
+        self.calls = 0
+
+    def train(self):
+        self.calls += 1
+        steps = self.lifetimes.pop(0)
+        return {"env_runners": {"num_env_steps_sampled_lifetime": steps}}
+
+
+def test_training_goes_on_until_the_planned_steps_even_after_a_timed_out_sample(capsys):
+    _rllib()
+    algo = _FakeAlgo([1000, 1000, 2000, 3000, 4000])  # the 2nd iteration's sample timed out
+    history = rllib_train.train_until(algo, planned=3000, start=0.0)
+    assert algo.calls == 4 and [r["timesteps"] for r in history] == [1000, 1000, 2000, 3000]
+    assert history[0]["episode_return_mean"] is None  # no episode ended: none, not NaN
+    assert "iteration 4: 3,000/3,000 steps, episode return mean -" in capsys.readouterr().out
+
+
+def test_training_that_samples_nothing_stops_with_a_message():
+    _rllib()
+    algo = _FakeAlgo([500, 500, 500, 500, 500, 500])
+    with pytest.raises(SystemExit, match="3 training iterations in a row sampled nothing"):
+        rllib_train.train_until(algo, planned=3000, start=0.0)
+    assert algo.calls == 4
