@@ -207,7 +207,13 @@ def _nav_scores(actor, seeds) -> dict[str, dict[str, float]]:
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Defaults after every option's help, and the description as written."""
+    """Defaults after every option's help (unless the help says its own), and the description
+    as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if "(default:" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
 
 
 def _seed(text: str) -> int:
@@ -332,9 +338,9 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         choices=["native", "dummy"],
         default=None,
         metavar="{native,dummy}",
-        help="native: the batched env in one process (baselines.sb3_vec; roam only, the "
-        "default there); dummy: SB3's DummyVecEnv of single envs (the default for nav, which "
-        "has no batched env)",
+        help="native: the batched env in one process (baselines.sb3_vec; roam only); dummy: "
+        "SB3's DummyVecEnv of single envs (default: native for roam, dummy for nav, which has "
+        "no batched env)",
     )
     parser.add_argument(
         "--ship",
