@@ -65,6 +65,9 @@ class RLlibConfig:
     # penalty; RLlib's defaults differ (vf_clip_param 10 would clip the value loss of most
     # samples here, where returns reach hundreds), so the SB3 choices are set explicitly.
     grad_clip: float = 0.5
+    # Each env runner steps its envs as one native batched env (diffdrive_env.vector) instead
+    # of Gymnasium's SyncVectorEnv of single envs; runner w's envs all get scenes[w - 1].
+    batched: bool = False
     net_arch: tuple[int, ...] = (64, 64)
     activation: str = "tanh"
     extra: dict[str, Any] = field(default_factory=dict)  # more PPOConfig.training() keywords
@@ -92,13 +95,41 @@ class _SeedOffset(gym.Wrapper):
         return self.env.reset(seed=None if seed is None else seed + self.offset, options=options)
 
 
-def make_env(ctx: dict) -> gym.Env:
+class _VectorSeedOffset(gym.vector.VectorWrapper):
+    """_SeedOffset for a whole batched env: its env i resets with seed + offset + i."""
+
+    def __init__(self, env: gym.vector.VectorEnv, offset: int):
+        super().__init__(env)
+        self.offset = offset
+
+    def reset(self, *, seed: Any = None, options: dict | None = None):
+        if isinstance(seed, int):
+            seed = seed + self.offset
+        return self.env.reset(seed=seed, options=options)
+
+
+def make_env(ctx: dict) -> gym.Env | gym.vector.VectorEnv:
     """RLlib's env creator: one DiffDrive env; ``ctx`` (RLlib's EnvContext) carries the env
-    id, the scenes and presets to cycle through and the envs per runner (see train_config)."""
+    id, the scenes and presets to cycle through and the envs per runner (see train_config).
+
+    With ``gym_env_vectorize_mode="vector_entry_point"`` RLlib asks for a whole vector env
+    (``ctx["num_envs"]``): the native batched env, runner w's envs all in scene w - 1 of the
+    cycle (the paper room from random starts)."""
     import diffdrive_env  # noqa: F401  (registers the ids in this env runner's process)
     from baselines.train import RandomStartPose
 
     worker = int(getattr(ctx, "worker_index", 0) or 0)
+    if "num_envs" in ctx:
+        scene = ctx["scenes"][max(worker - 1, 0) % len(ctx["scenes"])]
+        venv = gym.make_vec(
+            ctx["env_id"],
+            num_envs=int(ctx["num_envs"]),
+            vectorization_mode="vector_entry_point",
+            scene=scene,
+            preset=ctx["presets"][0],
+            random_start=scene == "paper",
+        )
+        return _VectorSeedOffset(venv, worker * (int(ctx["num_envs"]) - 1))
     per_runner = int(ctx["envs_per_runner"])
     index = max(worker - 1, 0) * per_runner + next(_ENVS_MADE) % per_runner
     scene = ctx["scenes"][index % len(ctx["scenes"])]
@@ -113,6 +144,12 @@ def make_env(ctx: dict) -> gym.Env:
 def scenes_trained(cfg: RLlibConfig) -> list[str]:
     """The scene of every training env, runner by runner, as make_env assigns them."""
     runners = range(1, cfg.env_runners + 1) if cfg.env_runners else [0]
+    if cfg.batched:
+        return [
+            cfg.scenes[max(w - 1, 0) % len(cfg.scenes)]
+            for w in runners
+            for _ in range(cfg.envs_per_runner)
+        ]
     return [
         cfg.scenes[(max(w - 1, 0) * cfg.envs_per_runner + k) % len(cfg.scenes)]
         for w in runners
@@ -149,6 +186,7 @@ def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", pres
             num_env_runners=cfg.env_runners,
             num_envs_per_env_runner=cfg.envs_per_runner,
             num_cpus_per_env_runner=1,
+            gym_env_vectorize_mode="vector_entry_point" if cfg.batched else "sync",
             # RLlib discards a sample that takes longer than this (default 60 s) and the
             # iteration then updates on nothing: on a loaded shared machine a train batch took
             # longer. A dead env runner is Ray's fault tolerance's business, not this timeout's.
@@ -296,6 +334,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="environments each env runner steps as one vector env (batched inference)",
     )
     group.add_argument(
+        "--batched",
+        action="store_true",
+        help="each env runner steps its envs as one native batched env (diffdrive_env.vector; "
+        "roam only; runner w's envs share one scene of the 3:1 clutter:paper cycle) instead of "
+        "SyncVectorEnv of single envs",
+    )
+    group.add_argument(
         "--train-batch",
         type=_positive,
         default=cfg.train_batch,
@@ -438,7 +483,11 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         minibatch=min(args.minibatch, args.train_batch),
         epochs=args.epochs,
         learning_rate=args.lr,
+        batched=args.batched,
     )
+    if cfg.batched and args.task != "roam":
+        print(f"{prog}: --batched is for --task roam (DiffDriveNav-v0 has no batched env)")
+        raise SystemExit(2)
     iterations = cfg.iterations(args.timesteps)
     planned = iterations * cfg.train_batch
     if planned != args.timesteps:

@@ -287,6 +287,25 @@ def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, 
     assert ray_cluster.cluster_resources().get("CPU") == 2
 
 
+@pytest.mark.slow
+def test_one_iteration_on_the_batched_env(ray_cluster, tmp_path):
+    """--batched: each env runner steps the native batched env (8 robots in one process)."""
+    address = ray_cluster.get_runtime_context().gcs_address
+    out = tmp_path / "batched"
+    # fmt: off
+    command = [
+        sys.executable, "-m", "baselines.train", "--backend", "rllib", "--address", address,
+        "--batched", "--envs-per-runner", "8", "--timesteps", "2048", "--train-batch", "2048",
+        "--minibatch", "256", "--epochs", "1", "--env-runners", "1", "--out", str(out),
+    ]
+    # fmt: on
+    run = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    record = json.loads((out / "policy.json").read_text())
+    assert record["config"]["batched"] is True and record["timesteps"] == 2048
+    assert NumpyPolicy.load(path=out / "policy.npz").predict(np.zeros(OBS_DIM))[0].shape == (2,)
+
+
 def test_too_small_a_cluster_is_refused_not_waited_for(monkeypatch):
     """With fewer CPUs than env runners RLlib would wait forever: a clear error instead."""
     _rllib()
