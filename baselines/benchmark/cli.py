@@ -11,6 +11,7 @@ from pathlib import Path
 from baselines.benchmark.controllers import BUILTINS, SPEC_FORMS, ControllerSpecError
 from baselines.benchmark.paper import PAPER_STEPS, paper_lines, run_paper
 from baselines.benchmark.protocol import BUILTIN_PAIRS, PROTOCOLS, protocol_text
+from baselines.benchmark.ray_backend import ClusterError, RayCluster, RayUnavailable
 from baselines.benchmark.report import render_markdown, render_markdown_v1
 from baselines.benchmark.run import DEFAULT_EPISODE_TIMEOUT, OutputFolderError, run_benchmark
 from diffdrive_env.cli_types import positive_float, positive_int
@@ -38,6 +39,10 @@ failures:
   a controller that raises, returns a bad action, exits, kills its worker or runs past
   --episode-timeout fails that episode (the reason is recorded) and the run goes on; a failed
   episode counts as the worst score, so failures never improve a rank.
+
+on a cluster:
+  ray start --head on one machine, ray start --address=HEAD:6379 on the others, then
+  diffdrive-bench --backend ray --address auto on the head (README: Running on a cluster)
 
 other command:
   diffdrive-bench paper [--steps N] [--seed S] [--out DIR]
@@ -104,9 +109,24 @@ def bench_main(argv: list[str]) -> int:
     parser.add_argument(
         "--workers",
         type=positive_int,
-        default=1,
-        help="worker processes running episodes in parallel (default: 1); results are "
-        "byte-identical for any number",
+        default=None,
+        help="worker processes running episodes in parallel; with --backend ray and no "
+        "--address, the CPUs of the local Ray cluster (default: all); results are "
+        "byte-identical for any number (default: 1)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local: worker processes on this machine; ray: one Ray task per episode, on a "
+        'cluster (--address) or a local one (needs pip install -e ".[ray]"); the same '
+        "leaderboard byte for byte (default: local)",
+    )
+    parser.add_argument(
+        "--address",
+        metavar="ADDRESS",
+        help="with --backend ray: the cluster to join, HOST:PORT of its head or auto (the one "
+        "ray start started on this machine); without it a local cluster is started",
     )
     parser.add_argument(
         "--controller",
@@ -137,21 +157,58 @@ def bench_main(argv: list[str]) -> int:
     specs = ([] if args.no_builtins else list(BUILTINS)) + args.controller
     if not specs:
         parser.error("no controllers: drop --no-builtins or add --controller SPEC")
+    if args.address is not None and args.backend != "ray":
+        parser.error("--address is for --backend ray (the local backend runs on this machine)")
+    if args.address is not None and args.workers is not None:
+        parser.error("--workers with --address: the cluster's CPUs decide how many episodes run")
     protocol = PROTOCOLS[args.protocol][1 if args.quick else 0]
     print(protocol_text(protocol), flush=True)
     start = time.perf_counter()
+    startup = ""
     try:
-        board = run_benchmark(
-            specs, protocol, args.out, args.workers, not args.no_progress, args.episode_timeout
-        )
-    except (ControllerSpecError, OutputFolderError) as e:
+        if args.backend == "ray":
+            board, seconds = _run_on_ray(args, specs, protocol)
+            startup = f" (Ray start-up {seconds:.1f} s of it)"
+        else:
+            board = run_benchmark(
+                specs,
+                protocol,
+                args.out,
+                args.workers or 1,
+                not args.no_progress,
+                args.episode_timeout,
+            )
+    except (ControllerSpecError, OutputFolderError, ClusterError) as e:
         parser.error(str(e))
+    except RayUnavailable as e:
+        print(e, file=sys.stderr)
+        return 2
     print((render_markdown_v1 if args.protocol == "v1" else render_markdown)(board))
     print(
         f"wrote {args.out}/leaderboard.md, leaderboard.json and per-controller pictures "
-        f"in {time.perf_counter() - start:.0f} s"
+        f"in {time.perf_counter() - start:.0f} s{startup}"
     )
     return 0
+
+
+def _run_on_ray(args: argparse.Namespace, specs: list[str], protocol: dict) -> tuple[dict, float]:
+    """The run on Ray (joined or started here); the leaderboard and Ray's start-up seconds."""
+    with RayCluster(args.address, args.workers) as cluster:
+        where = "started a local" if args.address is None else f"joined the {args.address}"
+        print(
+            f"{where} Ray cluster: {cluster.cpus:g} CPUs, in {cluster.startup_seconds:.1f} s",
+            file=sys.stderr,
+            flush=True,
+        )
+        board = run_benchmark(
+            specs,
+            protocol,
+            args.out,
+            progress=not args.no_progress,
+            episode_timeout=args.episode_timeout,
+            run_episodes=cluster.run_episodes,
+        )
+        return board, cluster.startup_seconds
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,10 @@ DEFAULT_EPISODE_TIMEOUT = 300.0  # [s] wall clock per episode (a builtin needs w
 RUN_RECORD = "run.json"  # marks a folder as this tool's output and says how far the run got
 RUN_FILES = {RUN_RECORD, "leaderboard.json", "leaderboard.md", "episodes.jsonl"}
 EPISODE_FILES = {"true.tum", "deduced.tum", "trajectory.png"}  # in each controller's folder
+
+
+# How episodes are run: (tasks, episode timeout) -> (index, result) as each ends, in any order.
+EpisodeRunner = Callable[[list[dict[str, Any]], float], Iterator[tuple[int, dict[str, Any]]]]
 
 
 class OutputFolderError(ValueError):
@@ -93,9 +98,13 @@ def run_benchmark(
     workers: int = 1,
     progress: bool = True,
     episode_timeout: float = DEFAULT_EPISODE_TIMEOUT,
+    run_episodes: EpisodeRunner | None = None,
 ) -> dict[str, Any]:
     """Run every controller over the protocol in worker processes; write the leaderboard files
     into ``out`` (replaced, see ``prepare_output``); return the JSON record.
+
+    ``run_episodes`` runs the episodes (default: ``workers`` local worker processes; the Ray
+    backend passes ``RayCluster.run_episodes``); the files do not depend on which.
 
     Specs are checked first (``ControllerSpecError`` before anything is written). Episodes are
     appended to ``episodes.jsonl`` as they finish; ``run.json`` says whether the run completed.
@@ -127,7 +136,11 @@ def run_benchmark(
             bar = tqdm(
                 total=len(tasks), unit="episode", disable=not progress, desc="diffdrive-bench"
             )
-            for index, result in runner.run_episodes(tasks, workers, episode_timeout):
+            if run_episodes is None:
+                results = runner.run_episodes(tasks, workers, episode_timeout)
+            else:
+                results = run_episodes(tasks, episode_timeout)
+            for index, result in results:
                 task = tasks[index]
                 traj = result.pop("trajectory", None)
                 if traj is not None:

@@ -120,7 +120,7 @@ def check_specs(specs: list[str], timeout: float = BUILD_TIMEOUT) -> dict[str, s
     return errors
 
 
-class _Slot:
+class Slot:
     """One episode at a time: its worker, its measured episode and where it stands."""
 
     def __init__(self) -> None:
@@ -134,12 +134,20 @@ class _Slot:
 
 
 def run_episodes(
-    tasks: list[dict[str, Any]], workers: int, timeout: float
+    tasks: list[dict[str, Any]],
+    workers: int,
+    timeout: float,
+    kept: list[Slot] | None = None,
 ) -> Iterator[tuple[int, dict[str, Any]]]:
-    """Run every task; yield ``(index, result)`` as each episode ends, in any order."""
+    """Run every task; yield ``(index, result)`` as each episode ends, in any order.
+
+    ``kept``: slots that outlive the call, so that a caller running one episode per call (the
+    Ray backend) reuses a spec's worker as this loop does; a worker left idle and alive stays
+    up for the next call, any other is killed. By default the slots are made and ended here.
+    """
     ctx = multiprocessing.get_context("spawn")
     queue = collections.deque(enumerate(tasks))
-    slots = [_Slot() for _ in range(max(1, min(workers, len(tasks))))]
+    slots = kept if kept is not None else [Slot() for _ in range(max(1, min(workers, len(tasks))))]
     try:
         while queue or any(s.stage != "idle" for s in slots):
             for slot in slots:
@@ -193,11 +201,13 @@ def run_episodes(
         for slot in slots:
             if slot.episode is not None:
                 slot.episode.env.close()
-            if slot.worker is not None:
+            if slot.worker is not None and (kept is None or slot.stage != "idle"):
                 slot.worker.kill()
+                slot.worker = None
+            _finish(slot)
 
 
-def _assign(slot: _Slot, index: int, task: dict[str, Any], ctx: Any) -> str | None:
+def _assign(slot: Slot, index: int, task: dict[str, Any], ctx: Any) -> str | None:
     """Give an idle slot its next episode (a worker serves one spec only, and one that died
     while idle is replaced); the failure if the episode could not even start."""
     slot.index, slot.task, slot.started = index, task, time.monotonic()
@@ -212,7 +222,7 @@ def _assign(slot: _Slot, index: int, task: dict[str, Any], ctx: Any) -> str | No
     return _start_episode(slot)
 
 
-def _start_episode(slot: _Slot) -> str | None:
+def _start_episode(slot: Slot) -> str | None:
     """Open the measured episode and ask the worker to reset; the failure if it cannot."""
     slot.episode = Episode(slot.task)
     slot.obs = slot.episode.reset()
@@ -227,11 +237,11 @@ def _start_episode(slot: _Slot) -> str | None:
     return None
 
 
-def _finish(slot: _Slot) -> None:
+def _finish(slot: Slot) -> None:
     slot.episode, slot.task, slot.obs, slot.stage = None, None, None, "idle"
 
 
-def _advance(slot: _Slot, message: bytes) -> tuple[str | None, bool, bool]:
+def _advance(slot: Slot, message: bytes) -> tuple[str | None, bool, bool]:
     """Act on one message from the slot's worker.
 
     Returns (failure or None, whether the worker can serve the next episode, whether the

@@ -1,0 +1,237 @@
+"""Episodes as Ray tasks: ``diffdrive-bench --backend ray [--address ADDRESS]``.
+
+One Ray task per episode, and each task runs what the local backend runs for that episode
+(``runner.run_episodes``): the trusted side (env, deduction, metrics) in the task's process, the
+controller in a child process of its own that only exchanges bytes with it. So the failure
+rules are the local backend's by construction (a controller that raises, exits, segfaults,
+breaks the protocol or runs past ``--episode-timeout`` fails its episode with the same reason),
+and so are the results: every episode starts a freshly built controller, and the leaderboard
+sorts the episodes, so neither the node nor the arrival order changes a byte. A task keeps its
+controller process for the next episode of the same spec, as a local worker slot does.
+
+What Ray adds, and how it is handled:
+
+- The task's own process may die (a controller that kills its parent, the OOM killer, a lost
+  node): Ray raises an error for the task and the episode fails naming it. Tasks are never
+  retried (``max_retries=0``): a retry reruns a controller that may have caused the crash, and
+  a rerun that then succeeds would hide it.
+- The whole task may hang (its process stopped, or stuck in native code), so that the in-task
+  timeout cannot fire: each task first yields a start marker (a streaming generator), and one
+  that has not ended ``GRACE`` seconds past ``--episode-timeout`` from its start is cancelled
+  with ``force=True`` (Ray kills its worker process) and fails.
+- Floating-point results of a long rollout can change in the last bits with numpy, pymunk or
+  gymnasium versions: every task reports its node's versions, and an episode from a node whose
+  versions differ from the driver's fails saying so, rather than enter the leaderboard.
+- Controllers are imported on the node that runs the episode: the task works in the driver's
+  working directory when the node has it (one machine, a shared file system), as the local
+  backend does; elsewhere the controller's module must be importable on the node.
+
+Ray is imported here only, and only when the backend is used: the core install has no Ray.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import os
+import socket
+import sys
+import time
+import types
+from collections.abc import Iterator
+from typing import Any
+
+from baselines.benchmark.episode import failed_result
+
+INSTALL_HINT = (
+    'diffdrive-bench: --backend ray needs Ray, an optional extra: pip install -e ".[ray]"'
+)
+CONNECT_TIMEOUT = 10.0  # [s] for the cluster's address to accept a connection
+GRACE = 10.0  # [s] past --episode-timeout before a task that hangs whole is cancelled
+STARTED = "started"  # the first item every episode task yields
+OBJECT_STORE_BYTES = 128 * 1024**2  # a local cluster's store: results are a few kB each
+
+
+class RayUnavailable(RuntimeError):
+    """Ray is not installed (the ``ray`` extra)."""
+
+
+class ClusterError(RuntimeError):
+    """The Ray cluster cannot be reached or joined."""
+
+
+def import_ray() -> Any:
+    """The ``ray`` module, or ``RayUnavailable`` with the line that says how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise RayUnavailable(INSTALL_HINT) from None
+    return ray
+
+
+def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Raise ``ClusterError`` unless ``host:port`` accepts a TCP connection within ``timeout``
+    (``ray.init`` would otherwise retry for a long while before it gives up)."""
+    hostport = address.split("://", 1)[-1]
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ClusterError(
+            f"--address {address!r}: expected HOST:PORT (the head's GCS port, 6379 unless "
+            "ray start --head was given --port) or auto"
+        )
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except OSError as e:
+        raise ClusterError(
+            f"--address {address!r}: no Ray cluster answers there ({e}); start one with "
+            "`ray start --head` on the head machine, or check the address and port"
+        ) from None
+
+
+class RayCluster:
+    """The Ray cluster of one run: joined (``address``) or started locally with ``num_cpus``
+    CPUs; ``with RayCluster(...) as cluster: cluster.run_episodes(...)``; leaving the block
+    disconnects, and stops a cluster that this object started."""
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None):
+        self.address, self.num_cpus = address, num_cpus
+        self.startup_seconds = 0.0
+        self.cpus = 0.0
+        self._ray = import_ray()
+
+    def __enter__(self) -> RayCluster:
+        ray = self._ray
+        start = time.perf_counter()
+        if self.address not in (None, "auto"):
+            check_reachable(self.address)
+        kwargs: dict[str, Any] = {
+            "include_dashboard": False,
+            "logging_level": "WARNING",
+            "configure_logging": True,
+        }
+        if self.address is None:
+            # "local": a new cluster of our own even when one runs on this machine already.
+            kwargs.update(
+                address="local", num_cpus=self.num_cpus, object_store_memory=OBJECT_STORE_BYTES
+            )
+        else:
+            kwargs.update(address=self.address)
+        try:
+            ray.init(**kwargs)
+        except (ConnectionError, RuntimeError, ValueError) as e:
+            where = "a local Ray cluster" if self.address is None else repr(self.address)
+            raise ClusterError(f"--backend ray: cannot join {where}: {e}") from None
+        self.cpus = float(ray.cluster_resources().get("CPU", 0.0))
+        self.startup_seconds = time.perf_counter() - start
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._ray.shutdown()
+
+    def run_episodes(
+        self, tasks: list[dict[str, Any]], timeout: float, grace: float = GRACE
+    ) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Run every task as a Ray task; yield ``(index, result)`` as each ends, in any order
+        (``runner.run_episodes``'s contract)."""
+        from baselines.benchmark.report import _versions
+
+        ray = self._ray
+        remote = ray.remote(num_cpus=1, max_retries=0)(_episode_task)
+        expected = _versions()
+        cwd = os.getcwd()
+        pending = {remote.remote(task, timeout, cwd): i for i, task in enumerate(tasks)}
+        started: dict[Any, float] = {}
+        limit = timeout + grace
+        try:
+            while pending:
+                now = time.monotonic()
+                left = [started[g] + limit - now for g in pending if g in started]
+                ready, _ = ray.wait(
+                    list(pending), num_returns=1, timeout=max(0.0, min([1.0, *left]))
+                )
+                for gen in ready:
+                    index = pending[gen]
+                    try:
+                        value = ray.get(next(gen))
+                    except ray.exceptions.RayError as e:
+                        del pending[gen]
+                        yield index, failed_result(tasks[index], _ray_reason(e))
+                        continue
+                    if value == STARTED:
+                        started[gen] = time.monotonic()
+                        continue
+                    del pending[gen]
+                    result, versions = value
+                    if versions != expected:
+                        result = failed_result(
+                            tasks[index],
+                            f"ran on a Ray node with {versions}, the benchmark has {expected}: "
+                            "its numbers would not be comparable",
+                        )
+                    yield index, result
+                now = time.monotonic()
+                for gen in [g for g in pending if g in started and now - started[g] > limit]:
+                    ray.cancel(gen, force=True)
+                    index = pending.pop(gen)
+                    reason = (
+                        f"its Ray task ran past {timeout:g} s (--episode-timeout) + {grace:g} s "
+                        "without ending; task cancelled, its worker process killed (step unknown)"
+                    )
+                    yield index, failed_result(tasks[index], reason)
+        finally:
+            for gen in pending:  # interrupted: nothing of this run keeps running
+                ray.cancel(gen, force=True)
+
+
+def _ray_reason(e: BaseException) -> str:
+    """Why Ray lost an episode's task (the step it reached is not known)."""
+    name = type(e).__name__
+    if name == "RayTaskError" or name.startswith("RayTaskError("):
+        cause = getattr(e, "cause", None)
+        what = f"{type(cause).__name__}: {cause}" if cause is not None else str(e).splitlines()[0]
+        return f"the episode's Ray task raised {what} (step unknown)"
+    first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    return (
+        f"the Ray worker process running the episode was lost ({name}: {first}); not retried "
+        "(step unknown)"
+    )
+
+
+_KEPT: list[Any] = []  # this Ray worker's controller slot, reused by its next episode
+
+
+def _episode_task(task: dict[str, Any], timeout: float, cwd: str) -> Iterator[Any]:
+    """Body of one episode's Ray task: the start marker, then ``(result, versions)``."""
+    yield STARTED
+    from baselines.benchmark import runner
+    from baselines.benchmark.report import _versions
+
+    if os.path.isdir(cwd) and os.getcwd() != cwd:
+        os.chdir(cwd)  # controller specs resolve as on the driver (see the module docstring)
+    if not _KEPT:
+        _KEPT.append(runner.Slot())
+        atexit.register(_end_kept)
+    with _plain_main():
+        ((_, result),) = list(runner.run_episodes([task], 1, timeout, kept=_KEPT))
+    yield result, _versions()
+
+
+@contextlib.contextmanager
+def _plain_main() -> Iterator[None]:
+    """An empty ``__main__`` while the episode starts controller processes: ``spawn`` re-runs
+    the parent's main module in each child, and a Ray worker's imports Ray (a second of
+    start-up per controller process, and Ray loaded in the controller's process)."""
+    main = sys.modules["__main__"]
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        sys.modules["__main__"] = main
+
+
+def _end_kept() -> None:
+    """Kill the kept controller process (and its group) when the Ray worker exits."""
+    for slot in _KEPT:
+        if slot.worker is not None:
+            slot.worker.kill()
