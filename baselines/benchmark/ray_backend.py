@@ -35,6 +35,7 @@ import atexit
 import contextlib
 import os
 import socket
+import subprocess
 import sys
 import time
 import types
@@ -69,12 +70,20 @@ def import_ray() -> Any:
     return ray
 
 
+# Run in a child process: a GCS client stuck on something that is not a Ray head (or one that
+# never answers) is then ended by the timeout instead of hanging the benchmark.
+_PROBE = """
+import sys
+from ray._raylet import GcsClient
+GcsClient(address=sys.argv[1]).internal_kv_get(b"session_name", b"session", timeout=5)
+"""
+
+
 def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
-    """Raise ``ClusterError`` unless ``host:port`` accepts a TCP connection within ``timeout``
-    (``ray.init`` would otherwise retry for a long while before it gives up)."""
-    hostport = address.split("://", 1)[-1]
-    host, sep, port = hostport.rpartition(":")
-    if not sep or not host or not port.isdigit():
+    """Raise ``ClusterError`` unless a Ray head answers at ``HOST:PORT`` within ``timeout``
+    (``ray.init`` would otherwise retry for a minute or more before it gives up)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or not port.isdigit() or "://" in address:
         raise ClusterError(
             f"--address {address!r}: expected HOST:PORT (the head's GCS port, 6379 unless "
             "ray start --head was given --port) or auto"
@@ -87,6 +96,27 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
             f"--address {address!r}: no Ray cluster answers there ({e}); start one with "
             "`ray start --head` on the head machine, or check the address and port"
         ) from None
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _PROBE, address],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
+    except subprocess.TimeoutExpired:
+        raise ClusterError(
+            f"--address {address!r}: something listens there but no Ray head answered within "
+            f"{timeout:g} s; check the port (the head's GCS port, 6379 by default)"
+        ) from None
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
+        if "AuthenticationError" in last:
+            raise ClusterError(
+                f"--address {address!r}: the cluster requires token authentication (Ray's "
+                "default): run with RAY_AUTH_MODE=token and the cluster's token in "
+                "~/.ray/auth_token or RAY_AUTH_TOKEN"
+            )
+        raise ClusterError(f"--address {address!r}: the Ray head did not answer: {last[:300]}")
 
 
 class RayCluster:
@@ -104,7 +134,7 @@ class RayCluster:
         ray = self._ray
         start = time.perf_counter()
         if self.address not in (None, "auto"):
-            check_reachable(self.address)
+            check_reachable(self.address, CONNECT_TIMEOUT)
         kwargs: dict[str, Any] = {
             "include_dashboard": False,
             "logging_level": "WARNING",

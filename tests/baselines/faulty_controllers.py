@@ -169,3 +169,28 @@ class Stateful:
             self.episodes += 1
         speed = 0.6 / self.episodes
         return np.array([speed, speed]), state
+
+
+class KillsItsParent:
+    """Kills the process that runs its episode. Ray backend only: there that process is a Ray
+    worker, and the run must go on; on the local backend it is the benchmark itself (the
+    controller's process is not a sandbox)."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        import os
+        import signal
+
+        os.kill(os.getppid(), signal.SIGKILL)
+        return np.zeros(2), state
+
+
+class StopsItsParent:
+    """Stops (SIGSTOP) the process that runs its episode, so that its own timeout cannot fire.
+    Ray backend only, as ``KillsItsParent``."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        import os
+        import signal
+
+        os.kill(os.getppid(), signal.SIGSTOP)
+        return np.zeros(2), state

@@ -1,0 +1,259 @@
+"""diffdrive-bench --backend ray: the local backend's bytes, its failure rules, clusters joined.
+
+Every cluster here is started by the test itself (bounded CPUs, no dashboard, its own temp
+folder) and ended by the test: a local one through the benchmark (no --address), or a head and
+a second node as separate ``ray start --block`` processes on loopback, ended by their process
+groups rather than ``ray stop`` (which would stop every Ray cluster of the machine's user).
+"""
+
+import functools
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from baselines.benchmark import PROTOCOL_V0, main, ray_backend, run_benchmark
+
+try:
+    import ray  # noqa: F401
+
+    HAVE_RAY = True
+except ImportError:
+    HAVE_RAY = False
+
+needs_ray = pytest.mark.skipif(not HAVE_RAY, reason='needs the ray extra (pip install -e ".[ray]")')
+FAULTY = "tests.baselines.faulty_controllers"
+TINY = {**PROTOCOL_V0, "version": "tiny", "seeds": [0], "episode_steps": 100}
+RUN_FILES = ("leaderboard.json", "leaderboard.md")
+
+
+def _assert_same_run(a: Path, b: Path) -> None:
+    """The two output folders hold the same bytes; episodes.jsonl the same lines (any order)."""
+    for name in RUN_FILES:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    lines_a = sorted((a / "episodes.jsonl").read_text().splitlines())
+    assert lines_a == sorted((b / "episodes.jsonl").read_text().splitlines())
+    assert len(lines_a) == json.loads((a / "run.json").read_text())["episodes_total"]
+    for folder in (p for p in a.iterdir() if p.is_dir()):
+        for f in folder.iterdir():
+            assert f.read_bytes() == (b / folder.name / f.name).read_bytes(), f
+
+
+def _quick(out: Path, *extra: str, protocol: str = "v0") -> None:
+    args = ["--protocol", protocol, "--quick", "--no-progress", "--out", str(out), *extra]
+    assert main(args) == 0
+
+
+def test_without_ray_the_ray_backend_exits_2_naming_the_extra(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    code = main(["--quick", "--backend", "ray", "--no-progress", "--out", str(tmp_path / "o")])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ['diffdrive-bench: --backend ray needs Ray: pip install -e ".[ray]"']
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_benchmark_never_imports_ray_unless_its_backend_is_used():
+    code = "import sys, baselines.benchmark; sys.exit('ray' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--address", "127.0.0.1:6379"], "--address is for --backend ray"),
+        (["--backend", "ray", "--address", "h:1", "--workers", "2"], "--workers with --address"),
+    ],
+)
+def test_address_needs_the_ray_backend_and_excludes_workers(tmp_path, capsys, args, match):
+    with pytest.raises(SystemExit) as e:
+        main(["--quick", "--out", str(tmp_path / "o"), *args])
+    assert e.value.code == 2 and match in capsys.readouterr().err
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@needs_ray
+def test_an_address_without_a_ray_head_is_a_clear_error_not_a_hang(tmp_path, capsys, monkeypatch):
+    out = str(tmp_path / "o")
+    for address, match in [
+        (f"127.0.0.1:{_free_port()}", "no Ray cluster answers there"),
+        ("no-port", "expected HOST:PORT"),
+    ]:
+        with pytest.raises(SystemExit):
+            main(["--quick", "--backend", "ray", "--address", address, "--out", out])
+        assert match in capsys.readouterr().err
+    # Something that accepts connections but is no Ray head: ray.init alone would hang.
+    monkeypatch.setattr(ray_backend, "CONNECT_TIMEOUT", 3.0)
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen(8)
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+        start = time.monotonic()
+        with pytest.raises(SystemExit):
+            main(["--quick", "--backend", "ray", "--address", address, "--out", out])
+        assert time.monotonic() - start < 20
+    assert "no Ray head answered within 3 s" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@needs_ray
+def test_quick_v0_on_a_local_ray_cluster_equals_the_local_backend_byte_for_byte(tmp_path, capsys):
+    _quick(tmp_path / "local", "--workers", "2")
+    _quick(tmp_path / "ray", "--backend", "ray", "--workers", "2")
+    _assert_same_run(tmp_path / "local", tmp_path / "ray")
+    out = capsys.readouterr()
+    assert "started a local Ray cluster: 2 CPUs" in out.err
+    assert "Ray start-up" in out.out.splitlines()[-1]
+
+
+@needs_ray
+def test_hostile_controllers_fail_their_episodes_on_ray_and_the_run_completes(tmp_path):
+    same = {  # failures inside the episode's task: exactly the local backend's records
+        "KillsWorker": "the worker process exited with code 3",
+        "Segfaults": "killed by SIGSEGV",
+        "Hangs": "timed out after 3 s",
+    }
+    ray_only = {  # the process running the episode dies, or stops so that its timeout cannot fire
+        "KillsItsParent": "the Ray worker process running the episode was lost",
+        "StopsItsParent": "its Ray task ran past 3 s (--episode-timeout) + 3 s without ending",
+    }
+    specs = ["scripted", *(f"{FAULTY}:{n}" for n in same)]
+    local = run_benchmark(specs, TINY, tmp_path / "local", 2, False, episode_timeout=3)
+    start = time.monotonic()
+    with ray_backend.RayCluster(num_cpus=2) as cluster:
+        board = run_benchmark(
+            [*specs, *(f"{FAULTY}:{n}" for n in ray_only)],
+            TINY,
+            tmp_path / "ray",
+            progress=False,
+            episode_timeout=3,
+            run_episodes=functools.partial(cluster.run_episodes, grace=3.0),
+        )
+    assert time.monotonic() - start < 120
+    entries = board["controllers"]
+    assert entries["scripted"] == local["controllers"]["scripted"]
+    for name, reason in same.items():
+        spec = f"{FAULTY}:{name}"
+        assert entries[spec] == local["controllers"][spec]
+        assert all(reason in f["reason"] for f in entries[spec]["failures"]), entries[spec]
+    for name, reason in ray_only.items():
+        failures = entries[f"{FAULTY}:{name}"]["failures"]
+        assert len(failures) == 2 and all(reason in f["reason"] for f in failures), failures
+    assert json.loads((tmp_path / "ray" / "run.json").read_text())["status"] == "complete"
+    assert len((tmp_path / "ray" / "episodes.jsonl").read_text().splitlines()) == 12
+
+
+@needs_ray
+@pytest.mark.slow
+def test_quick_v1_on_ray_equals_the_local_backend_byte_for_byte(tmp_path):
+    _quick(tmp_path / "local", "--workers", "2", protocol="v1")
+    _quick(tmp_path / "ray", "--backend", "ray", "--workers", "2", protocol="v1")
+    _assert_same_run(tmp_path / "local", tmp_path / "ray")
+
+
+@pytest.fixture
+def two_node_cluster(tmp_path, monkeypatch):
+    """A head and a second node (one CPU each) as separate processes on loopback; its address.
+
+    Token authentication is off for this throwaway loopback cluster (so that the test does not
+    depend on a token in the user's home); every process of it is killed at the end."""
+    monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
+    ray_cli = str(Path(sys.executable).with_name("ray"))
+    port = _free_port()
+    address = f"127.0.0.1:{port}"
+    common = ["--num-cpus=1", "--block", "--disable-usage-stats"]
+    commands = [
+        [
+            ray_cli,
+            "start",
+            "--head",
+            f"--port={port}",
+            "--node-ip-address=127.0.0.1",
+            "--include-dashboard=false",
+            f"--temp-dir={tmp_path / 'ray'}",
+            "--object-store-memory=100000000",
+            *common,
+        ],
+        [
+            ray_cli,
+            "start",
+            f"--address={address}",
+            "--node-ip-address=127.0.0.1",
+            "--object-store-memory=100000000",
+            *common,
+        ],
+    ]
+    nodes = []
+    try:
+        for command in commands:
+            log = open(tmp_path / f"node{len(nodes)}.log", "w")  # noqa: SIM115 - closed below
+            nodes.append(
+                (subprocess.Popen(command, stdout=log, stderr=log, start_new_session=True), log)
+            )
+            _wait_for_nodes(address, len(nodes), tmp_path)
+        yield address
+    finally:
+        for process, log in reversed(nodes):
+            _end_group(process)
+            log.close()
+
+
+def _wait_for_nodes(address: str, count: int, tmp_path: Path, timeout: float = 90.0) -> None:
+    """Wait until the cluster at ``address`` lists ``count`` live nodes."""
+    code = (
+        "import ray, sys; ray.init(address=sys.argv[1], logging_level='ERROR'); "
+        "sys.exit(sum(n['Alive'] for n in ray.nodes()) < int(sys.argv[2]))"
+    )
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            ray_backend.check_reachable(address, 5.0)
+        except ray_backend.ClusterError:
+            time.sleep(1.0)
+            continue
+        done = subprocess.run(
+            [sys.executable, "-c", code, address, str(count)], capture_output=True, timeout=60
+        )
+        if done.returncode == 0:
+            return
+        time.sleep(1.0)
+    logs = "\n".join(p.read_text()[-2000:] for p in sorted(tmp_path.glob("node*.log")))
+    raise AssertionError(f"the cluster at {address} did not reach {count} nodes:\n{logs}")
+
+
+def _end_group(process: subprocess.Popen) -> None:
+    """End a ``ray start --block`` and every process of its group (its GCS, raylet, workers)."""
+    for sig, wait_s in ((signal.SIGTERM, 20), (signal.SIGKILL, 10)):
+        try:
+            os.killpg(process.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            process.wait(wait_s)
+            os.killpg(process.pid, signal.SIGKILL)  # whatever of the group outlived its leader
+        except subprocess.TimeoutExpired:
+            continue
+        except ProcessLookupError:
+            return
+        return
+
+
+@needs_ray
+@pytest.mark.slow
+def test_a_two_node_cluster_joined_by_address_equals_the_local_backend(tmp_path, two_node_cluster):
+    _quick(tmp_path / "local", "--workers", "2")
+    _quick(tmp_path / "ray", "--backend", "ray", "--address", two_node_cluster)
+    _assert_same_run(tmp_path / "local", tmp_path / "ray")
+    board = json.loads((tmp_path / "ray" / "leaderboard.json").read_text())
+    assert board["controllers"]["scripted"]["success_fraction"] == 1.0
