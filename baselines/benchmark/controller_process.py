@@ -38,7 +38,10 @@ def serve(conn: Connection, spec: str) -> None:
     fresh = True  # the controller just built has seen no episode yet
     state, start = None, np.ones((1,), dtype=bool)
     while True:
-        message = conn.recv_bytes(MAX_MESSAGE)
+        try:
+            message = conn.recv_bytes(MAX_MESSAGE)
+        except (EOFError, OSError):  # the benchmark's side is gone (a Ray worker killed): end
+            return
         kind, body = message[:1], message[1:]
         try:
             if kind == b"R":

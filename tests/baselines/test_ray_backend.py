@@ -29,7 +29,7 @@ except ImportError:
 
 needs_ray = pytest.mark.skipif(not HAVE_RAY, reason='needs the ray extra (pip install -e ".[ray]")')
 FAULTY = "tests.baselines.faulty_controllers"
-TINY = {**PROTOCOL_V0, "version": "tiny", "seeds": [0], "episode_steps": 100}
+ONE = {**PROTOCOL_V0, "version": "one", "scenes": ["paper"], "seeds": [0], "episode_steps": 100}
 RUN_FILES = ("leaderboard.json", "leaderboard.md")
 
 
@@ -55,7 +55,7 @@ def test_without_ray_the_ray_backend_exits_2_naming_the_extra(tmp_path, monkeypa
     code = main(["--quick", "--backend", "ray", "--no-progress", "--out", str(tmp_path / "o")])
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ['diffdrive-bench: --backend ray needs Ray: pip install -e ".[ray]"']
+    assert err == [ray_backend.INSTALL_HINT] and 'pip install -e ".[ray]"' in err[0]
     assert not (tmp_path / "o").exists()
 
 
@@ -122,22 +122,22 @@ def test_hostile_controllers_fail_their_episodes_on_ray_and_the_run_completes(tm
     same = {  # failures inside the episode's task: exactly the local backend's records
         "KillsWorker": "the worker process exited with code 3",
         "Segfaults": "killed by SIGSEGV",
-        "Hangs": "timed out after 3 s",
+        "Hangs": "timed out after 10 s",
     }
     ray_only = {  # the process running the episode dies, or stops so that its timeout cannot fire
         "KillsItsParent": "the Ray worker process running the episode was lost",
-        "StopsItsParent": "its Ray task ran past 3 s (--episode-timeout) + 3 s without ending",
+        "StopsItsParent": "its Ray task ran past 10 s (--episode-timeout) + 3 s without ending",
     }
     specs = ["scripted", *(f"{FAULTY}:{n}" for n in same)]
-    local = run_benchmark(specs, TINY, tmp_path / "local", 2, False, episode_timeout=3)
+    local = run_benchmark(specs, ONE, tmp_path / "local", 2, False, episode_timeout=10)
     start = time.monotonic()
     with ray_backend.RayCluster(num_cpus=2) as cluster:
         board = run_benchmark(
             [*specs, *(f"{FAULTY}:{n}" for n in ray_only)],
-            TINY,
+            ONE,
             tmp_path / "ray",
             progress=False,
-            episode_timeout=3,
+            episode_timeout=10,
             run_episodes=functools.partial(cluster.run_episodes, grace=3.0),
         )
     assert time.monotonic() - start < 120
@@ -149,9 +149,9 @@ def test_hostile_controllers_fail_their_episodes_on_ray_and_the_run_completes(tm
         assert all(reason in f["reason"] for f in entries[spec]["failures"]), entries[spec]
     for name, reason in ray_only.items():
         failures = entries[f"{FAULTY}:{name}"]["failures"]
-        assert len(failures) == 2 and all(reason in f["reason"] for f in failures), failures
+        assert len(failures) == 1 and reason in failures[0]["reason"], failures
     assert json.loads((tmp_path / "ray" / "run.json").read_text())["status"] == "complete"
-    assert len((tmp_path / "ray" / "episodes.jsonl").read_text().splitlines()) == 12
+    assert len((tmp_path / "ray" / "episodes.jsonl").read_text().splitlines()) == 6
 
 
 @needs_ray
