@@ -9,10 +9,12 @@ groups rather than ``ray stop`` (which would stop every Ray cluster of the machi
 import functools
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -169,6 +171,7 @@ def two_node_cluster(tmp_path, monkeypatch):
     Token authentication is off for this throwaway loopback cluster (so that the test does not
     depend on a token in the user's home); every process of it is killed at the end."""
     monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths must be short
     ray_cli = str(Path(sys.executable).with_name("ray"))
     port = _free_port()
     address = f"127.0.0.1:{port}"
@@ -181,7 +184,7 @@ def two_node_cluster(tmp_path, monkeypatch):
             f"--port={port}",
             "--node-ip-address=127.0.0.1",
             "--include-dashboard=false",
-            f"--temp-dir={tmp_path / 'ray'}",
+            f"--temp-dir={temp}",
             "--object-store-memory=100000000",
             *common,
         ],
@@ -201,22 +204,26 @@ def two_node_cluster(tmp_path, monkeypatch):
             nodes.append(
                 (subprocess.Popen(command, stdout=log, stderr=log, start_new_session=True), log)
             )
-            _wait_for_nodes(address, len(nodes), tmp_path)
+            _wait_for_nodes(address, [p for p, _ in nodes], tmp_path)
         yield address
     finally:
         for process, log in reversed(nodes):
             _end_group(process)
             log.close()
+        shutil.rmtree(temp, ignore_errors=True)
 
 
-def _wait_for_nodes(address: str, count: int, tmp_path: Path, timeout: float = 90.0) -> None:
-    """Wait until the cluster at ``address`` lists ``count`` live nodes."""
+def _wait_for_nodes(
+    address: str, processes: list[subprocess.Popen], tmp_path: Path, timeout: float = 90.0
+) -> None:
+    """Wait until the cluster at ``address`` lists a live node per process (all still up)."""
+    count = len(processes)
     code = (
         "import ray, sys; ray.init(address=sys.argv[1], logging_level='ERROR'); "
         "sys.exit(sum(n['Alive'] for n in ray.nodes()) < int(sys.argv[2]))"
     )
     deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and all(p.poll() is None for p in processes):
         try:
             ray_backend.check_reachable(address, 5.0)
         except ray_backend.ClusterError:
@@ -234,7 +241,7 @@ def _wait_for_nodes(address: str, count: int, tmp_path: Path, timeout: float = 9
 
 def _end_group(process: subprocess.Popen) -> None:
     """End a ``ray start --block`` and every process of its group (its GCS, raylet, workers)."""
-    for sig, wait_s in ((signal.SIGTERM, 20), (signal.SIGKILL, 10)):
+    for sig, wait_s in ((signal.SIGTERM, 5), (signal.SIGKILL, 10)):
         try:
             os.killpg(process.pid, sig)
         except ProcessLookupError:
