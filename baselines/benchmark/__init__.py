@@ -6,8 +6,9 @@
     diffdrive-bench paper                # the seed paper's 21,000-period replication
 
 One module per job: ``protocol`` (what is run), ``controllers`` (specs to objects),
-``episode`` (one episode), ``runner`` (supervised worker processes), ``run`` (the output folder
-and the run), ``report`` (ranking, JSON, Markdown), ``paper`` (the paper run), ``cli``.
+``episode`` (one episode), ``runner`` (supervised worker processes), ``ray_backend`` (episodes
+as Ray tasks, ``--backend ray``), ``run`` (the output folder and the run), ``report`` (ranking,
+JSON, Markdown), ``paper`` (the paper run), ``cli``.
 """
 
 from baselines.benchmark.cli import main

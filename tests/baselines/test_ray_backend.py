@@ -172,13 +172,13 @@ def two_node_cluster(tmp_path, monkeypatch):
     depend on a token in the user's home); every process of it is killed at the end."""
     monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
     temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths must be short
-    ray_cli = str(Path(sys.executable).with_name("ray"))
+    ray_cli = [sys.executable, "-m", "ray.scripts.scripts"]  # `ray` of this interpreter
     port = _free_port()
     address = f"127.0.0.1:{port}"
     common = ["--num-cpus=1", "--block", "--disable-usage-stats"]
     commands = [
         [
-            ray_cli,
+            *ray_cli,
             "start",
             "--head",
             f"--port={port}",
@@ -189,7 +189,7 @@ def two_node_cluster(tmp_path, monkeypatch):
             *common,
         ],
         [
-            ray_cli,
+            *ray_cli,
             "start",
             f"--address={address}",
             "--node-ip-address=127.0.0.1",
