@@ -157,6 +157,46 @@ def test_hostile_controllers_fail_their_episodes_on_ray_and_the_run_completes(tm
 
 
 @needs_ray
+def test_on_ray_a_node_with_other_versions_fails_its_episodes_and_no_process_outlives_the_run(
+    tmp_path, monkeypatch
+):
+    from baselines.benchmark import report
+
+    pidfile = tmp_path / "children.txt"
+    specs = ["scripted", f"{FAULTY}:LeavesAChild(pidfile={str(pidfile)!r})"]
+    with ray_backend.RayCluster(num_cpus=1) as cluster:
+        board = run_benchmark(
+            specs, ONE, tmp_path / "a", progress=False, run_episodes=cluster.run_episodes
+        )
+        # The driver believes in another numpy than the nodes run: nothing may be compared.
+        real = report._versions()
+        monkeypatch.setattr(report, "_versions", lambda: {**real, "numpy": "0.0"})
+        other = run_benchmark(
+            ["scripted"], ONE, tmp_path / "b", progress=False, run_episodes=cluster.run_episodes
+        )
+    assert board["controllers"]["scripted"]["success_fraction"] == 1.0
+    assert board["controllers"][specs[1]]["success_fraction"] == 1.0
+    (failure,) = other["controllers"]["scripted"]["failures"]
+    assert "the benchmark has" in failure["reason"] and "'numpy': '0.0'" in failure["reason"]
+    for pid in map(int, pidfile.read_text().split()):  # ended with the cluster's workers
+        assert _gone(pid, 15.0), f"process {pid} outlived the run"
+
+
+def _gone(pid: int, wait_s: float) -> bool:
+    """Whether the process has ended (a zombie counts as ended)."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return True
+        if state in ("Z", "X"):
+            return True
+        time.sleep(0.2)
+    return False
+
+
+@needs_ray
 @pytest.mark.slow
 def test_quick_v1_on_ray_equals_the_local_backend_byte_for_byte(tmp_path):
     _quick(tmp_path / "local", "--workers", "2", protocol="v1")
