@@ -110,9 +110,9 @@ def bench_main(argv: list[str]) -> int:
         "--workers",
         type=positive_int,
         default=None,
-        help="worker processes running episodes in parallel; with --backend ray and no "
-        "--address, the CPUs of the local Ray cluster (default: all); results are "
-        "byte-identical for any number (default: 1)",
+        help="worker processes running episodes in parallel (default: 1); results are "
+        "byte-identical for any number; with --backend ray and no --address, the CPUs of the "
+        "local Ray cluster (there all of this machine's unless given)",
     )
     parser.add_argument(
         "--backend",
@@ -126,7 +126,8 @@ def bench_main(argv: list[str]) -> int:
         "--address",
         metavar="ADDRESS",
         help="with --backend ray: the cluster to join, HOST:PORT of its head or auto (the one "
-        "ray start started on this machine); without it a local cluster is started",
+        "ray start started on this machine, else any Ray cluster running here); without it a "
+        "local cluster is started and stopped",
     )
     parser.add_argument(
         "--controller",
