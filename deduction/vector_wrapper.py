@@ -162,22 +162,16 @@ class DeadReckoningVector(VectorWrapper):
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         done = terminated | truncated
         any_done = done.any()
-        row = self._next_row()
-        row[:, 0] = info["t"]
-        row[:, 1:4] = info["pose"]
-        row[:, 7:9] = info["wheel_speeds"]
-        row[:, 9:11] = info["wheel_speeds_cmd"]
-        row[:, 11] = info["collision"]
+        source = info
         if any_done and self._same_step:
             # the top level is the reset's; the finished step is in final_info
             ended = np.flatnonzero(done)
             final = info["final_info"]
-            row[ended, 0] = final["t"][ended]
-            row[ended, 1:4] = final["pose"][ended]
-            row[ended, 7:9] = final["wheel_speeds"][ended]
-            row[ended, 9:11] = final["wheel_speeds_cmd"][ended]
-            row[ended, 11] = final["collision"][ended]
-        odometry, drift = self._integrate(row)
+            source = {key: info[key].copy() for key in _STEP_KEYS}
+            for key in _STEP_KEYS:
+                source[key][ended] = final[key][ended]
+        row = self._next_row()
+        odometry, drift = self._integrate(row, source)
         mask = self._all_envs.copy()  # one mask for every key: all envs report
         if resetting is not None:
             # Their row holds the reset's pose and zero speeds: not part of any episode.
@@ -225,73 +219,49 @@ class DeadReckoningVector(VectorWrapper):
         return self._trajectory(i, start, end, self._fin_t0[i], self._fin_pose0[i], final=True)
 
     # -- internals ----------------------------------------------------------------------------
-    def _integrate(self, row: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    def _integrate(
+        self, row: np.ndarray, info: dict[str, Any]
+    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """Advance every env's pose by one step into ``row``: the hot path, all envs at once.
 
         The arithmetic of ``DeadReckoning.step`` in the same order, so each env's pose is the
-        same float64 result (numpy's cos and sin equal math's; tests pin it). x and y go
-        through one (n, 2) array each step: numpy's cost here is per call, not per element.
+        same float64 result (cos and sin equal math's; tests pin it), compiled with numba
+        where it is installed (one call instead of about thirty numpy calls: the 2 % budget
+        of a batched step), with numpy otherwise.
         """
-        speeds = row[:, 9:11] if self._commanded else row[:, 7:9]
-        travel = speeds * self._k  # wheel travel [m]
-        d_l, d_r = travel[:, 0], travel[:, 1]
-        s = ((d_l + d_r) * 0.5)[:, None]
-        dtheta = (d_r - d_l) * self._inv_track
-        pose = self._pose
-        th = pose[:, 2]
-        th1 = row[:, 6]
-        np.add(th, dtheta, out=th1)
-        method = self._method_code
-        turn = self._turn  # (n, 2) work array: cos, sin of the heading the step is taken along
-        if method == 0:  # paper
-            np.cos(th1, out=turn[:, 0])
-            np.sin(th1, out=turn[:, 1])
-        elif method == 1:  # euler
-            np.cos(th, out=turn[:, 0])
-            np.sin(th, out=turn[:, 1])
-        else:  # midpoint, and exact for tiny turns
-            mid = th + 0.5 * dtheta
-            np.cos(mid, out=turn[:, 0])
-            np.sin(mid, out=turn[:, 1])
-        step = s * turn
-        if method == 3:
-            turning = np.abs(dtheta) >= SMALL_TURN
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = s[:, 0] / dtheta
-                ex = ratio * (np.sin(th1) - np.sin(th))
-                ey = ratio * (np.cos(th) - np.cos(th1))
-            step = np.where(turning[:, None], np.stack((ex, ey), axis=1), step)
-        np.add(pose[:, :2], step, out=row[:, 4:6])
-        if np.abs(th1).max() >= PI:  # rare: only the envs that cross +-pi (or sit on pi)
+        n = self._n
+        error, heading_error, drift_ratio = np.empty(n), np.empty(n), np.empty(n)
+        args = (
+            info["t"],
+            info["pose"],
+            info["wheel_speeds"],
+            info["wheel_speeds_cmd"],
+            info["collision"],
+            self._commanded,
+            row,
+            self._k,
+            self._inv_track,
+            self._method_code,
+            self._pose,
+            self._prev,
+            self._distance,
+            error,
+            heading_error,
+            drift_ratio,
+        )
+        wraps = (_integrate_compiled or _integrate_kernel)(*args)
+        if wraps:  # rare: the envs whose deduced heading crossed +-pi
+            th1, true_th = row[:, 6], row[:, 3]
             for j in np.flatnonzero((th1 > PI) | (th1 <= -PI)).tolist():
                 th1[j] = wrap_angle(float(th1[j]))
+                heading_error[j] = _heading_error(th1[j], true_th[j])
         self._pose = row[:, 4:7]
-        # both hypots in one call: deduced - true (the error), true - previous true (the path)
-        work = self._work
-        np.subtract(row[:, 4:6], row[:, 1:3], out=work[:, 0])
-        np.subtract(row[:, 1:3], self._prev, out=work[:, 1])
-        lengths = np.hypot(work[:, :, 0], work[:, :, 1])
-        error = lengths[:, 0].copy()
-        distance = self._distance
-        distance += lengths[:, 1]
         self._prev = row[:, 1:3]
-        heading_error = th1 - row[:, 3]
-        if np.abs(heading_error).max() >= PI:
-            # both headings are in (-pi, pi], so one 2 pi is math.remainder's answer, exactly
-            heading_error[heading_error > PI] -= TWO_PI
-            heading_error[heading_error <= -PI] += TWO_PI
-        if self._all_moved:  # no 0 / 0 (distances only grow, until a restart zeroes them)
-            drift_ratio = error / distance
-        else:
-            drift_ratio = np.zeros(self._n)
-            moved = distance > 0
-            np.divide(error, distance, out=drift_ratio, where=moved)
-            self._all_moved = bool(moved.all())
         odometry = {
             "pose": row[:, 4:7].copy(),
             "position_error": error,
             "heading_error": heading_error,
-            "distance": distance.copy(),
+            "distance": self._distance.copy(),
             "drift_ratio": drift_ratio,
         }
         return odometry, error.copy()
@@ -456,6 +426,92 @@ class DeadReckoningVector(VectorWrapper):
             return tuple(sub.scene.obstacles) if sub is not None else ()
         except (AttributeError, gym.error.ResetNeeded):
             return ()
+
+
+_STEP_KEYS = ("t", "pose", "wheel_speeds", "wheel_speeds_cmd", "collision")
+
+
+def _heading_error(th1: float, true_th: float) -> float:
+    """Deduced minus true heading, both in (-pi, pi]: one 2 pi is math.remainder's answer."""
+    e = th1 - true_th
+    if e > PI:
+        e -= TWO_PI
+    elif e <= -PI:
+        e += TWO_PI
+    return e
+
+
+def _integrate_kernel(
+    t,
+    true,
+    measured,
+    commanded,
+    collision,
+    use_commanded,
+    row,
+    k,
+    inv_track,
+    method,
+    pose,
+    prev,
+    distance,
+    error,
+    heading_error,
+    drift,
+):  # pragma: no cover - compiled; the same function runs uncompiled without numba
+    """One step of every env's deduction (see ``DeadReckoningVector._integrate``): the step's
+    record into ``row`` (t, true pose, deduced pose with the heading not yet wrapped, measured
+    and commanded speeds, collision), the errors, the path length. Returns how many deduced
+    headings left (-pi, pi]."""
+    wraps = 0
+    for j in range(t.shape[0]):
+        row[j, 0] = t[j]
+        row[j, 1], row[j, 2], row[j, 3] = true[j, 0], true[j, 1], true[j, 2]
+        row[j, 7], row[j, 8] = measured[j, 0], measured[j, 1]
+        row[j, 9], row[j, 10] = commanded[j, 0], commanded[j, 1]
+        row[j, 11] = 1.0 if collision[j] else 0.0
+        speeds = commanded if use_commanded else measured
+        d_l = speeds[j, 0] * k[j, 0]
+        d_r = speeds[j, 1] * k[j, 1]
+        s = (d_l + d_r) * 0.5
+        dtheta = (d_r - d_l) * inv_track[j]
+        th = pose[j, 2]
+        th1 = th + dtheta
+        if method == 0:  # paper: along the new heading
+            c, sn = math.cos(th1), math.sin(th1)
+        elif method == 1:  # euler
+            c, sn = math.cos(th), math.sin(th)
+        else:  # midpoint, and exact for tiny turns
+            mid = th + 0.5 * dtheta
+            c, sn = math.cos(mid), math.sin(mid)
+        step_x, step_y = s * c, s * sn
+        if method == 3 and abs(dtheta) >= SMALL_TURN:
+            ratio = s / dtheta
+            step_x = ratio * (math.sin(th1) - math.sin(th))
+            step_y = ratio * (math.cos(th) - math.cos(th1))
+        x = pose[j, 0] + step_x
+        y = pose[j, 1] + step_y
+        row[j, 4], row[j, 5], row[j, 6] = x, y, th1
+        if th1 > PI or th1 <= -PI:
+            wraps += 1
+        error[j] = math.hypot(x - true[j, 0], y - true[j, 1])
+        distance[j] += math.hypot(true[j, 0] - prev[j, 0], true[j, 1] - prev[j, 1])
+        e = th1 - true[j, 2]
+        if e > PI:
+            e -= TWO_PI
+        elif e <= -PI:
+            e += TWO_PI
+        heading_error[j] = e
+        drift[j] = error[j] / distance[j] if distance[j] > 0 else 0.0
+    return wraps
+
+
+try:
+    import numba
+
+    _integrate_compiled = numba.njit(cache=True, nogil=True)(_integrate_kernel)
+except ImportError:  # pragma: no cover - numba is a dependency; this keeps the pure path
+    _integrate_compiled = None
 
 
 def _autoreset_mode(env: VectorEnv) -> AutoresetMode:

@@ -23,15 +23,12 @@ def make_fns(limits, **kwargs):
     return [lambda m=m: gym.make("DiffDrive-v0", max_episode_steps=m, **kwargs) for m in limits]
 
 
-def assert_same_trajectory(got, want, obstacles=True):
+def assert_same_trajectory(got, want):
     assert got is not None
     for name in TRAJECTORY_ARRAYS:
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
     for name in ("wheel_radius", "track_width", "method", "source", "bounds"):
         assert getattr(got, name) == getattr(want, name), name
-    if not obstacles:  # the native env has no public per-env scene: pictures lack them
-        assert got.obstacles == ()
-        return
     assert len(got.obstacles) == len(want.obstacles)
     for a, b in zip(got.obstacles, want.obstacles):
         np.testing.assert_array_equal(a, b)
@@ -297,7 +294,7 @@ def test_native_vector_env_with_one_env_equals_single_wrapper(mode):
             if term or trunc:
                 finished += 1
                 want = single.trajectory()
-                assert_same_trajectory(envs.final_trajectory(0), want, obstacles=False)
+                assert_same_trajectory(envs.final_trajectory(0), want)
                 if mode == SAME:
                     assert_same_odometry(info, vinfo["final_info"], 0, f"step {k} (final)")
                     _, info = single.reset()
