@@ -59,8 +59,16 @@ class VectorEnvAdapter(VecEnv):
         parts = []
         for k, env in enumerate(self.vector_envs):
             lo, hi = self._bounds[k], self._bounds[k + 1]
-            seeds = self._seeds[lo:hi]
-            obs, _ = env.reset(seed=None if all(s is None for s in seeds) else list(seeds))
+            seeds, options = self._seeds[lo:hi], self._options[lo:hi]
+            if any(o != options[0] for o in options):
+                raise ValueError(
+                    "the envs of one batched env reset with the same options: set_options() "
+                    f"per env differs within envs {lo}..{hi - 1}"
+                )
+            obs, _ = env.reset(
+                seed=None if all(s is None for s in seeds) else list(seeds),
+                options=dict(options[0]) or None,
+            )
             parts.append(obs)
         self._reset_seeds()
         self._reset_options()
@@ -102,6 +110,18 @@ class VectorEnvAdapter(VecEnv):
             out.append((self.vector_envs[k], i - int(self._bounds[k])))
         return out
 
+    def get_images(self) -> list[Any]:
+        """Every env's frame (vector envs made with ``render_mode="rgb_array"``)."""
+        frames: list[Any] = []
+        for env in self.vector_envs:
+            if env.render_mode != "rgb_array":
+                raise ValueError(
+                    f"get_images needs render_mode='rgb_array', the vector env has "
+                    f"{env.render_mode!r}"
+                )
+            frames.extend(env.render())
+        return frames
+
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         """The attribute of the vector env holding each index (it is shared by its envs)."""
         return [getattr(env.unwrapped, attr_name) for env, _ in self._where(indices)]
@@ -110,9 +130,15 @@ class VectorEnvAdapter(VecEnv):
         raise AttributeError("the batched envs' attributes are shared; set them on the vector env")
 
     def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list:
-        return [
-            getattr(env.unwrapped, method_name)(*args, **kwargs) for env, _ in self._where(indices)
-        ]
+        """Calls the method once on each vector env holding an index (its envs share it), and
+        gives its result for each of those indices."""
+        results: dict[int, Any] = {}
+        out = []
+        for env, _ in self._where(indices):
+            if id(env) not in results:
+                results[id(env)] = getattr(env.unwrapped, method_name)(*args, **kwargs)
+            out.append(results[id(env)])
+        return out
 
     def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
@@ -126,6 +152,11 @@ def make_sb3_vec_env(
     ``num_envs`` an int, or a dict of scene -> number of envs (one native vector env each, in
     that order), e.g. ``{"clutter": 12, "paper": 4}``; ``kwargs`` go to every ``make_vec``.
     """
+    if isinstance(num_envs, dict) and "scene" in kwargs:
+        raise ValueError(
+            "give the scenes as the keys of num_envs (e.g. {'clutter': 12, 'paper': 4}) or as "
+            "scene=..., not both"
+        )
     groups = num_envs if isinstance(num_envs, dict) else {kwargs.pop("scene", "paper"): num_envs}
     envs = [
         gym.make_vec(

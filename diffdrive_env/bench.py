@@ -152,9 +152,10 @@ def main(argv: list[str] | None = None) -> None:
         rates = vector_bench.run(
             args.scene, args.steps, args.rounds, progress=lambda m: print(m, flush=True)
         )
-        print(vector_bench.report(rates))
+        floor = vector_bench.solver_floor(args.scene)
+        print(vector_bench.report(rates, floor))
         if args.plot:
-            vector_bench.plot(rates, args.plot)
+            vector_bench.plot(rates, args.plot, floor)
             print(f"plot: {args.plot}")
         return
     makers = {

@@ -189,6 +189,8 @@ class BatchWorld:
         robot = room.robot
         space = self._space
         space.remove(*room.shapes)
+        for shape in room.shapes:  # pymunk's static body keeps a record of its shapes
+            space.static_body._shapes.pop(shape, None)
         space.remove(robot.shape)
         space.remove(*robot.constraints)
         space.remove(robot.chassis, *robot.wheels, *robot.grounds)

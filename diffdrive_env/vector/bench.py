@@ -10,6 +10,7 @@ ratios), and the dead-reckoning wrapper's share of a batched step.
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 from collections.abc import Callable
@@ -99,11 +100,34 @@ def run(
     return rates
 
 
+def solver_floor(scene: str = "paper", num_envs: int = 64, periods: int = 100) -> float:
+    """Microseconds per robot-step of Chipmunk's solve alone (the substeps of one control
+    period, nothing else) in a batch of ``num_envs``: what no Python batching can remove."""
+    from pymunk._chipmunk import lib
+
+    env = gym.make_vec(
+        "DiffDrive-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", scene=scene
+    )
+    env.reset(seed=0)
+    world = env.unwrapped._world
+    for _ in range(20):
+        env.step(np.full((num_envs, 2), 0.5, np.float32))
+    space, h, substeps = world._space._space, world.h, world.substeps
+    best = math.inf
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(periods * substeps):
+            lib.cpSpaceStep(space, h)
+        best = min(best, (time.perf_counter() - start) / periods / num_envs)
+    env.close()
+    return 1e6 * best
+
+
 def _median_ratio(a: list[float], b: list[float]) -> float:
     return statistics.median(x / y for x, y in zip(a, b))
 
 
-def report(rates: dict[str, list[float]]) -> str:
+def report(rates: dict[str, list[float]], floor_us: float | None = None) -> str:
     """The table: robot-steps/s, us per robot-step, ratios; and the wrapper's share."""
     single, cartpole = rates["DiffDrive-v0"], rates["CartPole-v1"]
     lines = [
@@ -122,10 +146,15 @@ def report(rates: dict[str, list[float]]) -> str:
             bare = name.removesuffix(" + DeadReckoningVector")
             share = statistics.median(b / w - 1 for b, w in zip(rates[bare], rates[name]))
             lines.append(f"DeadReckoningVector on {bare}: {100 * share:+.1f} % of a batched step")
+    if floor_us is not None:
+        lines.append(
+            f"Chipmunk's solve alone (x64, best of 5): {floor_us:.1f} us/robot-step, the floor "
+            "of any batching in Python"
+        )
     return "\n".join(lines)
 
 
-def plot(rates: dict[str, list[float]], path: str) -> None:
+def plot(rates: dict[str, list[float]], path: str, floor_us: float | None = None) -> None:
     """us per robot-step against the number of robots, with the single env and CartPole."""
     import matplotlib
 
@@ -142,6 +171,8 @@ def plot(rates: dict[str, list[float]], path: str) -> None:
         ax.axhline(1e6 / statistics.median(rates[name]), ls=style[1], color=style[0], label=name)
     sync = next(n for n in rates if n.startswith("SyncVectorEnv"))
     ax.axhline(1e6 / statistics.median(rates[sync]), ls="--", color="grey", label=sync)
+    if floor_us is not None:
+        ax.axhline(floor_us, ls="-.", color="green", label="Chipmunk's solve alone (x64)")
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     ax.set_xlabel("robots per batch (num_envs)")

@@ -152,7 +152,7 @@ class DiffDriveVectorEnv(VectorEnv):
         self._started = False
         self._renderer: Any = None
         self._trails: list[list[tuple[float, float]]] = [[] for _ in range(N)]
-        self.render_index = 0  # the env "human" rendering shows
+        self._render_index = 0
 
     # -- reset --------------------------------------------------------------------------------
     def reset(
@@ -186,12 +186,12 @@ class DiffDriveVectorEnv(VectorEnv):
             raise ValueError("the first reset must reset every env (no reset_mask)")
         starts = self._check_starts(options.get("start_pose"))
         slots = [i for i in range(N) if mask[i]]
-        rngs = list(self._rngs)
+        rngs, used = list(self._rngs), list(self._seeds)
         for i in slots:
             if seeds[i] is not None or rngs[i] is None:
-                rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+                rngs[i], used[i] = seeding.np_random(seeds[i])  # refuses a negative seed
         episodes = self._draw(slots, rngs, starts)  # raises before anything changed
-        self._rngs = rngs
+        self._rngs, self._seeds = rngs, used
         self._install(episodes)
         self._started = True
         self._done[mask] = False
@@ -214,6 +214,14 @@ class DiffDriveVectorEnv(VectorEnv):
                 raise ValueError(
                     f"a list of seeds must have one per env: num_envs={N}, got {len(seed)}"
                 )
+            bad = [
+                s
+                for s in seed
+                if s is not None
+                and (isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)))
+            ]
+            if bad:
+                raise ValueError(f"seeds must be integers or None, got {bad!r} in {seed!r}")
             return [None if s is None else int(s) for s in seed]
         raise ValueError(f"seed must be None, an int or a list of {N} seeds, got {seed!r}")
 
@@ -300,6 +308,8 @@ class DiffDriveVectorEnv(VectorEnv):
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if self.closed:
+            raise gym.error.ClosedEnvironmentError("step() called after close()")
         if not self._started:
             raise gym.error.ResetNeeded("step() called before reset(): call envs.reset() first")
         N = self.num_envs
@@ -531,11 +541,28 @@ class DiffDriveVectorEnv(VectorEnv):
             _dt=self._dt,
         )
 
+    @property
+    def render_index(self) -> int:
+        """The env ``render_mode="human"`` shows (0 unless set)."""
+        return self._render_index
+
+    @render_index.setter
+    def render_index(self, i: int) -> None:
+        if (
+            isinstance(i, bool)
+            or not isinstance(i, (int, np.integer))
+            or not 0 <= i < self.num_envs
+        ):
+            raise ValueError(f"render_index must be an env index 0..{self.num_envs - 1}, got {i!r}")
+        self._render_index = int(i)
+
     def render_env(self, i: int) -> np.ndarray | None:
         """Env ``i``'s frame (``rgb_array``), or show it (``human``)."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode: pass render_mode='rgb_array'")
             return None
+        if self.closed:
+            raise gym.error.ClosedEnvironmentError("render() called after close()")
         if not self._started:
             raise gym.error.ResetNeeded("render() called before reset(): call envs.reset() first")
         if not 0 <= i < self.num_envs:

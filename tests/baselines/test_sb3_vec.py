@@ -96,3 +96,15 @@ def test_ppo_learns_on_the_batched_env():
     first, last = log[0][0], log[-1][0]
     assert last > first + 5, log
     assert max(e for _, e in log[-3:] if e is not None) > 0.3, log
+
+
+def test_options_images_and_clear_errors():
+    venv = make_sb3_vec_env(2, scene="empty", render_mode="rgb_array")
+    venv.set_options({"start_pose": [1.0, -1.0, 0.5]})
+    venv.reset()
+    np.testing.assert_allclose(venv.vector_envs[0].unwrapped._poses[:, :2], [[1, -1]] * 2)
+    frames = venv.get_images()
+    assert len(frames) == 2 and frames[0].ndim == 3
+    with pytest.raises(ValueError, match="not both"):
+        make_sb3_vec_env({"clutter": 2}, scene="paper")
+    assert venv.env_method("scene", 0, indices=[0, 1])[0] is venv.env_method("scene", 0)[1]

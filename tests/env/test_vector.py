@@ -278,3 +278,34 @@ def test_render_every_env_and_one():
     with pytest.raises(ValueError, match="out of range"):
         venv.unwrapped.render_env(2)
     venv.close()
+
+
+def test_rebuilt_rooms_leave_nothing_behind():
+    """Thousands of autoresets in one space: bodies, shapes, constraints and pymunk's record of
+    the static body's shapes stay as many as one episode's."""
+    venv = make_native(4, scene="clutter", max_episode_steps=2)
+    venv.reset(seed=0)
+    space = venv.unwrapped._world._space
+    sizes = []
+    for t in range(600):
+        venv.step(np.zeros((4, 2)))
+        if t in (10, 599):
+            sizes.append(
+                (len(space.bodies), len(space.constraints), len(space.static_body.shapes))
+            )
+    (bodies, constraints, static), (bodies_end, constraints_end, static_end) = sizes
+    assert (bodies_end, constraints_end) == (bodies, constraints) == (20, 24)
+    assert static_end < 2 * static  # clutter layouts differ in size; they do not pile up
+
+
+def test_more_bad_inputs():
+    venv = make_native(3)
+    for seeds in ([1, 1.7, 2], [True, False, True], ["1", "2", "3"]):
+        with pytest.raises(ValueError, match="seeds must be integers"):
+            venv.reset(seed=seeds)
+    venv.reset(seed=1)
+    with pytest.raises(ValueError, match="render_index"):
+        venv.unwrapped.render_index = 3
+    venv.close()
+    with pytest.raises(gym.error.ClosedEnvironmentError):
+        venv.step(np.zeros((3, 2)))
