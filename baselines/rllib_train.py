@@ -38,6 +38,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from diffdrive_env.cli_types import non_negative_int, positive_int
+
 INSTALL = (
     'pip install torch==2.13.0 -e ".[rllib]" in its own venv (ray[rllib] pins gymnasium 1.2.2)'
 )
@@ -293,26 +295,6 @@ def rllib_deterministic_action(module: Any, action_space: gym.spaces.Box, obs: n
 # -- the command line ---------------------------------------------------------------------------
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text.replace("_", "").replace(",", ""))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``diffdrive-train --backend rllib`` (ignored by the sb3 backend)."""
     cfg = RLlibConfig()
@@ -322,14 +304,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--env-runners",
-        type=_non_negative,
+        type=non_negative_int,
         default=cfg.env_runners,
         help="RLlib env runners (Ray actors, 1 CPU each) sampling in parallel over the cluster;"
         " 0 samples in this process",
     )
     group.add_argument(
         "--envs-per-runner",
-        type=_positive,
+        type=positive_int,
         default=cfg.envs_per_runner,
         help="environments each env runner steps as one vector env (batched inference)",
     )
@@ -342,15 +324,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--train-batch",
-        type=_positive,
+        type=positive_int,
         default=cfg.train_batch,
         help="transitions per PPO update, over all env runners; --timesteps rounds up to it",
     )
     group.add_argument(
-        "--minibatch", type=_positive, default=cfg.minibatch, help="SGD minibatch size"
+        "--minibatch", type=positive_int, default=cfg.minibatch, help="SGD minibatch size"
     )
     group.add_argument(
-        "--epochs", type=_positive, default=cfg.epochs, help="SGD passes over each batch"
+        "--epochs", type=positive_int, default=cfg.epochs, help="SGD passes over each batch"
     )
     group.add_argument("--lr", type=float, default=cfg.learning_rate, help="learning rate")
     group.add_argument(
@@ -362,7 +344,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--num-cpus",
-        type=_positive,
+        type=positive_int,
         default=None,
         help="CPUs of the local cluster (without --address); default: one per env runner, so "
         "that a shared machine is not taken over",

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines import rllib_train
+from diffdrive_env.cli_types import non_negative_int, positive_int
 
 PROG = "python -m baselines.sweep"
 
@@ -51,33 +52,33 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--timesteps",
-        type=rllib_train._positive,
+        type=positive_int,
         default=100_000,
         help="environment steps per trial, rounded up to whole train batches",
     )
     parser.add_argument(
         "--env-runners",
-        type=rllib_train._non_negative,
+        type=non_negative_int,
         default=1,
         help="env runners per trial (0: the trial samples itself)",
     )
     parser.add_argument(
         "--envs-per-runner",
-        type=rllib_train._positive,
+        type=positive_int,
         default=cfg.envs_per_runner,
         help="environments each env runner steps as one vector env",
     )
     parser.add_argument(
         "--train-batch",
-        type=rllib_train._positive,
+        type=positive_int,
         default=cfg.train_batch,
         help="transitions per PPO update, over a trial's env runners",
     )
     parser.add_argument(
-        "--minibatch", type=rllib_train._positive, default=cfg.minibatch, help="SGD minibatch"
+        "--minibatch", type=positive_int, default=cfg.minibatch, help="SGD minibatch"
     )
     parser.add_argument(
-        "--epochs", type=rllib_train._positive, default=cfg.epochs, help="SGD passes per batch"
+        "--epochs", type=positive_int, default=cfg.epochs, help="SGD passes per batch"
     )
     parser.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder")
     parser.add_argument(
@@ -87,7 +88,7 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--num-cpus",
-        type=rllib_train._positive,
+        type=positive_int,
         default=2,
         help="CPUs of the local cluster (without --address)",
     )

@@ -294,6 +294,28 @@ def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: 
     return venv
 
 
+def make_ppo(cfg: PPOConfig, venv: Any, seed: int) -> Any:
+    """SB3 PPO with every hyperparameter of ``cfg`` (the trainer's and train_bench's)."""
+    from stable_baselines3 import PPO
+
+    return PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=cfg.n_steps,
+        batch_size=cfg.batch_size,
+        n_epochs=cfg.n_epochs,
+        learning_rate=cfg.learning_rate,
+        gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range,
+        ent_coef=cfg.ent_coef,
+        policy_kwargs={"net_arch": list(cfg.net_arch)},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
 def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
     cfg = PPOConfig()
     parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=_HelpFormatter)
@@ -484,22 +506,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     venv = training_envs(cfg, args.task, num_envs, vec_env, args.seed)
     eval_env = DummyVecEnv([_env_factory(scene, env_id) for scene in ("clutter", "paper")])
     eval_env.seed(TRAIN_SEED_STRIDE * args.seed + 500)
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=cfg.n_steps,
-        batch_size=cfg.batch_size,
-        n_epochs=cfg.n_epochs,
-        learning_rate=cfg.learning_rate,
-        gamma=cfg.gamma,
-        gae_lambda=cfg.gae_lambda,
-        clip_range=cfg.clip_range,
-        ent_coef=cfg.ent_coef,
-        policy_kwargs={"net_arch": list(cfg.net_arch)},
-        seed=args.seed,
-        device="cpu",
-        verbose=0,
-    )
+    model = make_ppo(cfg, venv, args.seed)
     start = time.perf_counter()
     warm = None
     if args.task == "nav":

@@ -47,21 +47,12 @@ def _make(kind: str, num_envs: int, seed: int):
 def timesteps_per_second(kind: str, num_envs: int, timesteps: int, seed: int) -> float:
     """One ``learn`` of ``timesteps`` on a fresh model; timesteps/s of the whole call."""
     import torch
-    from stable_baselines3 import PPO
+
+    from baselines import train
 
     torch.set_num_threads(1)
     cfg, venv = _make(kind, num_envs, seed)
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=cfg.n_steps,
-        batch_size=cfg.batch_size,
-        n_epochs=cfg.n_epochs,
-        learning_rate=cfg.learning_rate,
-        policy_kwargs={"net_arch": list(cfg.net_arch)},
-        seed=seed,
-        device="cpu",
-    )
+    model = train.make_ppo(cfg, venv, seed)
     start = time.perf_counter()
     model.learn(total_timesteps=timesteps)
     rate = model.num_timesteps / (time.perf_counter() - start)

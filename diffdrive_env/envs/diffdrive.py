@@ -110,12 +110,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         preset: str = "default",
         **overrides: Any,
     ):
-        if not isinstance(scene, str) or scene not in SCENES:
-            raise ValueError(f"unknown scene {scene!r}; allowed: {list(SCENES)}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"unknown render_mode {render_mode!r}; allowed: {self.metadata['render_modes']}"
-            )
+        check_scene_and_render_mode(scene, render_mode, self.metadata["render_modes"])
         self.config: EnvConfig = make_config(preset, **overrides)
         self._init_args = {"scene": scene, "preset": preset, **overrides}
         self.scene_name = scene
@@ -364,6 +359,14 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
 
 
 REWARD_TERMS = DiffDriveEnv.reward_terms
+
+
+def check_scene_and_render_mode(scene: Any, render_mode: Any, render_modes: list[str]) -> None:
+    """ValueError naming what is allowed, for an unknown scene or render mode."""
+    if not isinstance(scene, str) or scene not in SCENES:
+        raise ValueError(f"unknown scene {scene!r}; allowed: {list(SCENES)}")
+    if render_mode is not None and render_mode not in render_modes:
+        raise ValueError(f"unknown render_mode {render_mode!r}; allowed: {render_modes}")
 
 
 def draw_episode(

@@ -13,8 +13,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from diffdrive_env.config import EnvConfig, make_config
-from diffdrive_env.envs.diffdrive import DiffDriveEnv, _validate_pose, draw_episode, robot_info
-from diffdrive_env.sim.scenes import ARENA_BOUNDS, SCENES, free_space_grid, wall_boxes
+from diffdrive_env.envs.diffdrive import (
+    DiffDriveEnv,
+    _validate_pose,
+    check_scene_and_render_mode,
+    draw_episode,
+    robot_info,
+)
+from diffdrive_env.sim.scenes import ARENA_BOUNDS, free_space_grid, wall_boxes
 from diffdrive_env.sim.sensors import (
     EdgeTable,
     RangeSensor,
@@ -106,12 +112,7 @@ class DiffDriveVectorEnv(VectorEnv):
             raise ValueError(
                 f"unknown autoreset_mode {autoreset_mode!r}; allowed: {[m.value for m in _MODES]}"
             ) from None
-        if not isinstance(scene, str) or scene not in SCENES:
-            raise ValueError(f"unknown scene {scene!r}; allowed: {list(SCENES)}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"unknown render_mode {render_mode!r}; allowed: {self.metadata['render_modes']}"
-            )
+        check_scene_and_render_mode(scene, render_mode, self.metadata["render_modes"])
         self.config: EnvConfig = make_config(preset, **overrides)
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps
