@@ -300,7 +300,17 @@ def _end_group(process: subprocess.Popen) -> None:
 @pytest.mark.slow
 def test_a_two_node_cluster_joined_by_address_equals_the_local_backend(tmp_path, two_node_cluster):
     _quick(tmp_path / "local", "--workers", "2")
-    _quick(tmp_path / "ray", "--backend", "ray", "--address", two_node_cluster)
+    # Submitted from a process of its own, as a user does: a process that already ran (and
+    # shut down) a local Ray cluster keeps some of Ray's state and hung joining this one in CI.
+    # fmt: off
+    command = [
+        sys.executable, "-c", "import sys; from baselines.benchmark.cli import main; "
+        "sys.exit(main(sys.argv[1:]))", "--protocol", "v0", "--quick", "--no-progress",
+        "--out", str(tmp_path / "ray"), "--backend", "ray", "--address", two_node_cluster,
+    ]
+    # fmt: on
+    run = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
     _assert_same_run(tmp_path / "local", tmp_path / "ray")
     board = json.loads((tmp_path / "ray" / "leaderboard.json").read_text())
     assert board["controllers"]["scripted"]["success_fraction"] == 1.0
