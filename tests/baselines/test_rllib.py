@@ -69,7 +69,8 @@ def test_missing_rllib_extra_is_one_clear_line(absent, monkeypatch, capsys, tmp_
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err
-    assert err.startswith("diffdrive-train: --backend rllib needs ray[rllib]")
+    assert err.startswith("diffdrive-train: --backend rllib needs ")  # torch too, if missing
+    assert "ray[rllib]" in err
     assert '".[rllib]"' in err and "gymnasium 1.2.2" in err
     assert not (tmp_path / "r").exists()
 
