@@ -9,3 +9,32 @@ def test_bench_reports_ratio_and_breakdown(capsys):
     assert "ratio to CartPole-v1" in out
     for part in ("physics (world.step", "batched ray cast", "one pymunk query each", "env.step"):
         assert part in out, part
+
+
+def test_vector_bench_reports_every_configuration_and_draws(tmp_path):
+    from diffdrive_env.vector import bench
+
+    rates = bench.run("empty", robot_steps=40, rounds=1, sizes=(1, 2))
+    assert set(rates) == {
+        "CartPole-v1",
+        "DiffDrive-v0",
+        f"SyncVectorEnv x{bench.SYNC_SIZE}",
+        "native x1",
+        "native x1 + DeadReckoningVector",
+        "native x2",
+        "native x2 + DeadReckoningVector",
+    }
+    assert all(len(v) == 1 and v[0] > 0 for v in rates.values())
+    text = bench.report(rates, floor_us=12.5)
+    assert "x DiffDrive-v0" in text and "DeadReckoningVector on native x2" in text
+    assert "12.5 us/robot-step" in text
+    bench.plot(rates, str(tmp_path / "scaling.png"), floor_us=12.5)
+    assert (tmp_path / "scaling.png").stat().st_size > 10_000
+
+
+def test_vector_option_needs_no_plot_and_plot_needs_vector(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit):
+        main(["--plot", "x.png"])
+    assert "--plot goes with --vector" in capsys.readouterr().err
