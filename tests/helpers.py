@@ -1,6 +1,9 @@
-"""Shared helpers for the tests: rollouts with recorded info."""
+"""Shared helpers for the tests: rollouts with recorded info, process checks."""
 
 from __future__ import annotations
+
+import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -32,3 +35,17 @@ def path_length(poses: np.ndarray) -> np.ndarray:
     """Cumulative path length (N,) of an (N, 3) pose array."""
     steps = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)
     return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def process_gone(pid: int, wait_s: float = 3.0) -> bool:
+    """Whether the process has ended within wait_s (a zombie not yet reaped counts as ended)."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return True
+        if state in ("Z", "X"):
+            return True
+        time.sleep(0.1)
+    return False

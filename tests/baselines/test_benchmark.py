@@ -19,6 +19,7 @@ from baselines.benchmark import (
 )
 from baselines.benchmark.controllers import folder_name
 from baselines.benchmark.protocol import episode_tasks
+from tests.helpers import process_gone
 
 ROOT = Path(__file__).parents[2]
 SMALL = {**PROTOCOL_V0, "version": "test", "seeds": [0, 1], "episode_steps": 150}
@@ -246,21 +247,7 @@ def test_controllers_cannot_signal_the_run_cheat_forge_or_leave_processes(tmp_pa
     complex_ = entries[f"{FAULTY}:ComplexAction"]["failures"]
     assert all("dtype complex128" in f["reason"] for f in complex_)
     for pid in map(int, pidfile.read_text().split()):  # the children died with their workers
-        assert _gone(pid), f"process {pid} outlived the run"
-
-
-def _gone(pid: int, wait_s: float = 3.0) -> bool:
-    """Whether the process has ended (a zombie not yet reaped by init counts as ended)."""
-    deadline = time.monotonic() + wait_s
-    while time.monotonic() < deadline:
-        try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except (FileNotFoundError, ProcessLookupError):
-            return True
-        if state in ("Z", "X"):
-            return True
-        time.sleep(0.1)
-    return False
+        assert process_gone(pid), f"process {pid} outlived the run"
 
 
 def test_controller_folder_names_are_unique_per_spec():

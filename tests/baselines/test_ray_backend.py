@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from baselines.benchmark import PROTOCOL_V0, main, ray_backend, run_benchmark
+from tests.helpers import process_gone
 
 try:
     import ray  # noqa: F401
@@ -179,21 +180,7 @@ def test_on_ray_a_node_with_other_versions_fails_its_episodes_and_no_process_out
     (failure,) = other["controllers"]["scripted"]["failures"]
     assert "the benchmark has" in failure["reason"] and "'numpy': '0.0'" in failure["reason"]
     for pid in map(int, pidfile.read_text().split()):  # ended with the cluster's workers
-        assert _gone(pid, 15.0), f"process {pid} outlived the run"
-
-
-def _gone(pid: int, wait_s: float) -> bool:
-    """Whether the process has ended (a zombie counts as ended)."""
-    deadline = time.monotonic() + wait_s
-    while time.monotonic() < deadline:
-        try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except (FileNotFoundError, ProcessLookupError):
-            return True
-        if state in ("Z", "X"):
-            return True
-        time.sleep(0.2)
-    return False
+        assert process_gone(pid, 15.0), f"process {pid} outlived the run"
 
 
 @needs_ray
