@@ -23,6 +23,7 @@ register(
 register(
     id="DiffDriveNav-v0",
     entry_point="diffdrive_env.envs.nav:DiffDriveNavEnv",
+    vector_entry_point="diffdrive_env.vector.nav:DiffDriveNavVectorEnv",
     max_episode_steps=1500,
 )
 

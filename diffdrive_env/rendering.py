@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -16,7 +17,10 @@ import numpy as np
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, WALL_THICKNESS
 
 if TYPE_CHECKING:
-    from diffdrive_env.envs.diffdrive import DiffDriveEnv
+    from diffdrive_env.config import RobotConfig
+    from diffdrive_env.sim.fleet import FloorPatch
+    from diffdrive_env.sim.sensors import RangeSensor
+    from diffdrive_env.tasks.base import GoalsView
 
 PIXELS_PER_METRE = 100
 MARGIN = 0.3  # [m] around the arena, room for the walls
@@ -44,6 +48,30 @@ Color = tuple[int, int, int]
 Point = tuple[float, float]
 ON_WALL = (245, 245, 245)  # captions and the scale bar, drawn on the dark wall bands
 SCALE_BAR = 1.0  # [m]
+
+
+@dataclass(frozen=True)
+class RenderView:
+    """Everything a picture of one env shows: a snapshot the envs fill (``render_view()`` of
+    ``DiffDriveEnv``, ``render_view(i)`` of the batched envs), so that the renderer never reads
+    an env's private state."""
+
+    scene_name: str
+    preset: str | None
+    floor: tuple[FloorPatch, ...]
+    walls: list[np.ndarray]
+    obstacles: tuple[np.ndarray, ...]
+    pose: tuple[float, float, float]  # true [x, y, theta]
+    robot: RobotConfig  # the episode's (nominal sizes, drawn errors)
+    actual_track: float  # [m]
+    sensor: RangeSensor
+    touching: bool  # in contact with a wall or an obstacle now
+    trail: list[tuple[float, float]]  # the true path so far
+    t: float  # [s] simulated time
+    trails: dict[str, tuple[list[tuple[float, float]], tuple[int, int, int]]] = field(
+        default_factory=dict
+    )  # extra paths (set_trail: the deduced one, say)
+    goals: GoalsView | None = None
 
 
 def _pct(e: float) -> str:
@@ -105,11 +133,7 @@ def render_frame(env: Any, backend: str | None = None) -> np.ndarray:
         raise ValueError(f"render_frame needs render_mode='rgb_array', not {base.render_mode!r}")
     if backend is None:
         backend = "pygame" if pygame_available() else "matplotlib"
-    renderer = base._renderer
-    if renderer is None or renderer.backend != backend:
-        if renderer is not None:
-            renderer.close()
-        base._renderer = Renderer("rgb_array", base.metadata["render_fps"], backend=backend)
+    base.render_backend = backend
     return env.render()
 
 
@@ -291,11 +315,11 @@ class Renderer:
             (self.origin[1] - y) * PIXELS_PER_METRE,
         )
 
-    def draw(self, env: DiffDriveEnv) -> np.ndarray | None:
+    def draw(self, view: RenderView) -> np.ndarray | None:
+        """Draw ``view``: show it (``human``) or return its RGB array (``rgb_array``)."""
         canvas, pt = self.canvas, self._pt
-        world = env.world
         canvas.fill(FLOOR)
-        for patch in world.floor:
+        for patch in view.floor:
             radius = round(patch.radius * PIXELS_PER_METRE)
             canvas.circle(PATCH_COLORS[patch.kind], pt(patch.x, patch.y), radius)
         x0, y0, x1, y1 = ARENA_BOUNDS
@@ -303,16 +327,15 @@ class Renderer:
             canvas.line(GRID, pt(gx, y0), pt(gx, y1))
         for gy in range(math.ceil(y0), math.floor(y1) + 1):
             canvas.line(GRID, pt(x0, gy), pt(x1, gy))
-        for wall in world.walls:
+        for wall in view.walls:
             canvas.polygon(WALL, [pt(*v) for v in wall])
-        for poly in world.scene.obstacles:
+        for poly in view.obstacles:
             pts = [pt(*v) for v in poly]
             canvas.polygon(OBSTACLE, pts)
             canvas.polygon(OBSTACLE_EDGE, pts, 2)
 
-        robot = world.robot
-        x, y, th = robot.pose
-        sensor = world.sensor
+        x, y, th = view.pose
+        sensor = view.sensor
         ranges = sensor.cast(x, y, th)
         sx, sy = sensor.origin(x, y, th)
         for a, r in zip(sensor.angles, ranges):
@@ -322,16 +345,17 @@ class Renderer:
                 canvas.circle(RAY, pt(*end), 3)
 
         legend: list[tuple[str, Color]] = [("true path", TRUE_TRAIL)]
-        self._polyline(env._trail, TRUE_TRAIL, 3)
-        for name, (points, color) in env.trails.items():
+        self._polyline(view.trail, TRUE_TRAIL, 3)
+        for name, (points, color) in view.trails.items():
             self._polyline(points, color, 2)
             legend.append((name, color))
-        patches = {patch.kind: patch.friction for patch in world.floor}
+        patches = {patch.kind: patch.friction for patch in view.floor}
         for kind, mu in sorted(patches.items()):
             legend.append((f"{kind} floor, mu {mu:g}", PATCH_COLORS[kind]))
 
-        self._goals(env, legend)
-        cfg = robot.cfg
+        if view.goals is not None:
+            self._goals(view.goals, legend)
+        cfg = view.robot
         c, s = math.cos(th), math.sin(th)
 
         def body_pt(bx: float, by: float) -> Point:
@@ -339,12 +363,12 @@ class Renderer:
 
         hl, hw = cfg.chassis_length / 2, cfg.chassis_width / 2
         chassis = [body_pt(-hl, -hw), body_pt(hl, -hw), body_pt(hl, hw), body_pt(-hl, hw)]
-        touching = world._contacts > 0
+        touching = view.touching
         canvas.polygon(ROBOT, chassis)
         canvas.polygon(CONTACT if touching else WHEEL, chassis, 3 if touching else 1)
         r = cfg.wheel_radius
         for side in (-1, 1):
-            wy = side * robot.actual_track / 2
+            wy = side * view.actual_track / 2
             wheel = [
                 body_pt(-r, wy - 0.015),
                 body_pt(r, wy - 0.015),
@@ -355,8 +379,8 @@ class Renderer:
         canvas.line((255, 255, 255), body_pt(0, 0), body_pt(hl, 0), 3)
         canvas.circle((255, 255, 255), body_pt(0, 0), 3)
 
-        self._legend(env, legend)
-        self._wall_captions(env)
+        self._legend(view, legend)
+        self._wall_captions(view)
         if self.mode == "human":
             self.window.blit(self.surface, (0, 0))
             self.pg.event.pump()
@@ -365,25 +389,21 @@ class Renderer:
             return None
         return canvas.rgb()
 
-    def _goals(self, env: DiffDriveEnv, legend: list[tuple[str, Color]]) -> None:
+    def _goals(self, view: GoalsView, legend: list[tuple[str, Color]]) -> None:
         """DiffDriveNav-v0's goals: done ones small (hit green, missed red), the current one
         as a ring of the arrival tolerance, and where the robot's odometry believes it is."""
-        goals = getattr(env, "goals", None)
-        if goals is None:
-            return
         canvas, pt = self.canvas, self._pt
-        hits = {a["goal"]: a["hit"] for a in env.arrivals}
-        for i, (gx, gy) in enumerate(goals):
-            if i < env._goal_index:
-                canvas.circle(TRUE_TRAIL if hits.get(i) else CONTACT, pt(gx, gy), 5)
-            elif i == env._goal_index:
-                radius = max(3, round(env.arrival_tolerance * PIXELS_PER_METRE))
+        for i, (gx, gy) in enumerate(view.goals):
+            if i < view.index:
+                canvas.circle(TRUE_TRAIL if view.hits.get(i) else CONTACT, pt(gx, gy), 5)
+            elif i == view.index:
+                radius = max(3, round(view.arrival_tolerance * PIXELS_PER_METRE))
                 canvas.circle(GOAL, pt(gx, gy), radius)
                 canvas.circle(FLOOR, pt(gx, gy), max(1, radius - 3))
                 canvas.circle(GOAL, pt(gx, gy), 3)
             else:
                 canvas.circle(GOAL_LATER, pt(gx, gy), 4)
-        ox, oy, oth = env.odometry_pose
+        ox, oy, oth = view.odometry_pose
         tip = (ox + 0.2 * math.cos(oth), oy + 0.2 * math.sin(oth))
         canvas.line(ODOMETRY, pt(ox, oy), pt(*tip), 3)
         canvas.circle(ODOMETRY, pt(ox, oy), 5)
@@ -393,11 +413,11 @@ class Renderer:
         if len(points) >= 2:
             self.canvas.lines(color, [self._pt(px, py) for px, py in points], width)
 
-    def _legend(self, env: DiffDriveEnv, entries: list[tuple[str, Color]]) -> None:
+    def _legend(self, view: RenderView, entries: list[tuple[str, Color]]) -> None:
         """The scene and time, then the entries, in rows that wrap at the picture's width."""
         row = int(HEADER * PIXELS_PER_METRE) // 2 - 4
         top = row // 2 + 4
-        info = f"{env.scene_name} scene, t = {env._steps * env._dt:.1f} s"
+        info = f"{view.scene_name} scene, t = {view.t:.1f} s"
         indent = 12 + self.canvas.text(info, (12, top - 6), TEXT) + 24
         x = indent
         for name, color in entries:
@@ -408,11 +428,10 @@ class Renderer:
             width = self.canvas.text(name, (x + 30, top - 6), TEXT)
             x += 40 + width
 
-    def _wall_captions(self, env: DiffDriveEnv) -> None:
+    def _wall_captions(self, view: RenderView) -> None:
         """On the dark wall bands: which robot (top wall), and a scale bar (bottom wall)."""
         x0, y0, x1, y1 = ARENA_BOUNDS
-        preset = getattr(env, "_init_args", {}).get("preset")
-        caption = robot_caption(preset, env.world.robot.cfg)
+        caption = robot_caption(view.preset, view.robot)
         left, top = self.to_px(x0 - WALL_THICKNESS, y1 + WALL_THICKNESS)
         self.canvas.text(caption, (left + 8, top + 2), ON_WALL)
         # the bar: SCALE_BAR metres with end ticks, centred in the bottom wall's band

@@ -14,10 +14,24 @@ from gymnasium.error import ResetNeeded
 
 from diffdrive_env.config import EnvConfig, make_config
 from diffdrive_env.envs.checks import check_actions
+from diffdrive_env.envs.core import (
+    env_info,
+    observation_bounds,
+    robot_info,
+    step_info,
+    write_observations,
+)
 from diffdrive_env.sim.fleet import FloorPatch, draw_floor, draw_robot
 from diffdrive_env.sim.robot import Robot
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, SCENES, Scene, build_scene
+from diffdrive_env.sim.sensors import Encoders, add_noise_many
 from diffdrive_env.sim.world import World
+from diffdrive_env.tasks import EpisodeStart, RoamTask, StepInput, Task
+
+_ROW = np.zeros(1, dtype=np.intp)  # the single env is row 0 of its task's arrays
+_ONE = np.ones(1, dtype=bool)
+_FRESH = np.ones(1, dtype=bool)
+_STEPPED = np.zeros(1, dtype=bool)
 
 
 class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -104,7 +118,8 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
-    reward_terms: tuple[str, ...] = ("progress", "collision", "spin", "jerk")
+    reward_terms: tuple[str, ...] = RoamTask.reward_terms
+    env_id = "DiffDrive-v0"
 
     def __init__(
         self,
@@ -113,22 +128,39 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         preset: str = "default",
         **overrides: Any,
     ):
+        self._setup(render_mode, scene, preset, overrides, {})
+
+    def _setup(
+        self,
+        render_mode: str | None,
+        scene: str,
+        preset: str,
+        overrides: dict[str, Any],
+        task_args: dict[str, Any],
+    ) -> None:
         check_scene_and_render_mode(scene, render_mode, self.metadata["render_modes"])
         self.config: EnvConfig = make_config(preset, **overrides)
-        self._init_args = {"scene": scene, "preset": preset, **overrides}
+        self.task: Task = self._make_task(self.config, overrides)
+        self._init_args = {"scene": scene, "preset": preset, **overrides, **task_args}
         self.scene_name = scene
+        self.preset = preset
         self.render_mode = render_mode
         self.arena_bounds = ARENA_BOUNDS
-        n = self.config.sensor.num_rays
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        low = np.concatenate([np.zeros(n), -np.ones(2)]).astype(np.float32)
-        self.observation_space = spaces.Box(low, np.ones(n + 2, np.float32), dtype=np.float32)
+        low, high = observation_bounds(self.config.sensor.num_rays, self.task)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._max_speed = self.config.robot.max_wheel_speed
         self._dt = self.config.sim.dt
         self._world: World | None = None
         self._renderer: Any = None
+        # "pygame" or "matplotlib" (rgb_array only); set by rendering.render_frame
+        self.render_backend = "pygame"
         self.trails: dict[str, tuple[list[tuple[float, float]], tuple[int, int, int]]] = {}
         self._replay: dict[str, Any] | None = None
+
+    def _make_task(self, config: EnvConfig, overrides: dict[str, Any]) -> Task:
+        RoamTask.check_overrides(overrides, self.env_id)
+        return RoamTask(1, config)
 
     # -- public accessors ---------------------------------------------------------------------
     @property
@@ -161,7 +193,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: ['start_pose']")
         if "start_pose" in options:
-            _validate_pose(options["start_pose"])
+            validate_pose(options["start_pose"])
         # A refused reset (a start pose in an obstacle, say) leaves the env exactly as it was:
         # the episode it was running, its generator's state and its replay record.
         saved = dict(self.__dict__)
@@ -189,16 +221,15 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         self.episode_config = cfg
         self._world = World(cfg, scene, start, floor)
+        self._encoders = Encoders(cfg.encoder)
         self._steps = 0
-        self._last_action = (0.0, 0.0)
         self._pose = self._world.robot.pose
         self.trails = {}
         self._trail = [self._pose[:2]]
-        self._task_reset()
-        obs = self._observe(0.0, 0.0)
-        zero = np.zeros(2)
-        info = self._info(zero, zero, False, dict.fromkeys(self.reward_terms, 0.0))
-        self._task_info(info)
+        self.task.reset(0, EpisodeStart(self._pose, scene, cfg, self.np_random))
+        zero = np.zeros((1, 2))
+        obs = self._observe(zero)
+        info = self._info(zero, zero, False, dict.fromkeys(self.reward_terms, 0.0), _FRESH)
         info["robot"] = self._robot_info()
         if self.render_mode == "human":
             self.render()
@@ -225,83 +256,59 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         cmd_l, cmd_r = a_l * self._max_speed, a_r * self._max_speed
 
         world = self._world
-        x0, y0, th0 = self._pose
+        prev = self._pose
         collision = world.step(cmd_l, cmd_r)
         self._steps += 1
         robot = world.robot
         pose = robot.pose
         self._pose = pose
         self._trail.append(pose[:2])
-        wl, wr = world.encoders.measure(robot.angle_l, robot.angle_r, self._dt, self.np_random)
-
-        rewards, terminated = self._task_step((x0, y0, th0), (a_l, a_r), collision, (wl, wr))
-        reward = 0.0
-        for term in rewards.values():  # in order, plainly: sum() is compensated on Python 3.12+
-            reward += term
-        obs = self._observe(wl, wr)
-        info = self._info(np.array((wl, wr)), np.array((cmd_l, cmd_r)), collision, rewards)
-        self._task_info(info)
+        angles = np.array(((robot.angle_l, robot.angle_r),))
+        measured = self._encoders.measure_many(angles, self._dt, [self.np_random], _ONE)
+        step = StepInput(
+            prev_pose=np.array((prev,)),
+            pose=np.array((pose,)),
+            action=np.array(((a_l, a_r),)),
+            collision=np.array((collision,)),
+            measured=measured,
+            t=np.array((self._steps * self._dt,)),
+        )
+        rewards, reward, terminated = self.task.step(_ROW, step)
+        obs = self._observe(measured)
+        info = self._info(measured, np.array(((cmd_l, cmd_r),)), collision, rewards, _STEPPED)
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), terminated, False, info
+        return obs, float(reward[0]), bool(terminated[0]), False, info
 
-    # -- the task: roaming (DiffDriveNav-v0 overrides these three) ------------------------------
-    def _task_reset(self) -> None:
-        """Set up a new episode's task: after the world exists, before the first observation."""
-
-    def _task_step(
-        self,
-        prev: tuple[float, float, float],
-        action: tuple[float, float],
-        collision: bool,
-        measured: tuple[float, float],
-    ) -> tuple[dict[str, float], bool]:
-        """The named reward terms of one step and whether the episode terminates."""
-        x0, y0, th0 = prev
-        pose = self._pose
-        rcfg = self.config.reward
-        turn = pose[2] - th0
-        turn = (turn + math.pi) % (2 * math.pi) - math.pi
-        mid = th0 + turn / 2
-        forward = (pose[0] - x0) * math.cos(mid) + (pose[1] - y0) * math.sin(mid)
-        a_l, a_r = action
-        d_l, d_r = a_l - self._last_action[0], a_r - self._last_action[1]
-        jerk = d_l * d_l + d_r * d_r  # products, not ** 2: the batched env's numpy gives the same
-        self._last_action = action
-        rewards = {
-            "progress": rcfg.progress_weight * forward,
-            "collision": -rcfg.collision_penalty if collision else 0.0,
-            "spin": -rcfg.spin_penalty * abs(turn),
-            "jerk": -rcfg.jerk_penalty * jerk,
-        }
-        return rewards, bool(collision and rcfg.terminate_on_collision)
-
-    def _task_info(self, info: dict[str, Any]) -> None:
-        """Add the task's entries to a reset's or step's info."""
-
-    def _observe(self, wl: float, wr: float) -> np.ndarray:
+    def _observe(self, measured: np.ndarray) -> np.ndarray:
         x, y, th = self._pose
-        ranges = self._world.sensor.read(x, y, th, self.np_random)
-        obs = np.empty(ranges.shape[0] + 2, dtype=np.float32)
-        obs[:-2] = ranges / self.config.sensor.max_range
-        s = self._max_speed
-        obs[-2] = min(max(wl / s, -1.0), 1.0)
-        obs[-1] = min(max(wr / s, -1.0), 1.0)
-        return obs
+        ranges = self._world.sensor.cast(x, y, th)[None, :]
+        add_noise_many(ranges, self.config.sensor, [self.np_random])
+        obs = np.empty((1, self.observation_space.shape[0]), dtype=np.float32)
+        write_observations(obs, _ROW, ranges, measured, self.config, self.task)
+        return obs[0]
 
     def _info(
-        self, measured: np.ndarray, commanded: np.ndarray, collision: bool, rewards: dict
+        self,
+        measured: np.ndarray,
+        commanded: np.ndarray,
+        collision: bool,
+        rewards: dict,
+        at_reset: np.ndarray,
     ) -> dict[str, Any]:
-        return {
-            "pose": np.array(self._pose),
-            "wheel_speeds": measured,
-            "wheel_speeds_cmd": commanded,
-            "encoder_ticks": np.array(self._world.encoders.ticks, dtype=np.int64),
-            "collision": bool(collision),
-            "rewards": rewards,
-            "t": self._steps * self._dt,
-            "dt": self._dt,
-        }
+        batch = step_info(
+            self.task,
+            np.array((self._pose,)),
+            measured,
+            commanded,
+            self._encoders.counts,
+            np.array((collision,)),
+            {term: np.asarray(value).reshape(1) for term, value in rewards.items()},
+            np.array((self._steps * self._dt,)),
+            self._dt,
+            at_reset,
+        )
+        return env_info(batch, 0)
 
     # -- rendering ----------------------------------------------------------------------------
     def set_trail(
@@ -309,6 +316,28 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> None:
         """Draw another path (e.g. the deduced trajectory) next to the true one when rendering."""
         self.trails[name] = ([(float(p[0]), float(p[1])) for p in points], color)
+
+    def render_view(self) -> Any:
+        """What a picture of the env shows now (``diffdrive_env.rendering.RenderView``)."""
+        from diffdrive_env.rendering import RenderView
+
+        world = self.world
+        return RenderView(
+            scene_name=self.scene_name,
+            preset=self.preset,
+            floor=world.floor,
+            walls=world.walls,
+            obstacles=world.scene.obstacles,
+            pose=world.robot.pose,
+            robot=world.robot.cfg,
+            actual_track=world.robot.actual_track,
+            sensor=world.sensor,
+            touching=world.contacts > 0,
+            trail=self._trail,
+            t=self._steps * self._dt,
+            trails=self.trails,
+            goals=self.task.goals_view(0),
+        )
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -319,11 +348,8 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         if self._world is None:
             raise ResetNeeded("render() called before reset(): call env.reset() first")
-        if self._renderer is None:
-            from diffdrive_env.rendering import Renderer
-
-            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self)
+        self._renderer = renderer_for(self._renderer, self.render_mode, self.render_backend)
+        return self._renderer.draw(self.render_view())
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -362,6 +388,26 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
 
 
 REWARD_TERMS = DiffDriveEnv.reward_terms
+__all__ = [
+    "REWARD_TERMS",
+    "DiffDriveEnv",
+    "check_scene_and_render_mode",
+    "draw_episode",
+    "renderer_for",
+    "robot_info",
+    "validate_pose",
+]
+
+
+def renderer_for(renderer: Any, mode: str, backend: str) -> Any:
+    """``renderer`` if it draws with ``backend``, else a new one (the old one closed)."""
+    if renderer is not None and renderer.backend == backend:
+        return renderer
+    if renderer is not None:
+        renderer.close()
+    from diffdrive_env.rendering import Renderer
+
+    return Renderer(mode, DiffDriveEnv.metadata["render_fps"], backend=backend)
 
 
 def check_scene_and_render_mode(scene: Any, render_mode: Any, render_modes: list[str]) -> None:
@@ -394,26 +440,11 @@ def draw_episode(
         )
     scene = build_scene(scene_name, rng, cfg.robot.bounding_radius)
     floor = draw_floor(rng, cfg.floor.floor_patches)
-    start = scene.start_pose if start_pose is None else _validate_pose(start_pose)
+    start = scene.start_pose if start_pose is None else validate_pose(start_pose)
     return cfg, scene, floor, start
 
 
-def robot_info(episode_config: EnvConfig, floor: tuple[FloorPatch, ...]) -> dict[str, Any]:
-    """``info["robot"]`` at reset: the physical robot and floor of the episode."""
-    robot = episode_config.robot
-    return {
-        "wheel_radius_error": robot.wheel_radius_error,
-        "track_width_error": robot.track_width_error,
-        "motor_gain_error": robot.motor_gain_error,
-        "encoder_noise_std": episode_config.encoder.encoder_noise_std,
-        "friction": robot.friction,
-        "floor_patches": [
-            {"x": p.x, "y": p.y, "radius": p.radius, "friction": p.friction} for p in floor
-        ],
-    }
-
-
-def _validate_pose(pose: Any) -> tuple[float, float, float]:
+def validate_pose(pose: Any) -> tuple[float, float, float]:
     try:
         arr = np.asarray(pose, dtype=np.float64)
     except (TypeError, ValueError):

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from diffdrive_env.config import EncoderConfig, RangeSensorConfig
+from diffdrive_env.sim.raycast import EdgeTable, cast_many
 
 
 def polygon_edges(polygons: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -36,95 +37,34 @@ def fan_angles(cfg: RangeSensorConfig) -> np.ndarray:
     return np.linspace(-fov / 2, fov / 2, n)
 
 
-class EdgeTable:
-    """The static edges each of B sensors casts against, as (B, S) coefficient rows.
-
-    Ray P + t D meets edge A + u E (u in [0, 1]) at t = (AP x E) / (D x E), with AP = A - P.
-    Only an edge facing the sensor (AP x E < 0) can be hit first, and then only with D x E < 0
-    and D x E <= AP x D <= 0, i.e. |2 AP x D - D x E| < -(D x E). Both cross products are
-    linear in D, so they are products of per-edge coefficients and the ray components; the
-    sensor position enters as a per-edge offset. Row b holds sensor b's own scene (a batch of
-    robots each in its own room), padded with edges that never face any sensor, so the cost
-    grows with the edges of one scene, not of every scene.
-    """
-
-    # A padding edge far away, pointing -x along y = 1e6: it faces away from every sensor in
-    # the arena (AP x E > 0), so it is never hit and never divides by zero.
-    _PAD = (1e6, 1e6, -1.0, 0.0)
-
-    def __init__(self, batch: int, size: int):
-        self.size = size
-        self.ex = np.empty((batch, size))
-        self.ey = np.empty((batch, size))
-        self.u0 = np.empty((batch, size))
-        self.u1 = np.empty((batch, size))
-        self.k = np.empty((batch, size))
-        for row in range(batch):
-            self.set_row(row, (np.empty((0, 2)), np.empty((0, 2))))
-
-    def set_row(self, row: int, edges: tuple[np.ndarray, np.ndarray]) -> None:
-        """Put one sensor's edges (starts (S, 2), vectors (S, 2)) into row ``row``."""
-        starts, vectors = edges
-        count = len(starts)
-        if count > self.size:
-            raise ValueError(f"{count} edges do not fit an edge table of {self.size}")
-        pad = self.size - count
-        ax = np.concatenate([starts[:, 0], np.full(pad, self._PAD[0])])
-        ay = np.concatenate([starts[:, 1], np.full(pad, self._PAD[1])])
-        ex = np.concatenate([vectors[:, 0], np.full(pad, self._PAD[2])])
-        ey = np.concatenate([vectors[:, 1], np.full(pad, self._PAD[3])])
-        self.ex[row], self.ey[row] = ex, ey
-        self.u0[row] = -2 * ay - ey  # 2 AP x D - D x E at P = 0, coefficient of D.x
-        self.u1[row] = 2 * ax + ex  # ... and of D.y
-        self.k[row] = ax * ey - ay * ex  # AP x E at P = 0
-
-
-def cast_fans(
-    table: EdgeTable,
-    rays: tuple[np.ndarray, np.ndarray],
-    px: np.ndarray,
-    py: np.ndarray,
-    c: np.ndarray,
-    s: np.ndarray,
-    inv_max: float,
-    min_range: float,
+def add_noise_many(
+    dist: np.ndarray, cfg: RangeSensorConfig, rngs: list[np.random.Generator]
 ) -> np.ndarray:
-    """Noise-free distances (B, n) along each sensor's fan, max range where nothing is hit.
-
-    ``px, py`` are the sensors' positions and ``c, s`` the cosine and sine of their headings,
-    each (B,); ``rays`` the fan's (cos, sin) in the robot frame. Elementwise arithmetic only
-    (no matrix products), so that a batch of one and a batch of many give the same bits.
-    """
-    lx, ly = rays
-    c, s = c[:, None], s[:, None]
-    rx = c * lx - s * ly  # (B, n) world ray directions
-    ry = s * lx + c * ly
-    rx, ry = rx[:, None, :], ry[:, None, :]
-    ex, ey = table.ex, table.ey
-    px, py = px[:, None], py[:, None]
-    cross_de = ey[:, :, None] * rx  # D x E, (B, S, n)
-    cross_de -= ex[:, :, None] * ry
-    u_test = (table.u0 + 2 * py)[:, :, None] * rx
-    u_test += (table.u1 - 2 * px)[:, :, None] * ry
-    t_num = table.k - (ey * px - ex * py)  # AP x E, (B, S)
-    inv_t_num = (t_num < 0) / t_num  # 1 / (AP x E) on edges facing the sensor, else 0
-    hit = np.abs(u_test, out=u_test) < np.negative(cross_de)
-    inv_t = np.multiply(cross_de, inv_t_num[:, :, None], out=cross_de)  # 1/t, <= 0 if missed
-    inv_t *= hit
-    nearest = 1.0 / np.maximum(inv_t.max(axis=1), inv_max)
-    return np.maximum(nearest, min_range, out=nearest)
+    """Measured distances [m] of B sensors, in place: the casts ``dist`` (B, n) plus noise and
+    dropout, sensor b's drawn from ``rngs[b]`` (normals, then uniforms, n of each); the
+    arithmetic on the draws is batched (clipping and dropout commute)."""
+    n = dist.shape[1]
+    std, dropout = cfg.range_noise_std, cfg.dropout
+    if std > 0:
+        if dropout > 0:
+            draws = [(rng.normal(0.0, std, n), rng.random(n)) for rng in rngs]
+            dist += np.array([d[0] for d in draws])
+            dropped = np.array([d[1] for d in draws]) < dropout
+        else:
+            dist += np.array([rng.normal(0.0, std, n) for rng in rngs])
+        np.minimum(np.maximum(dist, cfg.min_range, out=dist), cfg.max_range, out=dist)
+    elif dropout > 0:
+        dropped = np.array([rng.random(n) for rng in rngs]) < dropout
+    if dropout > 0:
+        dist[dropped] = cfg.max_range
+    return dist
 
 
 def add_reading_noise(
     dist: np.ndarray, cfg: RangeSensorConfig, rng: np.random.Generator
 ) -> np.ndarray:
     """Measured distances [m] of one sensor: the cast plus noise and dropout drawn from rng."""
-    if cfg.range_noise_std > 0:
-        dist += rng.normal(0.0, cfg.range_noise_std, dist.shape)
-        np.minimum(np.maximum(dist, cfg.min_range, out=dist), cfg.max_range, out=dist)
-    if cfg.dropout > 0:
-        dist[rng.random(dist.shape) < cfg.dropout] = cfg.max_range
-    return dist
+    return add_noise_many(dist[None, :], cfg, [rng])[0]
 
 
 class RangeSensor:
@@ -144,6 +84,9 @@ class RangeSensor:
         self._table = EdgeTable(1, len(edges[0]))
         self._table.set_row(0, edges)
         self._inv_max = 1.0 / cfg.max_range
+        # The sensor's (px, py, cos, sin) as the batch of one the cast takes, written in place.
+        self._state = np.zeros(4)
+        self._views = tuple(self._state[i : i + 1] for i in range(4))
 
     def origin(self, x: float, y: float, theta: float) -> tuple[float, float]:
         """World position of the sensor for the robot pose (x, y, theta)."""
@@ -152,17 +95,10 @@ class RangeSensor:
     def cast(self, x: float, y: float, theta: float) -> np.ndarray:
         """Noise-free distances [m] along each ray, max_range where nothing is hit."""
         c, s = math.cos(theta), math.sin(theta)
-        px, py = x + self.offset * c, y + self.offset * s
-        one = np.array
-        dist = cast_fans(
-            self._table,
-            self._rays,
-            one((px,)),
-            one((py,)),
-            one((c,)),
-            one((s,)),
-            self._inv_max,
-            self.cfg.min_range,
+        state = self._state
+        state[0], state[1], state[2], state[3] = x + self.offset * c, y + self.offset * s, c, s
+        dist = cast_many(
+            self._table, self._rays, *self._views, self._inv_max, self.cfg.min_range
         )
         return dist[0]
 
@@ -172,38 +108,55 @@ class RangeSensor:
 
 
 class Encoders:
-    """Incremental encoders on both wheels.
+    """Incremental encoders on both wheels of ``num_envs`` robots.
 
     Counts are the floor of wheel angle x ticks_per_rev / 2 pi; the measured speed is the tick
-    difference over the control period (so quantization shows), plus optional Gaussian noise.
+    difference over the control period (so quantization shows), plus optional Gaussian noise
+    (robot ``i``'s standard deviation ``noise_std[i]``, drawn from its own generator).
     ``ticks_per_rev = 0`` means ideal: the exact angle difference over the period.
     """
 
-    def __init__(self, cfg: EncoderConfig):
+    def __init__(self, cfg: EncoderConfig, num_envs: int = 1):
         self.cfg = cfg
         self._scale = cfg.ticks_per_rev / (2 * math.pi)
-        self._last = (0.0, 0.0)
-        self.ticks = (0, 0)
+        self.last = np.zeros((num_envs, 2))  # [rad] counted angles at the last measurement
+        self.counts = np.zeros((num_envs, 2), dtype=np.int64)  # cumulative ticks
+        self.noise_std = np.full(num_envs, cfg.encoder_noise_std)
 
-    def _count(self, angle_l: float, angle_r: float) -> tuple[float, float]:
-        if not self.cfg.ticks_per_rev:
-            return angle_l, angle_r
-        self.ticks = (math.floor(angle_l * self._scale), math.floor(angle_r * self._scale))
-        return self.ticks[0] / self._scale, self.ticks[1] / self._scale
+    @property
+    def ticks(self) -> tuple[int, int]:
+        """Robot 0's cumulative (left, right) ticks."""
+        return int(self.counts[0, 0]), int(self.counts[0, 1])
 
-    def reset(self, angle_l: float, angle_r: float) -> None:
-        """Start counting from the given wheel angles."""
-        self._last = self._count(angle_l, angle_r)
+    def reset(self, i: int = 0, noise_std: float | None = None) -> None:
+        """Start counting robot ``i`` from wheel angles of zero."""
+        self.last[i] = 0.0
+        self.counts[i] = 0
+        if noise_std is not None:
+            self.noise_std[i] = noise_std
+
+    def measure_many(
+        self, angles: np.ndarray, dt: float, rngs: list, stepped: np.ndarray
+    ) -> np.ndarray:
+        """(N, 2) measured wheel speeds [rad/s] over the period that just ended, from the wheel
+        angles (N, 2); only the robots ``stepped`` draw their noise."""
+        if self.cfg.ticks_per_rev:
+            scale = self._scale
+            counted = np.floor(angles * scale)
+            self.counts = counted.astype(np.int64)
+            now = counted / scale
+        else:
+            now = angles.copy()
+        measured = (now - self.last) / dt
+        self.last = now
+        for i in np.flatnonzero((self.noise_std > 0) & stepped).tolist():
+            measured[i] += rngs[i].normal(0.0, self.noise_std[i], 2)
+        return measured
 
     def measure(
         self, angle_l: float, angle_r: float, dt: float, rng: np.random.Generator
     ) -> tuple[float, float]:
-        """Measured (left, right) wheel speeds [rad/s] over the period that just ended."""
-        now = self._count(angle_l, angle_r)
-        wl = (now[0] - self._last[0]) / dt
-        wr = (now[1] - self._last[1]) / dt
-        self._last = now
-        if self.cfg.encoder_noise_std > 0:
-            nl, nr = rng.normal(0.0, self.cfg.encoder_noise_std, 2)
-            wl, wr = wl + float(nl), wr + float(nr)
-        return wl, wr
+        """Robot 0's measured (left, right) wheel speeds [rad/s] (a single robot's encoders)."""
+        angles = np.array([[angle_l, angle_r]])
+        measured = self.measure_many(angles, dt, [rng], np.ones(1, dtype=bool))
+        return float(measured[0, 0]), float(measured[0, 1])

@@ -13,7 +13,7 @@ from diffdrive_env.config import EnvConfig
 from diffdrive_env.sim.fleet import FloorPatch
 from diffdrive_env.sim.robot import ROBOT_COLLISION_TYPE, Robot
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, Scene, wall_boxes
-from diffdrive_env.sim.sensors import Encoders, RangeSensor, arena_edges, polygon_edges
+from diffdrive_env.sim.sensors import RangeSensor, arena_edges, polygon_edges
 
 OBSTACLE_COLLISION_TYPE = 2
 STATIC_CATEGORY = 0b01
@@ -162,8 +162,6 @@ class World:
         self.sensor = RangeSensor(
             cfg.sensor, edges, offset=cfg.robot.chassis_length / 2 - SENSOR_SETBACK
         )
-        self.encoders = Encoders(cfg.encoder)
-        self.encoders.reset(0.0, 0.0)
 
         self._contact = ContactCounter()
         self.space.on_collision(
@@ -189,7 +187,7 @@ class World:
             )
 
     @property
-    def _contacts(self) -> int:
+    def contacts(self) -> int:
         """Contacts running now (what the renderer draws)."""
         return self._contact.contacts
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -15,22 +14,26 @@ from gymnasium.vector.utils import batch_space
 from deduction.checks import integer
 from diffdrive_env.config import EnvConfig, make_config
 from diffdrive_env.envs.checks import InputTypeError, check_actions
+from diffdrive_env.envs.core import (
+    add_masks,
+    env_info,
+    observation_bounds,
+    robot_info,
+    step_info,
+    write_observations,
+)
 from diffdrive_env.envs.diffdrive import (
-    DiffDriveEnv,
-    _validate_pose,
     check_scene_and_render_mode,
     draw_episode,
-    robot_info,
+    renderer_for,
+    validate_pose,
 )
+from diffdrive_env.sim.raycast import EdgeTable, cast_many
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, free_space_grid, wall_boxes
-from diffdrive_env.sim.sensors import (
-    EdgeTable,
-    RangeSensor,
-    fan_angles,
-)
+from diffdrive_env.sim.sensors import Encoders, RangeSensor, add_noise_many, fan_angles
 from diffdrive_env.sim.world import SENSOR_SETBACK, World
+from diffdrive_env.tasks import EpisodeStart, RoamTask, StepInput, Task
 from diffdrive_env.vector.batch_world import BatchWorld
-from diffdrive_env.vector.raycast import cast_many
 
 _MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
 
@@ -91,7 +94,8 @@ class DiffDriveVectorEnv(VectorEnv):
         "render_fps": 20,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
-    reward_terms = DiffDriveEnv.reward_terms
+    reward_terms = RoamTask.reward_terms
+    env_id = "DiffDrive-v0"
 
     def __init__(
         self,
@@ -114,21 +118,20 @@ class DiffDriveVectorEnv(VectorEnv):
         check_scene_and_render_mode(scene, render_mode, self.metadata["render_modes"])
         self.config: EnvConfig = make_config(preset, **overrides)
         self.num_envs = int(num_envs)
+        self.task: Task = self._make_task(self.config, overrides)
         self.max_episode_steps = max_episode_steps  # validated by the property's setter
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = render_mode
         self.scene_name = scene
+        self.preset = preset
         self.random_start = random_start
         self.arena_bounds = ARENA_BOUNDS
 
         cfg = self.config
-        n = cfg.sensor.num_rays
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-        low = np.concatenate([np.zeros(n), -np.ones(2)]).astype(np.float32)
-        self.single_observation_space = gym.spaces.Box(
-            low, np.ones(n + 2, np.float32), dtype=np.float32
-        )
+        low, high = observation_bounds(cfg.sensor.num_rays, self.task)
+        self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
 
@@ -142,17 +145,18 @@ class DiffDriveVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * N
         self._seeds: list[int | None] = [None] * N
         self._steps = np.zeros(N, dtype=np.int64)
-        self._last_action = np.zeros((N, 2))
         self._poses = np.zeros((N, 3))
-        self._enc_last = np.zeros((N, 2))
-        self._ticks = np.zeros((N, 2), dtype=np.int64)
-        self._enc_noise = np.zeros(N)
+        self._encoders = Encoders(cfg.encoder, N)
         self._sensor_offset = np.zeros(N)
         self._done = np.zeros(N, dtype=bool)
         self._started = False
         self._renderer: Any = None
         self._trails: list[list[tuple[float, float]]] = [[] for _ in range(N)]
         self._render_index = 0
+
+    def _make_task(self, config: EnvConfig, overrides: dict[str, Any]) -> Task:
+        RoamTask.check_overrides(overrides, self.env_id)
+        return RoamTask(self.num_envs, config)
 
     @property
     def max_episode_steps(self) -> int | None:
@@ -214,8 +218,7 @@ class DiffDriveVectorEnv(VectorEnv):
         self._done[mask] = False
         obs = self._reset_obs_all()
         info: dict[str, Any] = {}
-        for i in slots:
-            self._add_info(info, self._reset_info(i), i)
+        self._add_reset_info(info, slots)
         if self.render_mode == "human":
             self.render()
         return obs.copy(), info
@@ -300,8 +303,8 @@ class DiffDriveVectorEnv(VectorEnv):
                 raise ValueError(
                     f"start_pose per env must have shape ({N}, 3), got {np.shape(start_pose)}"
                 )
-            return [_validate_pose(row) for row in np.asarray(start_pose, dtype=float)]
-        pose = _validate_pose(start_pose)
+            return [validate_pose(row) for row in np.asarray(start_pose, dtype=float)]
+        pose = validate_pose(start_pose)
         return [pose] * N
 
     def _draw(self, slots: list[int], rngs: list, starts: list) -> list[tuple]:
@@ -337,13 +340,13 @@ class DiffDriveVectorEnv(VectorEnv):
         for i, cfg, *_ in episodes:
             self._table.set_row(i, world.rooms[i].edges)
             self._steps[i] = 0
-            self._last_action[i] = 0.0
             self._poses[i] = poses[i]
-            self._enc_last[i] = 0.0
-            self._ticks[i] = 0
-            self._enc_noise[i] = cfg.encoder.encoder_noise_std
+            self._encoders.reset(i, cfg.encoder.encoder_noise_std)
             self._sensor_offset[i] = cfg.robot.chassis_length / 2 - SENSOR_SETBACK
             self._trails[i] = [tuple(poses[i, :2])] if self.render_mode else []
+        for i, cfg, scene, *_ in episodes:  # after every world is built: the task's draws
+            pose = tuple(float(v) for v in poses[i])
+            self.task.reset(i, EpisodeStart(pose, scene, cfg, self._rngs[i]))
         self._reset_slots = [e[0] for e in episodes]
 
     def _reset_obs_all(self) -> np.ndarray:
@@ -354,20 +357,27 @@ class DiffDriveVectorEnv(VectorEnv):
         self._observe(np.array(slots), np.zeros((len(slots), 2)))
         return self._obs
 
-    def _reset_info(self, i: int) -> dict[str, Any]:
-        room = self._world.rooms[i]
-        zero = np.zeros(2)
-        return {
-            "pose": self._poses[i].copy(),
-            "wheel_speeds": zero,
-            "wheel_speeds_cmd": zero.copy(),
-            "encoder_ticks": np.zeros(2, dtype=np.int64),
-            "collision": False,
-            "rewards": dict.fromkeys(self.reward_terms, 0.0),
-            "t": 0.0,
-            "dt": self._dt,
-            "robot": robot_info(room.cfg, room.floor),
-        }
+    def _add_reset_info(self, info: dict[str, Any], slots: list[int]) -> None:
+        """The reset ``info`` of the envs ``slots`` into ``info``, replacing what their rows
+        held (an autoreset's step info): the single env's reset info, row by row."""
+        N = self.num_envs
+        at_reset = np.zeros(N, dtype=bool)
+        at_reset[slots] = True
+        zero = np.zeros((N, 2))
+        rewards = {term: np.zeros(N) for term in self.task.reward_terms}
+        batch = step_info(
+            self.task, self._poses, zero, zero, self._encoders.counts, np.zeros(N, bool),
+            rewards, self._steps * self._dt, self._dt, at_reset,
+        )  # fmt: skip
+        for i in slots:
+            row = env_info(batch, i)
+            room = self._world.rooms[i]
+            row["robot"] = robot_info(room.cfg, room.floor)
+            for key in info:  # entries of the step the reset replaces: gone for this row
+                if not key.startswith("_") and key not in row and "_" + key in info:
+                    info["_" + key] = info["_" + key].copy()
+                    info["_" + key][i] = False
+            self._add_info(info, row, i)
 
     # -- step ---------------------------------------------------------------------------------
     def step(
@@ -390,26 +400,29 @@ class DiffDriveVectorEnv(VectorEnv):
         a[resetting] = 0.0
         cmd = a * self._max_speed
         world = self._world
-        x0, y0, th0 = self._poses[:, 0].copy(), self._poses[:, 1].copy(), self._poses[:, 2].copy()
+        prev = self._poses.copy()
         collision = world.step(cmd)
         self._steps += 1
         pose = world.last_poses()
         self._poses[:] = pose
-        measured = self._measure(~resetting)
-        rewards, terminated = self._rewards(x0, y0, th0, pose, a, collision)
-        reward = 0.0 + rewards["progress"]
-        for term in self.reward_terms[1:]:
-            reward = reward + rewards[term]
+        stepped = np.flatnonzero(~resetting)
+        measured = self._encoders.measure_many(world.wheel_angle, self._dt, self._rngs, ~resetting)
+        t = self._steps * self._dt
+        step = StepInput(prev, pose, a, collision, measured, t)
+        rewards, reward, terminated = self.task.step(stepped, step)
         if self.max_episode_steps is None:
             truncated = np.zeros(N, dtype=bool)
         else:
             truncated = self._steps >= self.max_episode_steps
-        stepped = np.flatnonzero(~resetting)
-        obs = self._observe(stepped, measured[stepped])
+        self._observe(stepped, measured[stepped])
         if self.render_mode:
             for i in range(N):
                 self._trails[i].append((float(pose[i, 0]), float(pose[i, 1])))
-        info = self._step_info(pose, measured, cmd, collision, rewards)
+        info = step_info(
+            self.task, pose, measured, cmd, self._encoders.counts, collision, rewards, t,
+            self._dt, np.zeros(N, dtype=bool),
+        )  # fmt: skip
+        add_masks(info, np.ones(N, dtype=bool))
 
         if mode == AutoresetMode.SAME_STEP:
             done = terminated | truncated
@@ -417,8 +430,8 @@ class DiffDriveVectorEnv(VectorEnv):
                 final_info: dict[str, Any] = {}
                 final_obs = np.full(N, None, dtype=object)
                 for i in np.flatnonzero(done):
-                    final_obs[i] = obs[i].copy()
-                    self._add_info(final_info, _row(info, i), i)
+                    final_obs[i] = self._obs[i].copy()
+                    self._add_info(final_info, env_info(info, i), i)
                 slots = np.flatnonzero(done).tolist()
                 self._reset_envs(slots, info)
                 info["final_obs"], info["_final_obs"] = final_obs, done.copy()
@@ -456,63 +469,11 @@ class DiffDriveVectorEnv(VectorEnv):
         episodes = self._draw(slots, self._rngs, [None] * self.num_envs)
         self._install(episodes)
         self._reset_obs_all()
-        for i in slots:
-            for key, value in self._reset_info(i).items():
-                if key == "robot":
-                    self._add_info(info, {"robot": value}, i)
-                elif key == "rewards":
-                    for term, v in value.items():
-                        info["rewards"][term][i] = v
-                else:
-                    info[key][i] = value
-
-    def _measure(self, stepped: np.ndarray) -> np.ndarray:
-        """(N, 2) measured wheel speeds [rad/s] over the period, as ``Encoders.measure``; only
-        the envs ``stepped`` draw their noise (an env about to be reset draws nothing)."""
-        ticks_per_rev = self.config.encoder.ticks_per_rev
-        angle = self._world.wheel_angle
-        if ticks_per_rev:
-            scale = ticks_per_rev / (2 * math.pi)
-            ticks = np.floor(angle * scale)
-            self._ticks = ticks.astype(np.int64)
-            now = ticks / scale
-        else:
-            now = angle.copy()
-        measured = (now - self._enc_last) / self._dt
-        self._enc_last = now
-        for i in np.flatnonzero((self._enc_noise > 0) & stepped).tolist():
-            measured[i] += self._rngs[i].normal(0.0, self._enc_noise[i], 2)
-        return measured
-
-    def _rewards(
-        self,
-        x0: np.ndarray,
-        y0: np.ndarray,
-        th0: np.ndarray,
-        pose: np.ndarray,
-        action: np.ndarray,
-        collision: np.ndarray,
-    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """``DiffDriveEnv._task_step`` for every env at once."""
-        rcfg = self.config.reward
-        turn = pose[:, 2] - th0
-        turn = np.remainder(turn + math.pi, 2 * math.pi) - math.pi
-        mid = th0 + turn / 2
-        forward = (pose[:, 0] - x0) * np.cos(mid) + (pose[:, 1] - y0) * np.sin(mid)
-        last = self._last_action
-        d_l, d_r = action[:, 0] - last[:, 0], action[:, 1] - last[:, 1]
-        jerk = d_l * d_l + d_r * d_r
-        self._last_action = action
-        rewards = {
-            "progress": rcfg.progress_weight * forward,
-            "collision": np.where(collision, -rcfg.collision_penalty, 0.0),
-            "spin": -rcfg.spin_penalty * np.abs(turn),
-            "jerk": -rcfg.jerk_penalty * jerk,
-        }
-        return rewards, collision & rcfg.terminate_on_collision
+        self._add_reset_info(info, slots)
 
     def _observe(self, slots: np.ndarray, measured: np.ndarray) -> np.ndarray:
-        """Write the observations of ``slots`` (range fan and wheel speeds) into ``self._obs``."""
+        """Write the observations of ``slots`` (range fan, wheel speeds, the task's entries)
+        into ``self._obs``."""
         if len(slots) == 0:  # every env is being reset this step
             return self._obs
         cfg = self.config.sensor
@@ -523,50 +484,9 @@ class DiffDriveVectorEnv(VectorEnv):
         px, py = pose[:, 0] + offset * c, pose[:, 1] + offset * s
         table = self._table if len(slots) == self.num_envs else _rows(self._table, slots)
         dist = cast_many(table, self._rays, px, py, c, s, 1.0 / cfg.max_range, cfg.min_range)
-        # Noise and dropout as add_reading_noise: each env's own generator, the same draws in
-        # the same order; the arithmetic on the draws is batched (clipping and dropout commute).
-        n = dist.shape[1]
-        rngs = [self._rngs[i] for i in slots.tolist()]
-        if cfg.range_noise_std > 0:
-            std = cfg.range_noise_std
-            if cfg.dropout > 0:
-                draws = [(rng.normal(0.0, std, n), rng.random(n)) for rng in rngs]
-                dist += np.array([d[0] for d in draws])
-                dropped = np.array([d[1] for d in draws]) < cfg.dropout
-            else:
-                dist += np.array([rng.normal(0.0, std, n) for rng in rngs])
-            np.minimum(np.maximum(dist, cfg.min_range, out=dist), cfg.max_range, out=dist)
-        elif cfg.dropout > 0:
-            dropped = np.array([rng.random(n) for rng in rngs]) < cfg.dropout
-        if cfg.dropout > 0:
-            dist[dropped] = cfg.max_range
-        obs = self._obs
-        obs[slots, :n] = dist / cfg.max_range
-        speed = self._max_speed
-        obs[slots, n] = np.minimum(np.maximum(measured[:, 0] / speed, -1.0), 1.0)
-        obs[slots, n + 1] = np.minimum(np.maximum(measured[:, 1] / speed, -1.0), 1.0)
-        return obs
-
-    def _step_info(self, pose, measured, cmd, collision, rewards) -> dict[str, Any]:
-        N = self.num_envs
-        every = np.ones(N, dtype=bool)
-        info: dict[str, Any] = {
-            "pose": pose.copy(),
-            "wheel_speeds": measured,
-            "wheel_speeds_cmd": cmd,
-            "encoder_ticks": self._ticks.copy(),
-            "collision": collision.copy(),
-            "rewards": {},
-            "t": self._steps * self._dt,
-            "dt": np.full(N, self._dt),
-        }
-        for term in self.reward_terms:
-            info["rewards"][term] = np.asarray(rewards[term], dtype=np.float64).copy()
-            info["rewards"]["_" + term] = every
-        for key in list(info):
-            if not key.startswith("_"):
-                info["_" + key] = every
-        return info
+        add_noise_many(dist, cfg, [self._rngs[i] for i in slots.tolist()])
+        write_observations(self._obs, slots, dist, measured, self.config, self.task)
+        return self._obs
 
     def scene(self, i: int) -> Any:
         """Env ``i``'s scene of its current episode (geometry in its own room's frame)."""
@@ -577,28 +497,27 @@ class DiffDriveVectorEnv(VectorEnv):
         return self._world.rooms[i].scene
 
     # -- rendering ----------------------------------------------------------------------------
-    def _view(self, i: int) -> Any:
-        """What the single env's renderer reads, for env ``i`` in its room's frame."""
+    def render_view(self, i: int) -> Any:
+        """What a picture of env ``i`` shows now, in its room's frame
+        (``diffdrive_env.rendering.RenderView``)."""
+        from diffdrive_env.rendering import RenderView
+
         room = self._world.rooms[i]
         pose = tuple(float(v) for v in self._poses[i])
-        sensor = RangeSensor(room.cfg.sensor, room.edges, float(self._sensor_offset[i]))
-        world = SimpleNamespace(
+        return RenderView(
+            scene_name=self.scene_name,
+            preset=self.preset,
             floor=room.floor,
             walls=wall_boxes(),
-            scene=room.scene,
-            robot=SimpleNamespace(
-                pose=pose, cfg=room.cfg.robot, actual_track=room.robot.actual_track
-            ),
-            sensor=sensor,
-            _contacts=int(self._world.contacts[i]),
-        )
-        return SimpleNamespace(
-            world=world,
-            _trail=self._trails[i] or [pose[:2]],
-            trails={},
-            scene_name=self.scene_name,
-            _steps=int(self._steps[i]),
-            _dt=self._dt,
+            obstacles=room.scene.obstacles,
+            pose=pose,
+            robot=room.cfg.robot,
+            actual_track=room.robot.actual_track,
+            sensor=RangeSensor(room.cfg.sensor, room.edges, float(self._sensor_offset[i])),
+            touching=bool(self._world.contacts[i] > 0),
+            trail=self._trails[i] or [pose[:2]],
+            t=float(self._steps[i] * self._dt),
+            goals=self.task.goals_view(i),
         )
 
     @property
@@ -627,11 +546,8 @@ class DiffDriveVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("render() called before reset(): call envs.reset() first")
         if not 0 <= i < self.num_envs:
             raise ValueError(f"env index {i} out of range 0..{self.num_envs - 1}")
-        if self._renderer is None:
-            from diffdrive_env.rendering import Renderer
-
-            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self._view(i))
+        self._renderer = renderer_for(self._renderer, self.render_mode, "pygame")
+        return self._renderer.draw(self.render_view(i))
 
     def render(self) -> tuple[np.ndarray | None, ...] | None:
         """Every env's frame (``rgb_array``), as ``SyncVectorEnv``; ``human`` shows one env,
@@ -658,45 +574,6 @@ def _free_pose(scene: Any, rng: np.random.Generator) -> tuple[float, float, floa
     cells = centres[free]
     x, y = cells[rng.integers(len(cells))]
     return float(x), float(y), float(rng.uniform(-math.pi, math.pi))
-
-
-def env_info(info: dict[str, Any], i: int) -> dict[str, Any]:
-    """Env ``i``'s info out of a batched one, as the single env's ``info`` (plain Python
-    scalars, numpy arrays): the keys whose ``_key`` mask holds for ``i``, masks dropped, and
-    ``final_obs``/``final_info`` left out (they belong to the episode that ended)."""
-    out: dict[str, Any] = {}
-    for key, value in info.items():
-        if key.startswith("_") or key in ("final_obs", "final_info"):
-            continue
-        mask = info.get("_" + key)
-        if mask is not None and not mask[i]:
-            continue
-        if isinstance(value, dict):
-            out[key] = env_info(value, i)
-        elif isinstance(value, np.ndarray):
-            item = value[i]
-            if isinstance(item, np.generic):
-                item = item.item()
-            elif isinstance(item, np.ndarray):
-                item = item.copy()
-            out[key] = item
-        else:
-            out[key] = value
-    return out
-
-
-def _row(info: dict[str, Any], i: int) -> dict[str, Any]:
-    """Env ``i``'s entries of a batched info (masks dropped), as the single env's info."""
-    out: dict[str, Any] = {}
-    for key, value in info.items():
-        if key.startswith("_"):
-            continue
-        if isinstance(value, dict):
-            out[key] = _row(value, i)
-        else:
-            item = value[i]
-            out[key] = item.item() if isinstance(item, np.generic) else item.copy()
-    return out
 
 
 def _rows(table: EdgeTable, slots: np.ndarray) -> EdgeTable:

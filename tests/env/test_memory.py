@@ -57,7 +57,7 @@ def no_collector():
 def drive_into_a_wall(env) -> None:
     for _ in range(400):
         *_, info = env.step(np.array([1.0, 1.0], np.float32))
-        if env.unwrapped._world._contacts:
+        if env.unwrapped.world.contacts:
             return
     raise AssertionError("never touched the wall")
 
@@ -82,7 +82,7 @@ def test_a_copy_mid_contact_continues_identically_and_is_freed_the_same_way(no_c
     env.reset(seed=0)
     drive_into_a_wall(env)
     twin = copy.deepcopy(env)
-    assert twin.unwrapped._world._contacts == env.unwrapped._world._contacts > 0
+    assert twin.unwrapped.world.contacts == env.unwrapped.world.contacts > 0
     for _ in range(30):
         a = env.step(np.array([0.8, -0.2], np.float32))
         b = twin.step(np.array([0.8, -0.2], np.float32))

@@ -1,0 +1,127 @@
+"""What the single and the batched env compute outside the physics substeps, once, for N envs.
+
+``DiffDriveEnv`` calls these with one row, ``DiffDriveVectorEnv`` with N: the observation, the
+``info`` of a step or a reset, and the single env's view of a batched ``info`` (``env_info``).
+The task (``diffdrive_env.tasks``), the encoders and the range noise
+(``diffdrive_env.sim.sensors``) are shared the same way; only the physics substeps have two
+implementations (``Robot.drive`` and ``BatchWorld.step``: the batch exists for that hot path).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from diffdrive_env.config import EnvConfig
+from diffdrive_env.sim.fleet import FloorPatch
+from diffdrive_env.tasks.base import Task
+
+
+def observation_bounds(num_rays: int, task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """Low and high (float32) of one env's observation: ranges, wheel speeds, task entries."""
+    low = np.concatenate([np.zeros(num_rays), -np.ones(2), task.obs_low]).astype(np.float32)
+    high = np.concatenate([np.ones(num_rays + 2), task.obs_high]).astype(np.float32)
+    return low, high
+
+
+def write_observations(
+    obs: np.ndarray,
+    rows: np.ndarray,
+    ranges: np.ndarray,
+    measured: np.ndarray,
+    config: EnvConfig,
+    task: Task,
+) -> None:
+    """Observations of the envs ``rows`` into ``obs`` (N, D) float32: the measured ranges
+    (len(rows), n) over max_range, the measured wheel speeds (len(rows), 2) over
+    max_wheel_speed clipped to [-1, 1], then the task's entries."""
+    n = ranges.shape[1]
+    speed = config.robot.max_wheel_speed
+    obs[rows, :n] = ranges / config.sensor.max_range
+    obs[rows, n] = np.minimum(np.maximum(measured[:, 0] / speed, -1.0), 1.0)
+    obs[rows, n + 1] = np.minimum(np.maximum(measured[:, 1] / speed, -1.0), 1.0)
+    if task.obs_size:
+        extra = np.zeros((len(rows), task.obs_size))
+        task.observe(rows, extra)
+        obs[rows, n + 2 :] = extra
+
+
+def step_info(
+    task: Task,
+    pose: np.ndarray,
+    measured: np.ndarray,
+    commanded: np.ndarray,
+    ticks: np.ndarray,
+    collision: np.ndarray,
+    rewards: dict[str, np.ndarray],
+    t: np.ndarray,
+    dt: float,
+    at_reset: np.ndarray,
+) -> dict[str, Any]:
+    """The ``info`` of every env (Gymnasium's vector format, masks for the partial entries):
+    true pose, measured and commanded wheel speeds [rad/s], cumulative encoder ticks, contact,
+    the named reward terms, time and control period, then the task's entries."""
+    info: dict[str, Any] = {
+        "pose": pose.copy(),
+        "wheel_speeds": measured.copy(),
+        "wheel_speeds_cmd": commanded.copy(),
+        "encoder_ticks": ticks.copy(),
+        "collision": collision.copy(),
+        "rewards": {term: np.asarray(rewards[term], np.float64) for term in task.reward_terms},
+        "t": t.copy(),
+        "dt": np.full(len(t), dt),
+    }
+    info.update(task.info(at_reset))
+    return info
+
+
+def robot_info(episode_config: EnvConfig, floor: tuple[FloorPatch, ...]) -> dict[str, Any]:
+    """``info["robot"]`` at reset: the physical robot and floor of the episode."""
+    robot = episode_config.robot
+    return {
+        "wheel_radius_error": robot.wheel_radius_error,
+        "track_width_error": robot.track_width_error,
+        "motor_gain_error": robot.motor_gain_error,
+        "encoder_noise_std": episode_config.encoder.encoder_noise_std,
+        "friction": robot.friction,
+        "floor_patches": [
+            {"x": p.x, "y": p.y, "radius": p.radius, "friction": p.friction} for p in floor
+        ],
+    }
+
+
+def add_masks(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
+    """``"_" + key`` masks (``mask``) for the entries that have none yet, nested dicts too."""
+    for key in [k for k in info if not k.startswith("_")]:
+        value = info[key]
+        if isinstance(value, dict):
+            add_masks(value, mask)
+        info.setdefault("_" + key, mask)
+    return info
+
+
+def env_info(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """Env ``i``'s info out of a batched one, as the single env's ``info`` (plain Python
+    scalars, numpy arrays): the keys whose ``_key`` mask holds for ``i`` (or that have no mask),
+    masks dropped, and ``final_obs``/``final_info`` left out (they belong to the episode that
+    ended)."""
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        if key.startswith("_") or key in ("final_obs", "final_info"):
+            continue
+        mask = info.get("_" + key)
+        if mask is not None and not mask[i]:
+            continue
+        if isinstance(value, dict):
+            out[key] = env_info(value, i)
+        elif isinstance(value, np.ndarray):
+            item = value[i]
+            if isinstance(item, np.generic):
+                item = item.item()
+            elif isinstance(item, np.ndarray):
+                item = item.copy()
+            out[key] = item
+        else:
+            out[key] = value
+    return out

@@ -1,0 +1,265 @@
+"""The navigation task of ``DiffDriveNav-v0``: visit a sequence of goals by dead reckoning."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from deduction.checks import integer, real_number
+from deduction.kinematics import METHODS, step_pose, wrap_angle
+from diffdrive_env.config import EnvConfig
+from diffdrive_env.sim.scenes import free_space_grid, reachable
+from diffdrive_env.tasks.base import EpisodeStart, GoalsView, StepInput, Task
+
+GOAL_FRAMES = ("odometry", "true")
+GOAL_SCALE = 6.0  # [m] goal coordinates in the observation are divided by this (the arena side)
+GOAL_OBS_LIMIT = 2.0  # the scaled goal coordinates are clipped to [-2, 2]
+MIN_GOAL_SEPARATION = 1.0  # [m] between consecutive goals (and from the start)
+GOAL_CLEARANCE = 0.25  # [m] free space around the robot's bounding circle at a goal
+MAX_GOALS = 20
+
+
+@dataclass(frozen=True)
+class NavOptions:
+    """The navigation task's own options (validated on construction; see ``DiffDriveNavEnv``)."""
+
+    goal_frame: str = "odometry"  # "odometry" (the robot's dead reckoning) or "true" (oracle)
+    num_goals: int = 5  # goals per episode, 1 to MAX_GOALS
+    arrival_tolerance: float = 0.2  # [m] deduced distance that counts as arrived
+    success_radius: float = 0.3  # [m] true distance at arrival that is a hit
+    odometry_method: str = "midpoint"  # the robot's integrator: paper, euler, midpoint, exact
+    hit_reward: float = 10.0  # [-] per arrival that is a hit
+    time_penalty: float = 0.01  # [-] per control period
+
+    def __post_init__(self) -> None:
+        if self.goal_frame not in GOAL_FRAMES:
+            raise ValueError(
+                f"unknown goal_frame {self.goal_frame!r}; allowed: {list(GOAL_FRAMES)}"
+            )
+        if self.odometry_method not in METHODS:
+            raise ValueError(
+                f"unknown odometry_method {self.odometry_method!r}; allowed: {METHODS}"
+            )
+        object.__setattr__(self, "num_goals", integer(self.num_goals, "num_goals", 1, MAX_GOALS))
+        for name in ("arrival_tolerance", "success_radius"):
+            value = getattr(self, name)
+            if not 0 < real_number(value, name, unit="m") <= 2:
+                raise ValueError(f"{name} must be in (0, 2] m, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        for name in ("hit_reward", "time_penalty"):
+            value = real_number(getattr(self, name), name)
+            if value < 0:
+                raise ValueError(f"{name} must be >= 0, got {value!r}")
+            object.__setattr__(self, name, value)
+
+
+class NavTask(Task):
+    """
+    ## Description
+
+    Each env visits ``num_goals`` goals, drawn at reset in the free space reachable from the
+    start, **by its own dead reckoning**: the task integrates the measured wheel speeds with
+    ``odometry_method`` and the robot's nominal wheel radius and track width, as a real robot's
+    odometry would. The robot *arrives* when the pose of ``goal_frame`` (the odometry's, or the
+    true one for the oracle) comes within ``arrival_tolerance`` of the goal; the arrival is then
+    judged by the true distance (a *hit* within ``success_radius``) and the next goal becomes
+    current.
+
+    ## Rewards
+
+    From the **true** pose, so that a policy cannot profit from fooling its own odometry:
+    ``progress`` (``progress_weight`` x metres of true distance gained on the current goal),
+    ``hit`` (``hit_reward`` for an arrival that is a hit), ``collision``
+    (``-collision_penalty`` per period in contact), ``time`` (``-time_penalty`` per period).
+
+    ## Episode End
+
+    Terminates after the arrival at the last goal, and on a collision with
+    ``terminate_on_collision=True``.
+    """
+
+    name = "nav"
+    reward_terms = ("progress", "hit", "collision", "time")
+    reward_fields = ("progress_weight", "collision_penalty", "terminate_on_collision")
+
+    def __init__(self, num_envs: int, config: EnvConfig, options: NavOptions):
+        super().__init__(num_envs, config)
+        self.options = options
+        self.dt = config.sim.dt
+        self.clearance = config.robot.bounding_radius + GOAL_CLEARANCE
+        limit = np.full(2, GOAL_OBS_LIMIT)
+        self.obs_low, self.obs_high = -limit, limit
+        N, k = num_envs, options.num_goals
+        self.goals = np.zeros((N, k, 2))
+        self.goal_index = np.zeros(N, dtype=np.int64)
+        self.hits = np.zeros(N, dtype=np.int64)
+        self.arrivals: list[list[dict[str, Any]]] = [[] for _ in range(N)]
+        self._odometry: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * N
+        self._pose: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * N
+        self._odo_args: list[tuple] = [((1.0, 1.0), 1.0)] * N
+        self._true_distance = [0.0] * N
+        self._arrived = np.zeros(N, dtype=bool)
+
+    # -- reset ---------------------------------------------------------------------------------
+    def reset(self, i: int, start: EpisodeStart) -> None:
+        robot = start.config.robot
+        self._pose[i] = start.pose
+        self._odometry[i] = start.pose  # the robot's own odometry starts at the true pose
+        self._odo_args[i] = ((robot.wheel_radius, robot.wheel_radius), robot.track_width)
+        self.goals[i] = self._draw_goals(start)
+        self.goal_index[i] = 0
+        self.hits[i] = 0
+        self.arrivals[i] = []
+        self._arrived[i] = False
+        self._true_distance[i] = self._distance(i, start.pose)
+
+    def _draw_goals(self, start: EpisodeStart) -> np.ndarray:
+        centres, free = free_space_grid(start.scene.obstacles, self.clearance)
+        x, y, _ = start.pose
+        flat = centres.reshape(-1, 2)
+        # start from the free cell nearest the start (the start itself may be near a wall)
+        distances = np.hypot(flat[:, 0] - x, flat[:, 1] - y)
+        distances[~free.reshape(-1)] = np.inf
+        start_cell = np.unravel_index(int(np.argmin(distances)), free.shape)
+        cells = centres[reachable(free, start_cell)]
+        goals, previous = [], np.array([x, y])
+        for _ in range(self.options.num_goals):
+            far = cells[np.hypot(*(cells - previous).T) >= MIN_GOAL_SEPARATION]
+            pool = far if len(far) else cells
+            previous = pool[start.rng.integers(len(pool))]
+            goals.append(previous)
+        return np.array(goals, dtype=np.float64)
+
+    # -- geometry ------------------------------------------------------------------------------
+    def odometry_pose(self, i: int) -> tuple[float, float, float]:
+        """Env ``i``'s deduced pose [x, y, theta] (theta wrapped)."""
+        x, y, th = self._odometry[i]
+        return x, y, wrap_angle(th)
+
+    def _observed_pose(self, i: int) -> tuple[float, float, float]:
+        return self._odometry[i] if self.options.goal_frame == "odometry" else self._pose[i]
+
+    def current_goal(self, i: int) -> np.ndarray:
+        """Env ``i``'s current goal [x, y] (the last one after the end)."""
+        return self.goals[i, min(int(self.goal_index[i]), self.options.num_goals - 1)]
+
+    def _distance(self, i: int, pose: tuple[float, float, float]) -> float:
+        gx, gy = self.current_goal(i).tolist()
+        return math.hypot(gx - pose[0], gy - pose[1])  # CPython's hypot: the published bits
+
+    def goal_relative(self, i: int) -> tuple[float, float]:
+        """Env ``i``'s current goal [forward, left] in metres from the pose the observation uses."""
+        x, y, th = self._observed_pose(i)
+        gx, gy = self.current_goal(i).tolist()
+        dx, dy = gx - x, gy - y
+        c, s = math.cos(th), math.sin(th)
+        return dx * c + dy * s, -dx * s + dy * c
+
+    # -- step ----------------------------------------------------------------------------------
+    def step(
+        self, rows: np.ndarray, step: StepInput
+    ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+        N = self.num_envs
+        terms = {term: np.zeros(N) for term in self.reward_terms}
+        reward = np.zeros(N)
+        terminated = np.zeros(N, dtype=bool)
+        self._arrived[:] = False
+        self._arrival_rows: dict[int, dict[str, Any]] = {}
+        for i in rows.tolist():
+            values, done = self._step_one(i, step)
+            for term, value in values.items():
+                terms[term][i] = value
+            # summed as the terms come: progress, hit, time, collision
+            reward[i] = values["progress"] + values["hit"] + values["time"] + values["collision"]
+            terminated[i] = done
+        return terms, reward, terminated
+
+    def _step_one(self, i: int, step: StepInput) -> tuple[dict[str, float], bool]:
+        opts, rcfg = self.options, self.reward
+        pose = tuple(step.pose[i].tolist())
+        self._pose[i] = pose
+        measured = tuple(step.measured[i].tolist())
+        self._odometry[i] = step_pose(
+            self._odometry[i], measured, self.dt, *self._odo_args[i], opts.odometry_method
+        )
+        collision = bool(step.collision[i])
+        rewards = {"progress": 0.0, "hit": 0.0, "time": -opts.time_penalty}
+        rewards["collision"] = -rcfg.collision_penalty if collision else 0.0
+        terminated = collision and rcfg.terminate_on_collision
+        if self.goal_index[i] < opts.num_goals:
+            true_now = self._distance(i, pose)
+            rewards["progress"] = rcfg.progress_weight * (self._true_distance[i] - true_now)
+            if self._distance(i, self._observed_pose(i)) < opts.arrival_tolerance:
+                hit = true_now < opts.success_radius
+                self.hits[i] += hit
+                ox, oy, _ = self._odometry[i]
+                arrival = {
+                    "goal": int(self.goal_index[i]),
+                    "hit": bool(hit),
+                    "miss_m": true_now,
+                    "drift_m": math.hypot(ox - pose[0], oy - pose[1]),
+                    "t": float(step.t[i]),
+                }
+                self.arrivals[i].append(arrival)
+                self._arrival_rows[i] = arrival
+                self._arrived[i] = True
+                rewards["hit"] = opts.hit_reward if hit else 0.0
+                self.goal_index[i] += 1
+                if self.goal_index[i] == opts.num_goals:
+                    terminated = True
+                else:
+                    true_now = self._distance(i, pose)
+            self._true_distance[i] = true_now
+        return rewards, terminated
+
+    # -- observation and info ------------------------------------------------------------------
+    def observe(self, rows: np.ndarray, out: np.ndarray) -> None:
+        limit = GOAL_OBS_LIMIT
+        for j, i in enumerate(rows.tolist()):
+            if self.goal_index[i] < self.options.num_goals:
+                fwd, left = self.goal_relative(i)
+                out[j, 0] = min(max(fwd / GOAL_SCALE, -limit), limit)
+                out[j, 1] = min(max(left / GOAL_SCALE, -limit), limit)
+            else:
+                out[j] = 0.0
+
+    def goals_view(self, i: int) -> GoalsView:
+        return GoalsView(
+            goals=self.goals[i].copy(),
+            index=int(self.goal_index[i]),
+            hits={a["goal"]: a["hit"] for a in self.arrivals[i]},
+            arrival_tolerance=self.options.arrival_tolerance,
+            odometry_pose=self.odometry_pose(i),
+        )
+
+    def info(self, at_reset: np.ndarray) -> dict[str, Any]:
+        N = self.num_envs
+        info: dict[str, Any] = {
+            "odometry_pose": np.array([self.odometry_pose(i) for i in range(N)]),
+            "goal": np.array([self.current_goal(i) for i in range(N)]),
+            "goal_relative": np.array([self.goal_relative(i) for i in range(N)]),
+            "goal_index": self.goal_index.copy(),
+            "goals_hit": self.hits.copy(),
+        }
+        if at_reset.any():
+            info["goals"], info["_goals"] = self.goals.copy(), at_reset.copy()
+        arrived = self._arrived & ~at_reset
+        if arrived.any():
+            rows = getattr(self, "_arrival_rows", {})
+            arrival = {
+                "goal": np.zeros(N, dtype=np.int64),
+                "hit": np.zeros(N, dtype=bool),
+                "miss_m": np.zeros(N),
+                "drift_m": np.zeros(N),
+                "t": np.zeros(N),
+            }
+            for i in np.flatnonzero(arrived).tolist():
+                for key, value in rows[i].items():
+                    arrival[key][i] = value
+            for key in list(arrival):
+                arrival["_" + key] = arrived.copy()
+            info["arrival"], info["_arrival"] = arrival, arrived.copy()
+        return info
