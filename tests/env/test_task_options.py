@@ -1,0 +1,147 @@
+"""Every option of every id is read or refused: none is accepted and silently ignored."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import diffdrive_env  # noqa: F401  (registers the ids)
+from baselines.scripted import GoToGoal
+from diffdrive_env.config import FIELD_GROUP
+
+# A valid value other than the default for every config field (presets noted where needed).
+CHANGED = {
+    "mass": 6.0,
+    "chassis_length": 0.4,
+    "chassis_width": 0.3,
+    "wheel_radius": 0.06,
+    "track_width": 0.22,
+    "wheel_radius_error": (0.02, -0.01),
+    "track_width_error": 0.03,
+    "friction": 0.3,
+    "drive_load_fraction": 0.5,
+    "wheel_inertia": 4e-3,
+    "motor_max_torque": 0.5,
+    "motor_time_constant": 0.3,
+    "max_wheel_speed": 12.0,
+    "motor_gain_error": (0.05, -0.05),
+    "ticks_per_rev": 100,
+    "encoder_noise_std": 0.2,
+    "num_rays": 16,
+    "field_of_view": math.pi / 2,
+    "min_range": 0.15,
+    "max_range": 2.0,
+    "range_noise_std": 0.05,
+    "dropout": 0.2,
+    "dt": 0.04,
+    "substeps": 6,
+    "progress_weight": 3.0,
+    "collision_penalty": 4.0,
+    "spin_penalty": 0.7,
+    "jerk_penalty": 0.6,
+    "terminate_on_collision": True,
+    "floor_patches": 3,
+    "fleet": True,
+    "robot_seed": 12,
+}
+NAV_OPTIONS = {
+    "goal_frame": "true",
+    "num_goals": 3,
+    "arrival_tolerance": 0.4,
+    "success_radius": 0.1,
+    "odometry_method": "paper",
+    "hit_reward": 3.0,
+    "time_penalty": 0.5,
+}
+NOT_READ = {"DiffDriveNav-v0": {"spin_penalty", "jerk_penalty"}}
+
+
+def test_every_config_field_has_a_changed_value():
+    assert set(CHANGED) == set(FIELD_GROUP)
+
+
+@functools.lru_cache(maxsize=None)
+def _default_rollout(env_id: str, steps: int, preset: str) -> list:
+    return _rollout(env_id, steps, preset=preset)
+
+
+def _rollout(env_id: str, steps: int, **kwargs) -> list:
+    base = {"preset": "realistic"} if "robot_seed" in kwargs else {}
+    env = gym.make(env_id, scene="empty", **base, **kwargs)
+    obs, info = env.reset(seed=4)
+    rows = [(obs.tobytes(), repr(sorted(info.items())))]
+    pilot = GoToGoal()
+    for t in range(steps):
+        if t < 88:  # straight into the east wall (a few contacts), then on
+            action = np.array([0.9, 0.9])
+        elif env_id == "DiffDriveNav-v0":
+            action = pilot.predict(obs)[0]  # to the goals (arrivals)
+        else:
+            action = np.array([0.2, 0.8])
+        obs, reward, term, trunc, info = env.step(action)
+        rows.append((obs.tobytes(), reward, term, trunc, repr(sorted(info.items()))))
+        if term or trunc:
+            break
+    return rows
+
+
+@pytest.mark.parametrize("env_id", ["DiffDrive-v0", "DiffDriveNav-v0"])
+@pytest.mark.parametrize("name", sorted(CHANGED) + sorted(NAV_OPTIONS))
+def test_an_accepted_option_changes_the_rollout(env_id, name):
+    """Each option either changes what a fixed driver sees and earns, or is refused by name."""
+    if name in NAV_OPTIONS and env_id != "DiffDriveNav-v0":
+        with pytest.raises(ValueError, match=name):
+            gym.make(env_id, **{name: NAV_OPTIONS[name]})
+        return
+    value = NAV_OPTIONS[name] if name in NAV_OPTIONS else CHANGED[name]
+    if name in NOT_READ.get(env_id, ()):
+        with pytest.raises(ValueError, match=f"{name}: not used by {env_id}"):
+            gym.make(env_id, **{name: value})
+        return
+    steps = 800 if env_id == "DiffDriveNav-v0" else 200
+    default = _default_rollout(env_id, steps, "realistic" if name == "robot_seed" else "default")
+    changed = _rollout(env_id, steps, **{name: value})
+    assert changed != default, f"{env_id}: {name}={value!r} was accepted and changed nothing"
+
+
+def test_nav_terminates_on_a_collision_when_asked():
+    for terminate in (False, True):
+        env = gym.make(
+            "DiffDriveNav-v0", scene="empty", terminate_on_collision=terminate, num_goals=1
+        )
+        env.reset(seed=0, options={"start_pose": [2.0, 0.0, 0.0]})  # facing the east wall
+        for t in range(200):
+            _, reward, term, trunc, info = env.step(np.array([1.0, 1.0]))
+            if info["collision"] or term:
+                break
+        assert info["collision"]
+        assert term == terminate, t
+        assert info["rewards"]["collision"] == -1.0
+
+
+def test_nav_reward_weights_are_read():
+    """progress, hit and time terms scale with their options; the sum is their sum."""
+    runs = {}
+    for weights in ({}, {"progress_weight": 2.0, "hit_reward": 4.0, "time_penalty": 0.02}):
+        env = gym.make("DiffDriveNav-v0", scene="empty", num_goals=2, **weights)
+        pilot = GoToGoal()
+        obs, _ = env.reset(seed=1)
+        terms = []
+        for _ in range(800):
+            obs, reward, term, trunc, info = env.step(pilot.predict(obs)[0])
+            terms.append(dict(info["rewards"]))
+            assert reward == pytest.approx(sum(info["rewards"].values()), abs=1e-12)
+            if term or trunc:
+                break
+        runs[bool(weights)] = terms
+    a, b = runs[False], runs[True]
+    assert len(a) == len(b)  # the weights change rewards, not the driving
+    assert sum(t["hit"] > 0 for t in a) >= 1
+    for ta, tb in zip(a, b):
+        assert tb["progress"] == pytest.approx(ta["progress"] / 10.0 * 2.0, rel=1e-12, abs=1e-15)
+        assert tb["hit"] == ta["hit"] / 10.0 * 4.0
+        assert (ta["time"], tb["time"]) == (-0.01, -0.02)
