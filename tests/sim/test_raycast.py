@@ -17,7 +17,7 @@ pytestmark = pytest.mark.skipif(raycast.numba is None, reason="numba is not inst
 
 
 def _tables(rng: np.random.Generator, count: int) -> EdgeTable:
-    table = EdgeTable(count, 64)
+    table = EdgeTable(count, 256)
     for row in range(count):
         scene = build_scene("clutter", rng, 0.2)
         edges = tuple(
