@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,20 +23,21 @@ import numpy as np
 from baselines.benchmark import runner, stats
 from baselines.benchmark.leaderboard_v2 import SCORERS, normalised_scores
 from baselines.benchmark.protocol import PROTOCOL_V2, PROTOCOL_V2_QUICK, episode_tasks
+from baselines.benchmark.records import ProtocolV2
 from diffdrive_env.cli_types import positive_int
 
 CONTROLLERS = ("random", "scripted", "ppo")
 
 
-def _tables(protocol: dict) -> list[str]:
-    return [f"{t}/{r}" for t in protocol["tracks"] for r in protocol["robots"]]
+def _tables(protocol: ProtocolV2) -> list[str]:
+    return [f"{t}/{r}" for t in protocol.track_names for r in protocol.robots]
 
 
 def _ranked(track: str, results: list[dict]) -> list[dict]:
     return [e for e in results if track != "nav" or e.get("goal_frame") == "odometry"]
 
 
-def references(protocol: dict, results: dict[str, list[dict]]) -> dict[str, dict[str, float]]:
+def references(protocol: ProtocolV2, results: dict[str, list[dict]]) -> dict[str, dict[str, float]]:
     """Per table, the mean raw score of random and scripted over their ranked episodes."""
     refs = {}
     for table in _tables(protocol):
@@ -50,7 +52,7 @@ def references(protocol: dict, results: dict[str, list[dict]]) -> dict[str, dict
     return refs
 
 
-def seeds_needed(protocol: dict, results: dict, refs: dict, target: float) -> dict[str, int]:
+def seeds_needed(protocol: ProtocolV2, results: dict, refs: dict, target: float) -> dict[str, int]:
     """Episodes per scene for each controller's overall IQM interval to be within +/-target."""
     out = {}
     for name, eps in results.items():
@@ -83,21 +85,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--target", type=float, default=5.0, help="interval half-width [points]")
     parser.add_argument("--out", type=Path, default=Path("v2-references.json"), help="raw scores")
     args = parser.parse_args(argv)
-    protocol = {
-        **(PROTOCOL_V2_QUICK if args.quick else PROTOCOL_V2),
-        "episodes_per_scene": args.episodes,
-    }
+    base = PROTOCOL_V2_QUICK if args.quick else PROTOCOL_V2
+    protocol = replace(base, episodes_per_scene=args.episodes)
     tasks = episode_tasks(list(CONTROLLERS), protocol)
     started = time.perf_counter()
     results: dict[str, list[dict]] = {name: [] for name in CONTROLLERS}
     for index, result in runner.run_episodes(tasks, args.workers, 300.0):
-        result.pop("trajectory", None)
-        results[tasks[index]["name"]].append(result)
+        results[tasks[index].name].append(result.to_json())
     seconds = time.perf_counter() - started
     refs = references(protocol, results)
     need = seeds_needed(protocol, results, refs, args.target)
     record = {
-        "protocol": protocol["version"],
+        "protocol": protocol.name,
         "episodes_per_scene": args.episodes,
         "seconds": round(seconds, 1),
         "references": refs,

@@ -15,6 +15,7 @@ import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
 from baselines.benchmark.controllers import load_controller
+from baselines.benchmark.records import EpisodeResult, EpisodeTask
 from baselines.metrics import (
     episode_metrics,
     episode_metrics_v2,
@@ -79,28 +80,30 @@ class Episode:
     """The measured side of one episode: ``reset()`` gives the first observation, ``step`` takes
     an action and gives the next one (None when the episode is over), ``result()`` the record."""
 
-    def __init__(self, task: dict[str, Any]):
+    def __init__(self, task: EpisodeTask):
+        if not isinstance(task, EpisodeTask):
+            raise TypeError(f"task must be an EpisodeTask, got {type(task).__name__}")
         self.task = task
-        self.nav = task.get("env", "DiffDrive-v0") == "DiffDriveNav-v0"
-        self.v2 = task.get("version") == "v2"  # absent: v0/v1, measured exactly as before
-        kwargs = {"goal_frame": task["goal_frame"]} if self.nav else {}
+        self.nav = task.nav
+        self.v2 = task.version == "v2"  # v0 and v1 are measured exactly as they were
+        kwargs = {"goal_frame": task.goal_frame} if self.nav else {}
         self.env = DeadReckoning(
             gym.make(
-                task.get("env", "DiffDrive-v0"),
-                scene=task["scene"],
-                preset=task.get("preset", "default"),
-                max_episode_steps=task["steps"],
+                task.env,
+                scene=task.scene,
+                preset=task.preset,
+                max_episode_steps=task.steps,
                 **kwargs,
             ),
-            method=task["method"],
-            source=task["source"],
+            method=task.method,
+            source=task.source,
         )
         self.total, self.actions, self.clearance = 0.0, [], float("inf")
         self.arrivals: list[dict[str, Any]] = []
         self._leg = 0.0  # [m] true path since the last arrival
 
     def reset(self) -> np.ndarray:
-        obs, info = self.env.reset(seed=self.task["seed"])
+        obs, info = self.env.reset(seed=self.task.seed)
         self._pose = info["pose"]
         return obs
 
@@ -118,23 +121,22 @@ class Episode:
         self.total += reward
         base = self.env.unwrapped
         self.clearance = min(self.clearance, float(base.world.sensor.cast(*base.robot.pose).min()))
-        done = terminated or truncated or len(self.actions) >= self.task["steps"]
+        done = terminated or truncated or len(self.actions) >= self.task.steps
         return None if done else obs
 
-    def result(self, failure: str | None = None) -> dict[str, Any]:
+    def result(self, failure: str | None = None) -> EpisodeResult:
         """The episode's record (closes the env): its metrics, or the failure and its step."""
         task = self.task
-        out = _header(task)
         try:
             if failure is not None:
-                out.update(status="failed", reason=failure, step=len(self.actions))
-                return out
+                return EpisodeResult.of(
+                    task, status="failed", reason=failure, step=len(self.actions)
+                )
             base = self.env.unwrapped
             traj = self.env.trajectory()
             if self.nav:
                 metrics = self._nav_metrics(traj)
-                out.update(status="ok", metrics=_rounded(metrics))
-                return out
+                return EpisodeResult.of(task, status="ok", metrics=_rounded(metrics))
             args = (
                 traj,
                 self.total,
@@ -150,10 +152,8 @@ class Episode:
                 )
             else:
                 metrics = episode_metrics(*args)
-            out.update(status="ok", metrics=_rounded(metrics))
-            if task.get("keep_trajectory"):
-                out["trajectory"] = traj
-            return out
+            kept = traj if task.keep_trajectory else None
+            return EpisodeResult.of(task, status="ok", metrics=_rounded(metrics), trajectory=kept)
         finally:
             self.env.close()
 
@@ -186,39 +186,22 @@ class Episode:
         )
 
 
-def _header(task: dict[str, Any]) -> dict[str, Any]:
-    """Which episode a record is: controller, scene, seed (v1: track, robot, goal frame too; v2:
-    the episode's index k, and the seed only on the public dev split, since records are
-    written while other controllers still run and a test seed must stay secret)."""
-    out = {"controller": task["name"], "scene": task["scene"]}
-    if "episode" in task:
-        out["episode"] = task["episode"]
-    if task.get("split", "dev") == "dev":
-        out["seed"] = task["seed"]
-    if "track" in task:
-        out.update(track=task["track"], robot=task["preset"])
-        if task.get("goal_frame"):
-            out["goal_frame"] = task["goal_frame"]
-    return out
-
-
-def failed_result(task: dict[str, Any], failure: str) -> dict[str, Any]:
+def failed_result(task: EpisodeTask, failure: str) -> EpisodeResult:
     """The record of an episode that failed before it started."""
-    return {**_header(task), "status": "failed", "reason": failure, "step": 0}
+    return EpisodeResult.of(task, status="failed", reason=failure, step=0)
 
 
-def run_episode(task: dict[str, Any], controller: Any = None) -> dict[str, Any]:
-    """One episode with an in-process controller (built from ``task["spec"]`` unless given);
+def run_episode(task: EpisodeTask, controller: Any = None) -> EpisodeResult:
+    """One episode with an in-process controller (built from ``task.spec`` unless given);
     whatever the controller does wrong fails the episode with the reason, it never raises
     (``KeyboardInterrupt`` aside). The benchmark runs controllers in worker processes instead."""
     stage = "building the controller"
     try:
         if controller is None:
-            controller = load_controller(task["spec"])
+            controller = load_controller(task.spec)
         stage = "reset(seed)"
         if callable(getattr(controller, "reset", None)):
-            # The controller's own seed when the protocol gives one (never the episode's).
-            controller.reset(task.get("controller_seed", task["seed"]))
+            controller.reset(task.controller_seed)  # the protocol's choice (v2: its own)
     except KeyboardInterrupt:
         raise
     except BaseException as e:  # noqa: BLE001 - recorded, the run goes on
@@ -253,19 +236,22 @@ def evaluate_controller(
     """Median and IQR of the benchmark metrics of an in-memory controller (used by training)."""
     from baselines.benchmark.protocol import PROTOCOL_V0
 
-    deduction = PROTOCOL_V0["deduction"]
+    deduction = PROTOCOL_V0.deduction
     episodes = [
         run_episode(
-            {
-                "name": name,
-                "scene": scene,
-                "seed": seed,
-                "steps": steps,
-                "method": deduction["method"],
-                "source": deduction["source"],
-            },
+            EpisodeTask(
+                version="v0",
+                name=name,
+                spec=name,
+                scene=scene,
+                seed=seed,
+                steps=steps,
+                method=deduction.method,
+                source=deduction.source,
+                controller_seed=seed,
+            ),
             controller,
-        )
+        ).to_json()
         for seed in seeds
     ]
     return summarise(episodes)

@@ -19,6 +19,7 @@ import numpy as np
 from baselines.benchmark import stats
 from baselines.benchmark.controllers import folder_name
 from baselines.benchmark.protocol import builtin_pair, protocol_text
+from baselines.benchmark.records import ProtocolV2
 from baselines.benchmark.report import ODOMETRY_GAP_NOTE, odometry_gap, versions
 from baselines.benchmark.splits import SplitKey
 from baselines.metrics import (
@@ -178,7 +179,7 @@ def _rank_entries(entries: dict[str, dict[str, Any]], key: str, ci: str) -> dict
 def leaderboard_v2(
     names: list[str],
     episodes: dict[str, list[dict[str, Any]]],
-    protocol: dict[str, Any],
+    protocol: ProtocolV2,
     split: SplitKey,
 ) -> dict[str, Any]:
     """The JSON record of a protocol v2 run: a table per (track, robot), the overall score."""
@@ -186,10 +187,10 @@ def leaderboard_v2(
     pooled: dict[str, list[np.ndarray]] = {n: [] for n in names}
     strata: dict[str, list[str]] = {n: [] for n in names}
     per_table_scores: dict[str, dict[str, np.ndarray]] = {n: {} for n in names}
-    for track in protocol["tracks"]:
-        for robot in protocol["robots"]:
+    for track in protocol.track_names:
+        for robot in protocol.robots:
             table = f"{track}/{robot}"
-            reference = protocol["references"][table]
+            reference = protocol.reference(table)
             entries = {}
             for name in names:
                 eps = [e for e in episodes[name] if e["track"] == track and e["robot"] == robot]
@@ -220,7 +221,7 @@ def leaderboard_v2(
             6,
         )
     return {
-        "protocol": protocol,
+        "protocol": protocol.to_json(),
         "protocol_text": protocol_text(protocol, split),
         "split": split.split,
         "key_sha256": split.commitment if split.split == "test" else None,

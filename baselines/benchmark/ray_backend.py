@@ -42,6 +42,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from baselines.benchmark.episode import failed_result
+from baselines.benchmark.records import EpisodeResult, EpisodeTask
 
 INSTALL_HINT = (
     'diffdrive-bench: --backend ray needs Ray, an optional extra: pip install -e ".[ray]"'
@@ -160,12 +161,12 @@ class RayCluster:
 
     def run_episodes(
         self,
-        tasks: list[dict[str, Any]],
+        tasks: list[EpisodeTask],
         timeout: float,
         grace: float = GRACE,
         confined: bool = True,
         extra_writable: tuple[str, ...] = (),
-    ) -> Iterator[tuple[int, dict[str, Any]]]:
+    ) -> Iterator[tuple[int, EpisodeResult]]:
         """Run every task as a Ray task; yield ``(index, result)`` as each ends, in any order
         (``runner.run_episodes``'s contract, ``confined`` and ``extra_writable`` as there: the
         node confines the controllers, and refuses the episode if it cannot)."""
@@ -239,7 +240,7 @@ _KEPT: list[Any] = []  # this Ray worker's controller slot, reused by its next e
 
 
 def _episode_task(
-    task: dict[str, Any], timeout: float, cwd: str, options: tuple[bool, tuple[str, ...]]
+    task: EpisodeTask, timeout: float, cwd: str, options: tuple[bool, tuple[str, ...]]
 ) -> Iterator[Any]:
     """Body of one episode's Ray task: the start marker, then ``(result, versions)``;
     ``options``: ``(confined, extra_writable)`` for ``runner.run_episodes``."""

@@ -8,6 +8,7 @@ from typing import Any
 
 from baselines.benchmark.controllers import BUILTINS, folder_name
 from baselines.benchmark.protocol import protocol_text
+from baselines.benchmark.records import ProtocolV0, ProtocolV1
 from baselines.metrics import SCORE_FORMULA, controller_score, summarise
 from deduction import Trajectory, plot_trajectory, save_tum
 
@@ -33,7 +34,7 @@ METRIC_NOTES = (
 
 
 def leaderboard(
-    specs: list[str], episodes: dict[str, list], protocol: dict[str, Any]
+    specs: list[str], episodes: dict[str, list], protocol: ProtocolV0
 ) -> dict[str, Any]:
     """The JSON record of a run: protocol, versions, every episode, summaries and the ranking."""
     controllers = {}
@@ -49,7 +50,7 @@ def leaderboard(
             "summary": summarise(eps),
             "per_scene": {
                 scene: summarise([e for e in eps if e["scene"] == scene])
-                for scene in protocol["scenes"]
+                for scene in protocol.scenes
             },
             "success_fraction": ok / len(eps) if eps else 0.0,
             "failures": [
@@ -62,7 +63,7 @@ def leaderboard(
         }
     ranking = sorted(specs, key=lambda s: (-_score(controllers[s]), s))
     return {
-        "protocol": protocol,
+        "protocol": protocol.to_json(),
         "protocol_text": protocol_text(protocol),
         "versions": versions(),
         "score_formula": SCORE_FORMULA,
@@ -76,8 +77,8 @@ def _score(entry: dict[str, Any]) -> float:
     return -math.inf if entry["score"] is None else entry["score"]
 
 
-def _cells(protocol: dict[str, Any]) -> list[tuple[str, int]]:
-    return [(scene, seed) for scene in protocol["scenes"] for seed in protocol["seeds"]]
+def _cells(protocol: ProtocolV0) -> list[tuple[str, int]]:
+    return [(scene, seed) for scene in protocol.scenes for seed in protocol.seeds]
 
 
 def versions() -> dict[str, str]:
@@ -151,7 +152,7 @@ ODOMETRY_GAP_NOTE = (
 
 
 def leaderboard_v1(
-    names: list[str], episodes: dict[str, list], protocol: dict[str, Any]
+    names: list[str], episodes: dict[str, list], protocol: ProtocolV1
 ) -> dict[str, Any]:
     """The JSON record of a protocol v1 run: a table per (track, robot) and the overall rank."""
     from baselines.benchmark.protocol import BUILTIN_PAIRS
@@ -160,12 +161,12 @@ def leaderboard_v1(
     order = {
         (t, r, s, seed, f): i
         for i, (t, r, s, seed, f) in enumerate(
-            (t, r, s, seed, f)
-            for t, cfg in protocol["tracks"].items()
-            for r in protocol["robots"]
-            for s in protocol["scenes"]
-            for seed in protocol["seeds"]
-            for f in cfg.get("goal_frames", [None])
+            (track.name, r, s, seed, f)
+            for track in protocol.tracks
+            for r in protocol.robots
+            for s in protocol.scenes
+            for seed in protocol.seeds
+            for f in track.frames
         )
     }
 
@@ -173,8 +174,8 @@ def leaderboard_v1(
         return order[(e["track"], e["robot"], e["scene"], e["seed"], e.get("goal_frame"))]
 
     tables: dict[str, dict[str, Any]] = {}
-    for track in protocol["tracks"]:
-        for robot in protocol["robots"]:
+    for track in protocol.track_names:
+        for robot in protocol.robots:
             entries = {}
             for name in names:
                 eps = [e for e in episodes[name] if e["track"] == track and e["robot"] == robot]
@@ -185,7 +186,7 @@ def leaderboard_v1(
                     "summary": summarise(ranked),
                     "per_scene": {
                         s: summarise([e for e in ranked if e["scene"] == s])
-                        for s in protocol["scenes"]
+                        for s in protocol.scenes
                     },
                     "success_fraction": (
                         sum(e["status"] == "ok" for e in ranked) / len(ranked) if ranked else 0.0
@@ -206,7 +207,7 @@ def leaderboard_v1(
     mean_rank = {n: sum(r.values()) / len(r) for n, r in ranks.items()}
     overall = sorted(names, key=lambda n: (mean_rank[n], n))
     return {
-        "protocol": protocol,
+        "protocol": protocol.to_json(),
         "protocol_text": protocol_text(protocol),
         "versions": versions(),
         "score_formula": SCORE_FORMULA,

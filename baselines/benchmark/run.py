@@ -15,6 +15,14 @@ from typing import Any
 from baselines.benchmark import confine, runner
 from baselines.benchmark.controllers import ControllerSpecError, folder_name
 from baselines.benchmark.protocol import episode_tasks, protocol_text, protocol_tracks, task_specs
+from baselines.benchmark.records import (
+    EpisodeResult,
+    EpisodeTask,
+    Protocol,
+    ProtocolV0,
+    ProtocolV2,
+    version_of,
+)
 from baselines.benchmark.report import (
     leaderboard,
     leaderboard_v1,
@@ -38,7 +46,7 @@ EPISODE_FILES = {"true.tum", "deduced.tum", "trajectory.png"}  # in each control
 
 
 # How episodes are run: (tasks, episode timeout) -> (index, result) as each ends, in any order.
-EpisodeRunner = Callable[[list[dict[str, Any]], float], Iterator[tuple[int, dict[str, Any]]]]
+EpisodeRunner = Callable[[list[EpisodeTask], float], Iterator[tuple[int, EpisodeResult]]]
 
 
 class OutputFolderError(ValueError):
@@ -212,7 +220,7 @@ def check_specs(
 
 def run_benchmark(
     specs: list[str],
-    protocol: dict[str, Any],
+    protocol: Protocol,
     out: Path,
     workers: int = 1,
     progress: bool = True,
@@ -239,7 +247,7 @@ def run_benchmark(
     """
     specs = list(dict.fromkeys(specs))
     protocol = protocol_tracks(protocol, track)
-    v2 = protocol["version"].startswith("v2")
+    v2 = isinstance(protocol, ProtocolV2)
     split = (split or SplitKey.dev()) if v2 else split
     tasks = episode_tasks(specs, protocol, split)
     names = [folder_name(s) for s in specs]
@@ -294,19 +302,19 @@ def _write_results(
     staging: Path,
     specs: list[str],
     episodes: dict[str, list[dict[str, Any]]],
-    kept: list[tuple[dict[str, Any], Any]],
-    protocol: dict[str, Any],
+    kept: list[tuple[EpisodeTask, Any]],
+    protocol: Protocol,
     split: SplitKey | None,
 ) -> dict[str, Any]:
     """The pictures, the leaderboard files and a fresh key, once every episode has ended."""
     # Pictures and TUM files only now: written during the run they would show later
     # controllers true poses of episodes they are about to drive.
     for task, traj in kept:
-        write_episode_files(staging / folder_name(task["name"]), traj, _title(task))
+        write_episode_files(staging / folder_name(task.name), traj, _title(task))
     board = _leaderboard(specs, episodes, protocol, split)
     (staging / "leaderboard.json").write_text(json.dumps(board, indent=2, sort_keys=True) + "\n")
     (staging / "leaderboard.md").write_text(markdown(board))
-    if protocol["version"].startswith("v2"):  # one page, pictures inside: after the pictures
+    if isinstance(protocol, ProtocolV2):  # one page, pictures inside: after the pictures
         from baselines.benchmark.html import render_html
 
         (staging / "leaderboard.html").write_text(render_html(board, staging))
@@ -316,15 +324,15 @@ def _write_results(
 
 
 def _run_tasks(
-    tasks: list[dict[str, Any]],
+    tasks: list[EpisodeTask],
     specs: list[str],
     staging: Path,
     record: dict[str, Any],
     progress: bool,
-    results: Iterator[tuple[int, dict[str, Any]]],
-) -> tuple[dict[str, list[dict[str, Any]]], list[tuple[dict[str, Any], Any]]]:
-    """Every episode, logged to ``episodes.jsonl`` as it ends; the results per controller and
-    the kept (task, trajectory) pairs."""
+    results: Iterator[tuple[int, EpisodeResult]],
+) -> tuple[dict[str, list[dict[str, Any]]], list[tuple[EpisodeTask, Any]]]:
+    """Every episode, logged to ``episodes.jsonl`` as it ends; the JSON records per controller
+    (what the leaderboard is made of) and the kept (task, trajectory) pairs."""
     from tqdm import tqdm
 
     episodes: dict[str, list[dict[str, Any]]] = {spec: [] for spec in specs}
@@ -333,11 +341,11 @@ def _run_tasks(
         bar = tqdm(total=len(tasks), unit="episode", disable=not progress, desc="diffdrive-bench")
         for index, result in results:
             task = tasks[index]
-            traj = result.pop("trajectory", None)
-            if traj is not None:
-                kept.append((task, traj))
-            episodes[task["name"]].append(result)
-            log.write(json.dumps(result, sort_keys=True) + "\n")
+            if result.trajectory is not None:
+                kept.append((task, result.trajectory))
+            entry = result.to_json()
+            episodes[task.name].append(entry)
+            log.write(json.dumps(entry, sort_keys=True) + "\n")
             log.flush()
             record["episodes_done"] += 1
             if record["episodes_done"] % 50 == 0:  # how far it got, should it be killed
@@ -347,57 +355,61 @@ def _run_tasks(
     return episodes, kept
 
 
-def _title(task: dict[str, Any]) -> str:
+def _title(task: EpisodeTask) -> str:
     """The trajectory picture's heading: controller, scene, episode; then which robot."""
-    where = f"{task['scene']} scene"
-    if "episode" in task:
-        which = f"episode {task['episode']}" + (
-            f", seed {task['seed']}" if task.get("split") == "dev" else ""
-        )
+    where = f"{task.scene} scene"
+    if task.episode is not None:
+        which = f"episode {task.episode}" + (f", seed {task.seed}" if task.split == "dev" else "")
     else:
-        which = f"seed {task['seed']}"
-    return f"{task['name']}: {where}, {which}\n{_robot(task)}"
+        which = f"seed {task.seed}"
+    return f"{task.name}: {where}, {which}\n{_robot(task)}"
 
 
-def _robot(task: dict[str, Any]) -> str:
+def _robot(task: EpisodeTask) -> str:
     """The episode's robot: its preset (v0 has the default one) and, for a fleet robot, the
     errors drawn for it, found by resetting the task's env with its seed (as the episode did).
     A test split's are not shown: its seeds stay secret, so does what they draw."""
-    preset = task.get("preset", "default")
+    preset = task.preset
     if preset != "realistic":
         return f"{preset} robot"
-    if task.get("split", "dev") != "dev":
+    if not task.public:
         return "realistic robot (drawn from the fleet; the test split's draws are not shown)"
     import gymnasium as gym
 
     from diffdrive_env.rendering import robot_caption
 
-    env = gym.make(task.get("env", "DiffDrive-v0"), scene=task["scene"], preset=preset)
+    env = gym.make(task.env, scene=task.scene, preset=preset)
     try:
-        env.reset(seed=task["seed"])
+        env.reset(seed=task.seed)
         return robot_caption(preset, env.unwrapped.episode_config.robot)
     finally:
         env.close()
 
 
-def _leaderboard(specs, episodes, protocol, split):
-    if protocol["version"].startswith("v2"):
+def _leaderboard(
+    specs: list[str],
+    episodes: dict[str, list[dict[str, Any]]],
+    protocol: Protocol,
+    split: SplitKey | None,
+) -> dict[str, Any]:
+    if isinstance(protocol, ProtocolV2):
         from baselines.benchmark.leaderboard_v2 import leaderboard_v2
 
         return leaderboard_v2(specs, episodes, protocol, split)
-    if "tracks" in protocol:
-        return leaderboard_v1(specs, episodes, protocol)
-    return leaderboard(specs, episodes, protocol)
+    if isinstance(protocol, ProtocolV0):
+        return leaderboard(specs, episodes, protocol)
+    return leaderboard_v1(specs, episodes, protocol)
 
 
 def markdown(board: dict[str, Any]) -> str:
-    """The leaderboard's Markdown for a record of any protocol version."""
-    version = board["protocol"]["version"]
-    if version.startswith("v2"):
+    """The leaderboard's Markdown for a record of any protocol version (its protocol's
+    ``"version"`` says which)."""
+    version = version_of(board["protocol"]["version"])
+    if version == "v2":
         from baselines.benchmark.leaderboard_v2 import render_markdown_v2
 
         return render_markdown_v2(board)
-    return (render_markdown_v1 if "tracks" in board["protocol"] else render_markdown)(board)
+    return (render_markdown if version == "v0" else render_markdown_v1)(board)
 
 
 @contextmanager

@@ -17,7 +17,7 @@ Every process a controller starts ends with its episode, even one that started a
 double-forked; at the end every worker is ended.
 
 What a controller can see when confined (``confined=True``, the default; ``confine``): the
-observations, its own seed (``task["controller_seed"]``, never the episode's), its own module
+observations, its own seed (``task.controller_seed``, never the episode's), its own module
 and files, Python, the working directory (not with ``readable_cwd=False``, as on a test split)
 and the system folders, read-only; a private scratch folder (``HOME``, ``TMPDIR``, emptied
 after every episode); an environment without the key variables. It cannot read any other file,
@@ -51,6 +51,7 @@ import numpy as np
 from baselines.benchmark import confine
 from baselines.benchmark.controller_process import MAX_MESSAGE, empty_folder, guard_command
 from baselines.benchmark.episode import Episode, failed_result
+from baselines.benchmark.records import EpisodeResult, EpisodeTask
 
 BUILD_TIMEOUT = 120.0  # [s] for a worker to start, import and build its controller when checking
 END_TIMEOUT = 30.0  # [s] for a template to end an episode's processes and empty its scratch
@@ -285,32 +286,29 @@ class Slot:
         self.worker: Worker | None = None
         self.episode: Episode | None = None
         self.index = -1
-        self.task: dict[str, Any] | None = None
+        self.task: EpisodeTask | None = None
         self.started = 0.0
         self.stage = "idle"  # idle | importing | starting | stepping
         self.obs: np.ndarray | None = None
 
 
-def _checked_tasks(tasks: list[dict[str, Any]]) -> None:
-    """Every task must carry the controller's own seed: the episode's is never handed over."""
+def _checked_tasks(tasks: list[EpisodeTask]) -> None:
+    """Every task must be an ``EpisodeTask`` (which carries the controller's own seed, checked
+    when it is made: the episode's is never handed over)."""
     for i, task in enumerate(tasks):
-        seed = task.get("controller_seed")
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-            raise ValueError(
-                f"task {i}: controller_seed must be an int in [0, 2**63), got {seed!r} (the "
-                "controller is given a seed of its own, never the episode's)"
-            )
+        if not isinstance(task, EpisodeTask):
+            raise TypeError(f"task {i}: expected an EpisodeTask, got {type(task).__name__}")
 
 
 def run_episodes(
-    tasks: list[dict[str, Any]],
+    tasks: list[EpisodeTask],
     workers: int,
     timeout: float,
     kept: list[Slot] | None = None,
     confined: bool = True,
     extra_writable: Iterable[str] = (),
     readable_cwd: bool = True,
-) -> Iterator[tuple[int, dict[str, Any]]]:
+) -> Iterator[tuple[int, EpisodeResult]]:
     """Run every task; yield ``(index, result)`` as each episode ends, in any order.
 
     ``confined``: run the controllers confined (see the module docstring); raises
@@ -392,7 +390,7 @@ def _react(
     return None
 
 
-def _close(slot: Slot, failure: str | None, keep: bool) -> dict[str, Any]:
+def _close(slot: Slot, failure: str | None, keep: bool) -> EpisodeResult:
     """End the slot's episode (its processes ended, the worker killed unless ``keep``) and
     return its record (failed if its scratch folder could not be emptied)."""
     worker = slot.worker
@@ -414,20 +412,20 @@ def _close(slot: Slot, failure: str | None, keep: bool) -> dict[str, Any]:
 
 
 def _assign(
-    slot: Slot, index: int, task: dict[str, Any], options: tuple[bool, tuple[str, ...], bool]
+    slot: Slot, index: int, task: EpisodeTask, options: tuple[bool, tuple[str, ...], bool]
 ) -> str | None:
     """Give an idle slot its next episode (a worker serves one spec only, and one that died
     while idle is replaced); the failure if the episode could not even start."""
     slot.index, slot.task, slot.started = index, task, time.monotonic()
     worker = slot.worker
-    spec = (task["spec"], options)
+    spec = (task.spec, options)
     if worker is not None and (
         (worker.spec, worker.options) != spec or worker.process.poll() is not None
     ):
         worker.kill()
         slot.worker = None
     if slot.worker is None:
-        slot.worker = Worker(task["spec"], *options)
+        slot.worker = Worker(task.spec, *options)
         slot.stage = "importing"
         return None
     return _start_episode(slot)
@@ -439,7 +437,7 @@ def _start_episode(slot: Slot) -> str | None:
     slot.episode = Episode(slot.task)
     slot.obs = slot.episode.reset()
     slot.stage = "starting"
-    if not slot.worker.begin(slot.task["controller_seed"]):
+    if not slot.worker.begin(slot.task.controller_seed):
         return slot.worker.gone()
     return None
 

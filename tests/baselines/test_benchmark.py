@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -23,8 +24,8 @@ from baselines.benchmark.protocol import episode_tasks
 from tests.helpers import process_gone
 
 ROOT = Path(__file__).parents[2]
-SMALL = {**PROTOCOL_V0, "version": "test", "seeds": [0, 1], "episode_steps": 150}
-TINY = {**PROTOCOL_V0, "version": "tiny", "seeds": [0], "episode_steps": 100}
+SMALL = replace(PROTOCOL_V0, name="v0-test", seeds=(0, 1), episode_steps=150)
+TINY = replace(PROTOCOL_V0, name="v0-tiny", seeds=(0,), episode_steps=100)
 FAULTY = "tests.baselines.faulty_controllers"
 
 
@@ -37,10 +38,10 @@ def test_two_runs_give_byte_identical_json_and_workers_agree(tmp_path):
     assert a == (tmp_path / "b" / "leaderboard.json").read_bytes()
     assert a == (tmp_path / "c" / "leaderboard.json").read_bytes()
     board = json.loads(a)
-    assert board["protocol"]["version"] == "test"
+    assert board["protocol"]["version"] == "v0-test"
     assert len(board["controllers"]["scripted"]["episodes"]) == 4
     md = (tmp_path / "a" / "leaderboard.md").read_text()
-    assert md.splitlines()[2].startswith("**Protocol.** DiffDrive benchmark protocol test")
+    assert md.splitlines()[2].startswith("**Protocol.** DiffDrive benchmark protocol v0-test")
     for name in specs:
         folder = tmp_path / "a" / name
         assert (folder / "trajectory.png").stat().st_size > 10_000
@@ -185,7 +186,7 @@ def test_a_controller_exiting_zero_does_not_end_the_cli(tmp_path, capsys):
 
 
 def test_more_failures_never_improve_a_rank(tmp_path):
-    three = {**SMALL, "seeds": [0, 1, 2]}
+    three = replace(SMALL, seeds=(0, 1, 2))
     specs = ["scripted", f"{FAULTY}:FailsSometimes(every=3)", f"{FAULTY}:FailsSometimes(every=1)"]
     board = run_benchmark([*specs, "random"], three, tmp_path, progress=False)
     entries = board["controllers"]
@@ -389,17 +390,17 @@ def test_a_worker_dying_between_episodes_fails_nothing_else_and_the_run_complete
     assert len(failures) == 2 and all("overheated" in f["reason"] for f in failures)
     assert board["controllers"]["scripted"]["success_fraction"] == 1.0
     # and when the consumer is slow, so that the worker is surely dead before its next episode
-    tasks = [{**t, "keep_trajectory": False} for t in episode_tasks([spec], TINY)]
+    tasks = [replace(t, keep_trajectory=False) for t in episode_tasks([spec], TINY)]
     results = []
     for _, result in runner.run_episodes(tasks, 1, 30):
-        results.append(result)
+        results.append(result.to_json())
         clock.sleep(1.0)
     assert len(results) == 2 and all(r["status"] == "failed" for r in results)
 
 
 def test_results_do_not_depend_on_the_number_of_workers_even_for_stateful_controllers(tmp_path):
     specs = [f"{FAULTY}:Stateful", "scripted"]
-    three = {**TINY, "seeds": [0, 1, 2]}
+    three = replace(TINY, seeds=(0, 1, 2))
     run_benchmark(specs, three, tmp_path / "a", workers=1, progress=False)
     run_benchmark(specs, three, tmp_path / "b", workers=2, progress=False)
     a = (tmp_path / "a" / "leaderboard.json").read_bytes()

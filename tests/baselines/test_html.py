@@ -3,6 +3,7 @@ loads with no console error and no network, a column header sorts the rows, a ro
 controller's picture."""
 
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -11,14 +12,11 @@ from baselines.benchmark import run_benchmark
 from baselines.benchmark.protocol import PROTOCOL_V2_QUICK
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-TINY_V2 = {
-    **PROTOCOL_V2_QUICK,
-    "tracks": {
-        "roam": {**PROTOCOL_V2_QUICK["tracks"]["roam"], "episode_steps": 150},
-        "nav": {**PROTOCOL_V2_QUICK["tracks"]["nav"], "episode_steps": 150},
-    },
-    "episodes_per_scene": 2,
-}
+TINY_V2 = replace(
+    PROTOCOL_V2_QUICK,
+    tracks=tuple(replace(t, episode_steps=150) for t in PROTOCOL_V2_QUICK.tracks),
+    episodes_per_scene=2,
+)
 
 
 @pytest.fixture(scope="module")

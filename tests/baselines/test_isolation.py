@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,24 +17,26 @@ from baselines.benchmark import PROTOCOL_V0, confine, controller_process, run_be
 from baselines.benchmark.controller_process import _children
 from baselines.benchmark.episode import checked_action, checked_prediction, run_episode
 from baselines.benchmark.protocol import episode_tasks
+from baselines.benchmark.records import EpisodeTask
 from tests.helpers import process_gone
 
 ROOT = Path(__file__).parents[2]
 FAULTY = "tests.baselines.faulty_controllers"
-TINY = {**PROTOCOL_V0, "version": "tiny", "seeds": [0], "episode_steps": 100}
-THREE = {**TINY, "seeds": [0, 1, 2]}
+TINY = replace(PROTOCOL_V0, name="v0-tiny", seeds=(0,), episode_steps=100)
+THREE = replace(TINY, seeds=(0, 1, 2))
 needs_landlock = pytest.mark.skipif(
     confine.unavailable_reason() is not None, reason=str(confine.unavailable_reason())
 )
 
 
 def _tasks(specs, protocol=TINY):
-    return [{**t, "keep_trajectory": False} for t in episode_tasks(specs, protocol)]
+    return [replace(t, keep_trajectory=False) for t in episode_tasks(specs, protocol)]
 
 
 def _results(tasks, workers=2, **kwargs):
+    """The episodes' JSON records, in the tasks' order."""
     out = dict(runner.run_episodes(tasks, workers, 60, **kwargs))
-    return [out[i] for i in range(len(tasks))]
+    return [out[i].to_json() for i in range(len(tasks))]
 
 
 def _descendants(pid):
@@ -71,20 +74,19 @@ def test_module_level_state_never_carries_from_one_episode_to_the_next():
 
 def test_the_controller_is_reset_with_its_own_seed_never_the_episodes():
     tasks = _tasks([f"{FAULTY}:TellsItsSeed"], THREE)
-    for i, task in enumerate(tasks):
-        task["controller_seed"] = 2**62 + 7 * i
+    tasks = [replace(t, controller_seed=2**62 + 7 * i) for i, t in enumerate(tasks)]
     for i, result in enumerate(_results(tasks)):
         assert result["reason"] == f"RuntimeError: my seed is {2**62 + 7 * i}"
-        assert result["seed"] == tasks[i]["seed"]  # the record still names the episode
-        assert run_episode(tasks[i])["reason"] == result["reason"]  # in-process too
+        assert result["seed"] == tasks[i].seed  # the record still names the episode
+        assert run_episode(tasks[i]).reason == result["reason"]  # in-process too
     with pytest.raises(ValueError, match="controller_seed must be an int in"):
-        list(runner.run_episodes([{**tasks[0], "controller_seed": 2**63}], 1, 10))
-    with pytest.raises(ValueError, match="controller_seed must be an int in"):
-        list(
-            runner.run_episodes(
-                [{k: v for k, v in tasks[0].items() if k != "controller_seed"}], 1, 10
-            )
+        replace(tasks[0], controller_seed=2**63)
+    with pytest.raises(ValueError, match="episode task: missing controller_seed"):
+        EpisodeTask.from_json(
+            {k: v for k, v in tasks[0].to_json().items() if k != "controller_seed"}
         )
+    with pytest.raises(TypeError, match="task 0: expected an EpisodeTask, got dict"):
+        list(runner.run_episodes([tasks[0].to_json()], 1, 10))
 
 
 BAD_RETURNS = {
@@ -108,7 +110,7 @@ def test_a_malformed_prediction_or_action_fails_the_episode_saying_what_came_bac
     for task, result, expected in zip(tasks, _results(tasks), BAD_RETURNS.values(), strict=True):
         assert result["status"] == "failed" and result["step"] == 0
         assert result["reason"].startswith("ValueError: ") and expected in result["reason"]
-        assert run_episode(task)["reason"] == result["reason"]  # in-process, the same words
+        assert run_episode(task).reason == result["reason"]  # in-process, the same words
 
 
 @pytest.mark.parametrize(
@@ -158,14 +160,15 @@ def test_a_confined_controller_writes_only_its_scratch_folder_emptied_between_ep
 SNOOP_RUN = """
 import json, sys
 from baselines.benchmark import runner
+from dataclasses import replace
 from baselines.benchmark.protocol import episode_tasks
 from baselines.benchmark.protocol import PROTOCOL_V0
-tiny = {**PROTOCOL_V0, "seeds": [0], "scenes": ["paper"], "episode_steps": 50}
+tiny = replace(PROTOCOL_V0, seeds=(0,), scenes=("paper",), episode_steps=50)
 tasks = episode_tasks(json.loads(sys.argv[1]), tiny)
 results = runner.run_episodes(
     tasks, 1, 60, confined=sys.argv[2] == "confined", extra_writable=[sys.argv[3]]
 )
-print(json.dumps([r["reason"] for _, r in sorted(results, key=lambda x: x[0])]))
+print(json.dumps([r.reason for _, r in sorted(results, key=lambda x: x[0])]))
 """
 
 
@@ -259,16 +262,16 @@ def test_confinement_unavailable_is_a_clear_error(monkeypatch):
         runner.check_specs(["scripted"])
 
 
-ONE_SCENE = {**TINY, "scenes": ["paper"], "seeds": [0, 1, 2]}
+ONE_SCENE = replace(TINY, scenes=("paper",), seeds=(0, 1, 2))
 
 
 def test_a_controller_that_floods_actions_and_never_reads_fails_its_episode_only():
     """The benchmark's sends never block: a flood of unread observations fails the episode at
     once (no timeout could fire while a send blocks), and the run goes on."""
-    flood = {**TINY, "scenes": ["paper"], "episode_steps": 600}
+    flood = replace(TINY, scenes=("paper",), episode_steps=600)
     tasks = _tasks([f"{FAULTY}:FloodsActions(count=600)", "scripted"], flood)
     start = time.monotonic()
-    results = dict(runner.run_episodes(tasks, 2, 60))
+    results = {i: r.to_json() for i, r in runner.run_episodes(tasks, 2, 60)}
     assert time.monotonic() - start < 30
     flooded, scripted = results[0], results[1]
     assert flooded["status"] == "failed"
@@ -312,7 +315,7 @@ def test_emptying_a_folder_restores_permissions_and_says_when_it_could_not(tmp_p
 
 @needs_landlock
 def test_a_confined_controller_cannot_use_system_v_or_posix_ipc():
-    (result,) = _results(_tasks([f"{FAULTY}:TriesSystemVIPC"], {**TINY, "scenes": ["paper"]}))
+    (result,) = _results(_tasks([f"{FAULTY}:TriesSystemVIPC"], replace(TINY, scenes=("paper",))))
     found = json.loads(result["reason"].split(" ", 2)[2])
     denied = os.strerror(errno.EPERM)
     assert found == dict.fromkeys(["shmget", "shmat", "msgget", "semget", "mq_open"], denied)
@@ -327,7 +330,7 @@ def test_the_guard_ignores_modules_planted_in_the_working_directory(tmp_path, mo
 
 
 def test_a_failure_reason_is_one_line_of_printable_text_at_most_300_characters():
-    (result,) = _results(_tasks([f"{FAULTY}:RaisesMarkup"], {**TINY, "scenes": ["paper"]}))
+    (result,) = _results(_tasks([f"{FAULTY}:RaisesMarkup"], replace(TINY, scenes=("paper",))))
     text = result["reason"]
     assert text.startswith("RuntimeError: bad | 1 | fake | 0.0 |  [31mred[0m tabnulevilxxx")
     assert len(text) == 300 and text.endswith("…") and text.isprintable()
@@ -344,7 +347,7 @@ def test_on_a_test_split_the_working_directory_is_not_readable(tmp_path, monkeyp
     record.write_text("secret")
     monkeypatch.chdir(tmp_path)
     spec = f"{FAULTY}:ReadsAFile(path_reversed={str(record)[::-1]!r})"
-    tasks = _tasks([spec], {**TINY, "scenes": ["paper"]})
+    tasks = _tasks([spec], replace(TINY, scenes=("paper",)))
     (result,) = _results(tasks, readable_cwd=readable_cwd)
     expected = "read secret" if readable_cwd else "PermissionError"
     assert result["reason"] == f"RuntimeError: {expected}"

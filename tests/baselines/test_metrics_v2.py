@@ -4,11 +4,13 @@ room against closed forms, the v2 scores, the column glossary, and v0/v1 left as
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from baselines.benchmark.episode import Episode, run_episode
+from baselines.benchmark.records import EpisodeTask
 from baselines.metrics import (
     NAV_METRICS_V2,
     NAV_SCORE_FORMULA_V2,
@@ -23,7 +25,7 @@ SEED = 10_000_000
 
 
 def nav_task(**kw):
-    return {
+    fields = {
         "name": "test",
         "spec": "scripted",
         "track": "nav",
@@ -36,8 +38,11 @@ def nav_task(**kw):
         "method": "paper",
         "source": "measured",
         "version": "v2",
-        **kw,
+        "split": "dev",
+        "episode": 0,
+        "controller_seed": SEED,
     }
+    return EpisodeTask(**{**fields, **kw})
 
 
 class Pursuit:
@@ -100,7 +105,7 @@ def drive(controller, **kw):
         if ep.arrivals and len(starts) == len(ep.arrivals):
             starts.append(np.array(ep.arrivals[-1]["xy"]))
     arrivals = list(ep.arrivals)
-    record = ep.result()
+    record = ep.result().to_json()
     return record, arrivals, np.array(starts[: len(arrivals)]), goals, waypoints
 
 
@@ -167,21 +172,13 @@ def test_scores_are_their_formulas():
 
 
 def roam_task(**kw):
-    return {
-        **nav_task(),
-        "track": "roam",
-        "env": "DiffDrive-v0",
-        "preset": "realistic",
-        "scene": "paper",
-        "steps": 300,
-        "goal_frame": None,
-        **kw,
-    }
+    roam = {"env": "DiffDrive-v0", "preset": "realistic", "scene": "paper", "steps": 300}
+    return nav_task(**{"track": "roam", "goal_frame": None, **roam, **kw})
 
 
 def test_glossary_names_every_v2_metric_and_v1_records_are_unchanged():
-    v2 = run_episode(roam_task())
-    v1 = run_episode({k: v for k, v in roam_task().items() if k != "version"})
+    v2 = run_episode(roam_task()).to_json()
+    v1 = run_episode(replace(roam_task(), version="v1", split=None, episode=None)).to_json()
     assert set(v2["metrics"]) == {row[0] for row in ROAM_METRICS_V2}
     assert "drift_contact_share" in v1["metrics"] and "drift_slip_m" not in v1["metrics"]
     shared = set(v1["metrics"]) & set(v2["metrics"])
@@ -190,7 +187,7 @@ def test_glossary_names_every_v2_metric_and_v1_records_are_unchanged():
     m = v2["metrics"]
     parts = m["drift_systematic_pct"] + m["drift_slip_pct"] + m["drift_contact_pct"]
     assert parts == pytest.approx(m["final_drift_pct"], abs=1e-6)  # to the records' rounding
-    nav = run_episode(nav_task(spec="baselines.scripted:GoToGoal", steps=200))
+    nav = run_episode(nav_task(spec="baselines.scripted:GoToGoal", steps=200)).to_json()
     assert set(nav["metrics"]) == {row[0] for row in NAV_METRICS_V2}
     for key, unit, better, text in (*ROAM_METRICS_V2, *NAV_METRICS_V2):
         assert better in ("higher", "lower", "-") and unit and len(text) > 10, key

@@ -197,14 +197,15 @@ def test_bad_input():
 
 
 EPISODES = textwrap.dedent("""
+    import dataclasses
     import json
     from baselines.benchmark.episode import run_episode
     from baselines.benchmark.protocol import PROTOCOLS, episode_tasks
     tasks = episode_tasks(["ppo"], PROTOCOLS["v2"][1])  # v2: the exact pass (v1 keeps float32)
-    picked = [t for t in tasks if t["scene"] == "clutter"][:2] + [tasks[-1]]
+    picked = [t for t in tasks if t.scene == "clutter"][:2] + [tasks[-1]]
     for t in picked:
-        r = run_episode({**t, "keep_trajectory": False})
-        print(t["track"], t["preset"], t["scene"], json.dumps(r["metrics"], sort_keys=True))
+        r = run_episode(dataclasses.replace(t, keep_trajectory=False)).to_json()
+        print(t.track, t.preset, t.scene, json.dumps(r["metrics"], sort_keys=True))
 """)
 
 

@@ -2,6 +2,7 @@
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,27 +13,27 @@ from baselines.benchmark.protocol import EVAL_SEED_BASE, PROTOCOL_V1, episode_ta
 from baselines.metrics import nav_episode_metrics
 from diffdrive_env.sim.scenes import free_space_grid, grid_distances
 
-TINY_V1 = {
-    **PROTOCOL_V1,
-    "version": "v1-test",
-    "tracks": {
-        "roam": {**PROTOCOL_V1["tracks"]["roam"], "episode_steps": 120},
-        "nav": {**PROTOCOL_V1["tracks"]["nav"], "episode_steps": 700},
-    },
-    "scenes": ["paper"],
-    "seeds": [EVAL_SEED_BASE, EVAL_SEED_BASE + 1],
-}
+TINY_V1 = replace(
+    PROTOCOL_V1,
+    name="v1-test",
+    tracks=(
+        replace(PROTOCOL_V1.track("roam"), episode_steps=120),
+        replace(PROTOCOL_V1.track("nav"), episode_steps=700),
+    ),
+    scenes=("paper",),
+    seeds=(EVAL_SEED_BASE, EVAL_SEED_BASE + 1),
+)
 
 
 def test_evaluation_seeds_are_disjoint_from_every_training_seed():
     largest_training_seed = train.TRAIN_SEED_STRIDE * train.MAX_SEED + 999
-    assert largest_training_seed < EVAL_SEED_BASE <= min(PROTOCOL_V1["seeds"])
+    assert largest_training_seed < EVAL_SEED_BASE <= min(PROTOCOL_V1.seeds)
     tasks = episode_tasks(["scripted"], PROTOCOL_V1)
-    assert {t["track"] for t in tasks} == {"roam", "nav"}
-    assert {t["preset"] for t in tasks} == {"default", "realistic"}
-    nav = [t for t in tasks if t["track"] == "nav"]
-    assert {t["goal_frame"] for t in nav} == {"odometry", "true"}
-    assert {t["spec"] for t in nav} == {"baselines.scripted:GoToGoal"}
+    assert {t.track for t in tasks} == {"roam", "nav"}
+    assert {t.preset for t in tasks} == {"default", "realistic"}
+    nav = [t for t in tasks if t.track == "nav"]
+    assert {t.goal_frame for t in nav} == {"odometry", "true"}
+    assert {t.spec for t in nav} == {"baselines.scripted:GoToGoal"}
 
 
 def test_grid_distances_are_octile_in_open_space():

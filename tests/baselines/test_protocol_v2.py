@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,16 +19,16 @@ from baselines.benchmark.splits import EVAL_SEED_BASE, KEY_FILE_NAME, SplitKey
 from baselines.metrics import roam_score_v2
 
 ROOT = Path(__file__).parents[2]
-TINY_V2 = {
-    **PROTOCOL_V2_QUICK,
-    "version": "v2-test",
-    "tracks": {
-        "roam": {**PROTOCOL_V2_QUICK["tracks"]["roam"], "episode_steps": 200},
-        "nav": {**PROTOCOL_V2_QUICK["tracks"]["nav"], "episode_steps": 300},
-    },
-    "scenes": ["paper", "clutter"],
-    "episodes_per_scene": 2,
-}
+TINY_V2 = replace(
+    PROTOCOL_V2_QUICK,
+    name="v2-test",
+    tracks=(
+        replace(PROTOCOL_V2_QUICK.track("roam"), episode_steps=200),
+        replace(PROTOCOL_V2_QUICK.track("nav"), episode_steps=300),
+    ),
+    scenes=("paper", "clutter"),
+    episodes_per_scene=2,
+)
 KEY = "a1" * 32
 
 
@@ -126,7 +127,7 @@ def test_the_markdown_explains_its_columns_and_groups_failures(pair, tmp_path):
         assert words in text, words
     failing = run_benchmark(
         ["scripted", "tests.baselines.faulty_controllers:Raises"],
-        {**TINY_V2, "tracks": {"roam": TINY_V2["tracks"]["roam"]}, "scenes": ["paper"]},
+        replace(TINY_V2, tracks=(TINY_V2.track("roam"),), scenes=("paper",)),
         tmp_path / "fail",
         progress=False,
     )
@@ -142,7 +143,7 @@ def test_the_markdown_explains_its_columns_and_groups_failures(pair, tmp_path):
 
 
 def test_the_test_split_keeps_seeds_secret_and_reruns_from_the_published_key(tmp_path):
-    roam_only = {**TINY_V2, "tracks": {"roam": TINY_V2["tracks"]["roam"]}, "scenes": ["paper"]}
+    roam_only = replace(TINY_V2, tracks=(TINY_V2.track("roam"),), scenes=("paper",))
     fresh = SplitKey.fresh_test()
     board = run_benchmark(["random"], roam_only, tmp_path / "a", progress=False, split=fresh)
     assert board["split"] == "test" and board["key_sha256"] == fresh.commitment
@@ -201,8 +202,8 @@ def test_the_cli_reads_the_key_from_the_environment_never_an_argument(tmp_path):
 
 
 def test_the_full_protocol_has_references_for_every_table():
-    for table in (f"{t}/{r}" for t in PROTOCOL_V2["tracks"] for r in PROTOCOL_V2["robots"]):
-        ref = PROTOCOL_V2["references"][table]
+    for table in (f"{t}/{r}" for t in PROTOCOL_V2.track_names for r in PROTOCOL_V2.robots):
+        ref = PROTOCOL_V2.reference(table)
         assert np.isfinite([ref["random"], ref["scripted"]]).all()
         assert ref["scripted"] > ref["random"]
 
@@ -241,7 +242,7 @@ def test_the_quick_leaderboard_is_the_same_with_and_without_wide_simd_paths(tmp_
 def test_a_test_split_refuses_an_output_its_controllers_could_read():
     from baselines.benchmark.run import OutputFolderError
 
-    roam_only = {**TINY_V2, "tracks": {"roam": TINY_V2["tracks"]["roam"]}, "scenes": ["paper"]}
+    roam_only = replace(TINY_V2, tracks=(TINY_V2.track("roam"),), scenes=("paper",))
     inside = ROOT / "examples" / "bench-out"  # the spec's own folder is readable to it
     with pytest.raises(OutputFolderError, match="test split"):
         run_benchmark(

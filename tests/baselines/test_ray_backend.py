@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -32,7 +33,7 @@ except ImportError:
 
 needs_ray = pytest.mark.skipif(not HAVE_RAY, reason='needs the ray extra (pip install -e ".[ray]")')
 FAULTY = "tests.baselines.faulty_controllers"
-ONE = {**PROTOCOL_V0, "version": "one", "scenes": ["paper"], "seeds": [0], "episode_steps": 100}
+ONE = replace(PROTOCOL_V0, name="v0-one", scenes=("paper",), seeds=(0,), episode_steps=100)
 RUN_FILES = ("leaderboard.json", "leaderboard.md")
 
 
@@ -198,7 +199,7 @@ def test_on_ray_a_node_with_other_versions_fails_its_episodes_and_no_process_out
 @needs_ray
 def test_a_globally_seeded_controller_gives_the_same_bytes_on_ray_as_with_local_workers(tmp_path):
     specs = ["tests.baselines.global_rng:GlobalDraws"]
-    three = {**ONE, "seeds": [0, 1, 2]}  # three episodes, two CPUs: a Ray worker serves two
+    three = replace(ONE, seeds=(0, 1, 2))  # three episodes, two CPUs: a Ray worker serves two
     local = run_benchmark(specs, three, tmp_path / "one", workers=1, progress=False)
     with ray_backend.RayCluster(num_cpus=2) as cluster:
         run_benchmark(

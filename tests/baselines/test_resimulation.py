@@ -2,6 +2,8 @@
 channel is real: it then steers by the hidden true pose and world-frame goals) and finds
 nothing on the test split, where it scores exactly what GoToGoal scores: it gains nothing."""
 
+from dataclasses import replace
+
 import pytest
 
 from baselines.benchmark import run_benchmark
@@ -9,20 +11,16 @@ from baselines.benchmark.protocol import PROTOCOL_V2_QUICK
 from baselines.benchmark.splits import SplitKey
 
 STEPS = 300
-NAV_ONLY = {
-    **PROTOCOL_V2_QUICK,
-    "version": "v2-test",
-    "tracks": {
-        "nav": {
-            **PROTOCOL_V2_QUICK["tracks"]["nav"],
-            "episode_steps": STEPS,
-            "goal_frames": ["odometry"],
-        }
-    },
-    "robots": ["realistic"],
-    "scenes": ["paper"],
-    "episodes_per_scene": 3,
-}
+NAV_ONLY = replace(
+    PROTOCOL_V2_QUICK,
+    name="v2-test",
+    tracks=(
+        replace(PROTOCOL_V2_QUICK.track("nav"), episode_steps=STEPS, goal_frames=("odometry",)),
+    ),
+    robots=("realistic",),
+    scenes=("paper",),
+    episodes_per_scene=3,
+)
 PLAIN = "baselines.scripted:GoToGoal"
 CHEAT = f"tests.baselines.resimulating_controller:Resimulator(steps={STEPS})"
 

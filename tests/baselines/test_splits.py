@@ -25,11 +25,11 @@ KEY = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
 
 def test_dev_seeds_are_public_and_those_of_v1():
     tasks = episode_tasks(["scripted"], PROTOCOL_V2)
-    seeds = sorted({t["seed"] for t in tasks})
-    n = PROTOCOL_V2["episodes_per_scene"]
+    seeds = sorted({t.seed for t in tasks})
+    n = PROTOCOL_V2.episodes_per_scene
     assert seeds == [EVAL_SEED_BASE + k for k in range(n)]
-    assert seeds[:10] == PROTOCOL_V1["seeds"]  # v1's seeds, and more
-    assert all(t["seed"] == EVAL_SEED_BASE + t["episode"] for t in tasks)
+    assert seeds[:10] == list(PROTOCOL_V1.seeds)  # v1's seeds, and more
+    assert all(t.seed == EVAL_SEED_BASE + t.episode for t in tasks)
 
 
 def test_test_seeds_come_from_the_key_and_stay_above_every_training_seed():
@@ -44,28 +44,28 @@ def test_test_seeds_come_from_the_key_and_stay_above_every_training_seed():
 def test_a_controller_seed_is_not_the_episode_seed_and_differs_per_episode_and_key():
     for split in (SplitKey.dev(), SplitKey.from_hex(KEY, "test")):
         tasks = episode_tasks(["scripted", "random"], PROTOCOL_V2, split)
-        assert all(t["controller_seed"] != t["seed"] for t in tasks)
-        assert all(0 <= t["controller_seed"] < 2**63 for t in tasks)
+        assert all(t.controller_seed != t.seed for t in tasks)
+        assert all(0 <= t.controller_seed < 2**63 for t in tasks)
         per_episode = {
-            (t["track"], t["preset"], t["scene"], t["episode"], t["goal_frame"]): t
+            (t.track, t.preset, t.scene, t.episode, t.goal_frame): t
             for t in tasks
-            if t["name"] == "scripted"
+            if t.name == "scripted"
         }
-        assert len({t["controller_seed"] for t in per_episode.values()}) == len(per_episode)
+        assert len({t.controller_seed for t in per_episode.values()}) == len(per_episode)
         # every controller gets the same seed in the same episode
         for t in tasks:
-            key = (t["track"], t["preset"], t["scene"], t["episode"], t["goal_frame"])
-            assert t["controller_seed"] == per_episode[key]["controller_seed"]
-    dev = {t["controller_seed"] for t in episode_tasks(["x"], PROTOCOL_V2)}
+            key = (t.track, t.preset, t.scene, t.episode, t.goal_frame)
+            assert t.controller_seed == per_episode[key].controller_seed
+    dev = {t.controller_seed for t in episode_tasks(["x"], PROTOCOL_V2)}
     test = {
-        t["controller_seed"] for t in episode_tasks(["x"], PROTOCOL_V2, SplitKey.from_hex(KEY, "t"))
+        t.controller_seed for t in episode_tasks(["x"], PROTOCOL_V2, SplitKey.from_hex(KEY, "t"))
     }
     assert not dev & test
 
 
 def test_v0_and_v1_still_hand_the_controller_the_episode_seed():
     for protocol in (PROTOCOL_V0, PROTOCOL_V1):
-        assert all(t["controller_seed"] == t["seed"] for t in episode_tasks(["random"], protocol))
+        assert all(t.controller_seed == t.seed for t in episode_tasks(["random"], protocol))
     with pytest.raises(ValueError, match="no splits"):
         episode_tasks(["random"], PROTOCOL_V1, SplitKey.dev())
 
@@ -107,14 +107,12 @@ def test_bad_keys_are_refused_with_what_was_wrong(split, environ, message):
 
 def test_a_track_can_be_chosen():
     roam = protocol_tracks(PROTOCOL_V2, "roam")
-    assert list(roam["tracks"]) == ["roam"]
-    assert {t["track"] for t in episode_tasks(["scripted"], roam)} == {"roam"}
-    nav_specs = {
-        t["spec"] for t in episode_tasks(["scripted"], protocol_tracks(PROTOCOL_V2, "nav"))
-    }
+    assert roam.track_names == ("roam",)
+    assert {t.track for t in episode_tasks(["scripted"], roam)} == {"roam"}
+    nav_specs = {t.spec for t in episode_tasks(["scripted"], protocol_tracks(PROTOCOL_V2, "nav"))}
     assert nav_specs == {"baselines.scripted:GoToGoal"}
     v1_roam = episode_tasks(["ppo"], protocol_tracks(PROTOCOL_V1, "roam"))
-    assert {t["track"] for t in v1_roam} == {"roam"} and len(v1_roam) == 2 * 2 * 10
+    assert {t.track for t in v1_roam} == {"roam"} and len(v1_roam) == 2 * 2 * 10
     assert protocol_tracks(PROTOCOL_V0, "roam") is PROTOCOL_V0
     with pytest.raises(ValueError, match="no nav track"):
         protocol_tracks(PROTOCOL_V0, "nav")

@@ -9,7 +9,7 @@ from diffdrive_env.rendering import robot_caption
 
 
 def _kept(protocol, split=None):
-    (task,) = [t for t in episode_tasks(["scripted"], protocol, split) if t["keep_trajectory"]]
+    (task,) = [t for t in episode_tasks(["scripted"], protocol, split) if t.keep_trajectory]
     return task
 
 
@@ -18,7 +18,7 @@ def _drawn_caption(task) -> str:
     episode = Episode(task)
     episode.reset()
     try:
-        return robot_caption(task["preset"], episode.env.unwrapped.episode_config.robot)
+        return robot_caption(task.preset, episode.env.unwrapped.episode_config.robot)
     finally:
         episode.env.close()
 
@@ -30,9 +30,9 @@ def test_v0_pictures_say_default_robot():
 def test_v1_and_v2_dev_pictures_give_the_realistic_robots_drawn_errors():
     for protocol in (PROTOCOL_V1, PROTOCOL_V2):
         task = _kept(protocol)
-        assert task["preset"] == "realistic"
+        assert task.preset == "realistic"
         heading, robot = _title(task).split("\n")
-        assert heading.startswith("scripted: paper scene, ") and f"seed {task['seed']}" in heading
+        assert heading.startswith("scripted: paper scene, ") and f"seed {task.seed}" in heading
         assert robot == _drawn_caption(task)
         assert robot.startswith("realistic robot: wheel radii ") and "track " in robot
 
@@ -40,5 +40,5 @@ def test_v1_and_v2_dev_pictures_give_the_realistic_robots_drawn_errors():
 def test_test_split_pictures_say_realistic_but_keep_its_draws_and_seeds_secret():
     task = _kept(PROTOCOL_V2, SplitKey.from_hex("ab" * 16, "test"))
     title = _title(task)
-    assert str(task["seed"]) not in title and "realistic robot" in title
+    assert str(task.seed) not in title and "realistic robot" in title
     assert _drawn_caption(task).split(": ", 1)[1] not in title
