@@ -150,14 +150,7 @@ def calibrate(
     dt = np.diff(np.asarray(traj.t, dtype=np.float64))
     if len(ws) < 10:
         raise ValueError(f"calibrate needs at least 10 steps, got {len(ws)}")
-    dtheta = wrap_angle(np.diff(true[:, 2]))
-    d = np.diff(true[:, :2], axis=0)
-    mid = true[:-1, 2] + dtheta / 2
-    forward = d[:, 0] * np.cos(mid) + d[:, 1] * np.sin(mid)
-    chord = np.linalg.norm(d, axis=1) * np.sign(forward)
-    half = dtheta / 2
-    safe = np.where(np.abs(half) < 1e-12, 1.0, half)
-    arc = np.where(np.abs(half) < 1e-12, chord, chord * safe / np.sin(safe))
+    dtheta, arc = _step_arcs(true)
     use = ~np.asarray(traj.collision, dtype=bool) & (np.abs(ws).max(axis=1) >= min_speed)
     n = int(use.sum())
     if n < 10:
@@ -179,6 +172,43 @@ def calibrate(
             "do not follow the wheel speeds (wrong units, or poses from another run?)"
         )
     w_l, w_r = ws[use, 0] * dt[use], ws[use, 1] * dt[use]
+    cal = _fit_track(a, radii, arc[use], th, w_l, w_r)
+    _check_excitation(
+        cal,
+        max_relative_std,
+        "the run does not excite the parameters enough; drive turns of clearly different "
+        "curvature, or in both directions (a figure eight), and longer",
+    )
+    return cal
+
+
+def _step_arcs(true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per step of the true poses: the heading change and the signed arc length of the path
+    (the chord, negative when driving backwards, lengthened to the arc of that turn)."""
+    dtheta = wrap_angle(np.diff(true[:, 2]))
+    d = np.diff(true[:, :2], axis=0)
+    mid = true[:-1, 2] + dtheta / 2
+    forward = d[:, 0] * np.cos(mid) + d[:, 1] * np.sin(mid)
+    chord = np.linalg.norm(d, axis=1) * np.sign(forward)
+    half = dtheta / 2
+    safe = np.where(np.abs(half) < 1e-12, 1.0, half)
+    arc = np.where(np.abs(half) < 1e-12, chord, chord * safe / np.sin(safe))
+    return dtheta, arc
+
+
+def _fit_track(
+    a: np.ndarray,
+    radii: np.ndarray,
+    arc: np.ndarray,
+    th: np.ndarray,
+    w_l: np.ndarray,
+    w_r: np.ndarray,
+) -> Calibration:
+    """Given the fitted radii (``a @ radii`` ~ ``arc``), the track width from the heading
+    changes ``th`` and the wheel angles ``w_l``, ``w_r`` of the used steps, and the fit's
+    standard errors."""
+    r_l, r_r = float(radii[0]), float(radii[1])
+    n = len(th)
     b = r_r * w_r - r_l * w_l
     thth = float(np.dot(th, th))
     track = float(np.dot(b, th) / thth)
@@ -187,14 +217,14 @@ def calibrate(
             f"the fitted track width {track:.4g} m is not positive: the true headings turn "
             "against the wheel speeds (left and right swapped?)"
         )
-    res_arc = a @ radii - arc[use]
+    res_arc = a @ radii - arc
     res_turn = track * th - b
     # Standard errors: radii from s^2 (A^T A)^-1; L = (b . th) / (th . th) has variance
     # s_L^2 / (th . th) from its own residuals plus g^T cov_r g, g = dL / d(r_L, r_R).
     cov_r = float(np.dot(res_arc, res_arc)) / (n - 2) * np.linalg.inv(a.T @ a)
     g = np.array([-np.dot(w_l, th), np.dot(w_r, th)]) / thth
     var_track = float(np.dot(res_turn, res_turn)) / (n - 1) / thth + float(g @ cov_r @ g)
-    cal = Calibration(
+    return Calibration(
         wheel_radius=(r_l, r_r),
         track_width=track,
         steps_used=n,
@@ -202,13 +232,6 @@ def calibrate(
         wheel_radius_std=(float(np.sqrt(cov_r[0, 0])), float(np.sqrt(cov_r[1, 1]))),
         track_width_std=float(np.sqrt(var_track)),
     )
-    _check_excitation(
-        cal,
-        max_relative_std,
-        "the run does not excite the parameters enough; drive turns of clearly different "
-        "curvature, or in both directions (a figure eight), and longer",
-    )
-    return cal
 
 
 def _check_excitation(cal: Calibration, max_relative_std: float, hint: str) -> None:
@@ -328,6 +351,64 @@ def _square_runs(
     return trajs, offsets
 
 
+def _fit_errors(
+    trajs: list[Trajectory], r_nom: float, track_nom: float
+) -> tuple[np.ndarray, Calibration]:
+    """Borenstein & Feng's (E_d, E_b) fitted by Gauss-Newton to the runs' true end points, and
+    the calibration they give with its standard errors; RuntimeError if the fit does not
+    converge, ValueError (``_check_excitation``) if the runs disagree."""
+    observed = np.concatenate([t.true[-1, :2] for t in trajs])
+
+    def params(p: np.ndarray) -> tuple[tuple[float, float], float]:
+        e_d, e_b = p
+        return (2 * r_nom / (e_d + 1), 2 * r_nom * e_d / (e_d + 1)), e_b * track_nom
+
+    def predict(p: np.ndarray) -> np.ndarray:
+        radii, track = params(p)
+        return np.concatenate(
+            [deduce(t.wheel_speeds, t.dt, radii, track, "exact", t.true[0])[-1, :2] for t in trajs]
+        )
+
+    p = np.array([1.0, 1.0])
+    for _ in range(20):  # Gauss-Newton with a numerical Jacobian
+        residual = predict(p) - observed
+        jac = np.column_stack(
+            [
+                (predict(p + step) - predict(p - step)) / (2 * 1e-7)
+                for step in (np.array([1e-7, 0.0]), np.array([0.0, 1e-7]))
+            ]
+        )
+        delta = np.linalg.lstsq(jac, -residual, rcond=None)[0]
+        p = p + delta
+        if np.abs(delta).max() < 1e-12:
+            break
+    else:
+        if np.abs(delta).max() > 1e-6:  # it can stall at 1e-8 (numerical Jacobian)
+            raise RuntimeError(
+                f"UMBmark: the fit of (E_d, E_b) did not converge (last step {delta.tolist()})"
+            )
+    radii, track = params(p)
+    residual = predict(p) - observed
+    fit_rms = float(np.sqrt(np.mean(residual**2)))
+    # Standard errors: cov(e_d, e_b) = s^2 (J^T J)^-1 with s^2 the residual variance over
+    # 2 * (2 runs) - 2 >= 2 degrees of freedom, carried to (r_L, r_R, L) by the Jacobian of
+    # params. They measure how well the runs agree; the mean diameter is assumed nominal.
+    cov_p = float(residual @ residual) / (len(observed) - 2) * np.linalg.inv(jac.T @ jac)
+    radius_std = float(2 * r_nom / (p[0] + 1) ** 2 * np.sqrt(cov_p[0, 0]))  # |d r / d e_d|
+    calibration = Calibration(
+        (float(radii[0]), float(radii[1])),
+        float(track),
+        steps_used=sum(len(t) for t in trajs),
+        rms_residual_m=fit_rms,
+        wheel_radius_std=(radius_std, radius_std),
+        track_width_std=float(track_nom * np.sqrt(cov_p[1, 1])),
+    )
+    _check_excitation(
+        calibration, MAX_RELATIVE_STD, "the square runs disagree: use more runs or a lower speed"
+    )
+    return p, calibration
+
+
 def umbmark(
     env: gym.Env, runs: int = 5, side: float | None = None, speed: float = 0.3, seed: int = 0
 ) -> UMBmarkResult:
@@ -379,57 +460,7 @@ def umbmark(
         raise RuntimeError(f"UMBmark: a run of the {side:.2f} m square touched a wall")
     r_cw = float(np.linalg.norm(offsets["cw"].mean(axis=0)))
     r_ccw = float(np.linalg.norm(offsets["ccw"].mean(axis=0)))
-
-    r_nom, track_nom = odo.wheel_radius[0], odo.track_width
-    observed = np.concatenate([t.true[-1, :2] for t in trajs])
-
-    def params(p: np.ndarray) -> tuple[tuple[float, float], float]:
-        e_d, e_b = p
-        return (2 * r_nom / (e_d + 1), 2 * r_nom * e_d / (e_d + 1)), e_b * track_nom
-
-    def predict(p: np.ndarray) -> np.ndarray:
-        radii, track = params(p)
-        return np.concatenate(
-            [deduce(t.wheel_speeds, t.dt, radii, track, "exact", t.true[0])[-1, :2] for t in trajs]
-        )
-
-    p = np.array([1.0, 1.0])
-    for _ in range(20):  # Gauss-Newton with a numerical Jacobian
-        residual = predict(p) - observed
-        jac = np.column_stack(
-            [
-                (predict(p + step) - predict(p - step)) / (2 * 1e-7)
-                for step in (np.array([1e-7, 0.0]), np.array([0.0, 1e-7]))
-            ]
-        )
-        delta = np.linalg.lstsq(jac, -residual, rcond=None)[0]
-        p = p + delta
-        if np.abs(delta).max() < 1e-12:
-            break
-    else:
-        if np.abs(delta).max() > 1e-6:  # it can stall at 1e-8 (numerical Jacobian)
-            raise RuntimeError(
-                f"UMBmark: the fit of (E_d, E_b) did not converge (last step {delta.tolist()})"
-            )
-    radii, track = params(p)
-    residual = predict(p) - observed
-    fit_rms = float(np.sqrt(np.mean(residual**2)))
-    # Standard errors: cov(e_d, e_b) = s^2 (J^T J)^-1 with s^2 the residual variance over
-    # 2 * (2 runs) - 2 >= 2 degrees of freedom, carried to (r_L, r_R, L) by the Jacobian of
-    # params. They measure how well the runs agree; the mean diameter is assumed nominal.
-    cov_p = float(residual @ residual) / (len(observed) - 2) * np.linalg.inv(jac.T @ jac)
-    radius_std = float(2 * r_nom / (p[0] + 1) ** 2 * np.sqrt(cov_p[0, 0]))  # |d r / d e_d|
-    calibration = Calibration(
-        (float(radii[0]), float(radii[1])),
-        float(track),
-        steps_used=sum(len(t) for t in trajs),
-        rms_residual_m=fit_rms,
-        wheel_radius_std=(radius_std, radius_std),
-        track_width_std=float(track_nom * np.sqrt(cov_p[1, 1])),
-    )
-    _check_excitation(
-        calibration, MAX_RELATIVE_STD, "the square runs disagree: use more runs or a lower speed"
-    )
+    p, calibration = _fit_errors(trajs, odo.wheel_radius[0], odo.track_width)
     return UMBmarkResult(
         e_max_syst=max(r_cw, r_ccw),
         e_d=float(p[0]),

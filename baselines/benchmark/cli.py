@@ -21,6 +21,7 @@ from baselines.benchmark.protocol import (
     protocol_tracks,
 )
 from baselines.benchmark.ray_backend import ClusterError, RayCluster, RayUnavailable
+from baselines.benchmark.records import Protocol
 from baselines.benchmark.run import (
     DEFAULT_EPISODE_TIMEOUT,
     OutputFolderError,
@@ -125,6 +126,13 @@ def bench_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=_Formatter,
     )
+    _protocol_options(parser)
+    _run_options(parser)
+    return parser
+
+
+def _protocol_options(parser: argparse.ArgumentParser) -> None:
+    """What is run: the protocol, its split and track, the quick variant."""
     parser.add_argument(
         "--protocol",
         choices=list(PROTOCOLS),
@@ -152,6 +160,10 @@ def bench_parser() -> argparse.ArgumentParser:
         help="3 episodes per scene and shorter episodes (v2 with the builtins on two cores: 83 s "
         "with one worker, 46 s with --workers 2)",
     )
+
+
+def _run_options(parser: argparse.ArgumentParser) -> None:
+    """How and where it runs, with which controllers, into which folder."""
     parser.add_argument(
         "--workers",
         type=positive_int,
@@ -200,7 +212,6 @@ def bench_parser() -> argparse.ArgumentParser:
         help="output folder, replaced by each run (default: bench-out)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return parser
 
 
 def bench_main(argv: list[str]) -> int:
@@ -284,7 +295,7 @@ def _split(args: argparse.Namespace, parser: argparse.ArgumentParser) -> SplitKe
 
 
 def _run_on_ray(
-    args: argparse.Namespace, specs: list[str], protocol: dict, split: SplitKey | None
+    args: argparse.Namespace, specs: list[str], protocol: Protocol, split: SplitKey | None
 ) -> tuple[dict, float]:
     """The run on Ray (joined or started here); the leaderboard and Ray's start-up seconds."""
     with RayCluster(args.address, args.workers) as cluster:

@@ -93,6 +93,22 @@ class Track:
         return self.goal_frames or (None,)
 
 
+TRACK_NAMES = ("roam", "nav")  # the fixed order of a protocol's tracks
+
+
+def _canonical(protocol: Any) -> None:
+    """Put a protocol's tracks in their fixed order (roam, nav) and its references in table
+    order, so that a record read back from sorted JSON equals the one written."""
+    names = [t.name for t in protocol.tracks]
+    unknown = [n for n in names if n not in TRACK_NAMES]
+    if unknown or len(set(names)) != len(names) or not names:
+        raise ValueError(f"protocol tracks {names}: expected roam and/or nav, each once")
+    tracks = tuple(sorted(protocol.tracks, key=lambda t: TRACK_NAMES.index(t.name)))
+    object.__setattr__(protocol, "tracks", tracks)
+    if hasattr(protocol, "references"):
+        object.__setattr__(protocol, "references", tuple(sorted(protocol.references)))
+
+
 def _check_name(protocol: Any) -> None:
     if version_of(protocol.name) != protocol.version:
         raise ValueError(
@@ -196,6 +212,7 @@ class ProtocolV1(_Tracked):
 
     def __post_init__(self) -> None:
         _check_name(self)
+        _canonical(self)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -247,6 +264,7 @@ class ProtocolV2(_Tracked):
 
     def __post_init__(self) -> None:
         _check_name(self)
+        _canonical(self)
 
     def reference(self, table: str) -> dict[str, float]:
         """The normalisation's 0 and 100 of a table (``"roam/default"``): random, scripted."""

@@ -106,7 +106,7 @@ BAD_RETURNS = {
 
 def test_a_malformed_prediction_or_action_fails_the_episode_saying_what_came_back():
     specs = [f"{FAULTY}:BadReturn(kind={kind!r})" for kind in BAD_RETURNS]
-    tasks = [t for t in _tasks(specs) if t["scene"] == "paper"]
+    tasks = [t for t in _tasks(specs) if t.scene == "paper"]
     for task, result, expected in zip(tasks, _results(tasks), BAD_RETURNS.values(), strict=True):
         assert result["status"] == "failed" and result["step"] == 0
         assert result["reason"].startswith("ValueError: ") and expected in result["reason"]
