@@ -5,7 +5,8 @@
     diffdrive-bench --controller my_pkg.my_module:MyController --workers 2
     diffdrive-bench paper                # the seed paper's 21,000-period replication
 
-One module per job: ``protocol`` (what is run), ``controllers`` (specs to objects),
+One module per job: ``protocol`` (what is run), ``records`` (the typed protocol, task and
+result records and their JSON), ``controllers`` (specs to objects),
 ``episode`` (one episode), ``runner`` (supervised worker processes), ``ray_backend`` (episodes
 as Ray tasks, ``--backend ray``), ``run`` (the output folder and the run), ``report`` (ranking,
 JSON, Markdown), ``paper`` (the paper run), ``cli``.
