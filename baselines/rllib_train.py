@@ -14,7 +14,8 @@ into OUT:
                  diffdrive-bench --controller like the SB3 policy
   policy.json    its record: command, steps, seed, wall time, configuration, the episode return
                  of every iteration, benchmark scores of the exported policy, versions
-  checkpoint/    the RLlib algorithm checkpoint (Algorithm.from_checkpoint resumes it)
+  checkpoint/    the RLlib algorithm checkpoint: load_algorithm(OUT/checkpoint) resumes it (it
+                 registers the env creator that Algorithm.from_checkpoint needs first)
 
 Needs the rllib extra, in its own environment since ray[rllib] 2.60 pins gymnasium 1.2.2:
 python -m venv .venv-rllib && .venv-rllib/bin/pip install torch==2.13.0 -e ".[rllib]".
@@ -165,7 +166,7 @@ def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", pres
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
     from ray.tune.registry import register_env
 
-    from baselines.train_common import TRAIN_SEED_STRIDE
+    from baselines.train_common import training_seed
 
     register_env(ENV_NAME, make_env)
     env_config = {
@@ -218,7 +219,7 @@ def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", pres
             )
         )
         .learners(num_learners=0)  # the learner runs in the driver (or the Tune trial)
-        .debugging(seed=TRAIN_SEED_STRIDE * seed)
+        .debugging(seed=training_seed(seed))
     )
 
 
@@ -367,10 +368,13 @@ def missing_dependencies() -> str | None:
 def start_ray(address: str | None, num_cpus: int | None, needed: int) -> bool:
     """Connect to Ray: the session already open in this process, else ``address`` (or the
     RAY_ADDRESS environment variable, as Ray itself reads it), else a new local cluster of
-    ``num_cpus`` CPUs without dashboard. True if this call opened the connection (the caller
-    then shuts it down). Refuses a cluster with fewer CPUs than the env runners need, where
-    RLlib would wait for them forever."""
+    ``num_cpus`` CPUs without dashboard, started even when another cluster runs on this machine
+    or left its address behind. True if this call opened the connection (the caller then shuts
+    it down). Refuses a cluster with fewer CPUs than the env runners need, where RLlib would
+    wait for them forever, and a head that does not answer or refuses this machine's token."""
     import ray
+
+    from baselines.benchmark.ray_backend import ClusterError, check_reachable, check_token_setup
 
     opened = False
     if not ray.is_initialized():
@@ -378,15 +382,19 @@ def start_ray(address: str | None, num_cpus: int | None, needed: int) -> bool:
         # should not, unless the user opts in (RAY_USAGE_STATS_ENABLED=1).
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         address = address or os.environ.get("RAY_ADDRESS")
+        try:
+            if address == "auto":
+                check_token_setup()
+            elif address:
+                check_reachable(address)
+        except ClusterError as e:
+            raise SystemExit(f"diffdrive-train: {e}") from None
         if address:
             ray.init(address=address)
         else:
-            # A local cluster listens on loopback only: nothing outside this machine joins it.
-            ray.init(
-                num_cpus=num_cpus or max(needed, 1),
-                include_dashboard=False,
-                _node_ip_address="127.0.0.1",
-            )
+            # "local": a cluster of our own, never one found on this machine (ray.init would
+            # join that one, and refuse num_cpus there).
+            ray.init(address="local", num_cpus=num_cpus or max(needed, 1), include_dashboard=False)
         opened = True
     cpus = ray.cluster_resources().get("CPU", 0)
     if cpus < needed:
@@ -445,18 +453,8 @@ def train_until(algo: Any, planned: int, start: float) -> list[dict]:
     return history
 
 
-def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
-    """``diffdrive-train --backend rllib``: train, export, score, write the record."""
-    missing = missing_dependencies()
-    if missing:
-        print(f"{prog}: {missing}", file=sys.stderr)
-        raise SystemExit(2)
-    import ray
-    import torch
-
-    from baselines.benchmark import evaluate_controller
-    from baselines.train_common import NAV_PRESETS, POLICY, RECORD, TASKS, scores_line
-
+def _rllib_config(args: argparse.Namespace, prog: str) -> RLlibConfig:
+    """The run's RLlibConfig from the command line (exit 2 on a bad mix)."""
     cfg = replace(
         RLlibConfig(),
         env_runners=args.env_runners,
@@ -470,24 +468,34 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
     if cfg.batched and args.task != "roam":
         print(f"{prog}: --batched is for --task roam (DiffDriveNav-v0 has no batched env)")
         raise SystemExit(2)
-    iterations = cfg.iterations(args.timesteps)
-    planned = iterations * cfg.train_batch
-    if planned != args.timesteps:
-        print(
-            f"training for {planned:,} steps: {args.timesteps:,} rounded up to whole train "
-            f"batches of {cfg.train_batch:,} ({iterations} iterations)"
-        )
-    task = TASKS[args.task]
+    from baselines.train_common import check_training_seeds
+
+    # env i of runner w (0 to env_runners) resets first with 1000 x seed + w x n + i
+    envs = (cfg.env_runners + 1) * cfg.envs_per_runner
+    try:
+        check_training_seeds(args.seed, envs, "--env-runners x --envs-per-runner")
+    except ValueError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    return cfg
+
+
+def _train_on_cluster(cfg: RLlibConfig, args: argparse.Namespace, planned: int) -> tuple:
+    """Train on the cluster (a local one started and stopped here without --address), export
+    the final policy to OUT/policy.npz and checkpoint the algorithm to OUT/checkpoint:
+    ``(actor, history, wall seconds, cluster resources)``."""
+    import ray
+
+    from baselines.train_common import NAV_PRESETS, POLICY, TASKS
+
     presets = NAV_PRESETS if args.task == "nav" else ("default",)
-    torch.set_num_threads(1)  # the learner shares the machine with the env runners
-    args.out.mkdir(parents=True, exist_ok=True)
     opened = start_ray(args.address, args.num_cpus, needed=cfg.env_runners)
     with contextlib.ExitStack() as stack:
         if opened:
             stack.callback(ray.shutdown)  # stops the local cluster this run started (last)
         cluster = {k: ray.cluster_resources().get(k, 0) for k in ("CPU",)}
         cluster["nodes"] = len([n for n in ray.nodes() if n.get("Alive")])
-        algo = train_config(cfg, args.seed, task["env_id"], presets).build_algo()
+        algo = train_config(cfg, args.seed, TASKS[args.task]["env_id"], presets).build_algo()
         stack.callback(algo.stop)  # ends the env runner actors, also after an error
         start = time.perf_counter()
         history = train_until(algo, planned, start)
@@ -498,18 +506,32 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         if checkpoint.exists():
             shutil.rmtree(checkpoint)
         algo.save_to_path(checkpoint.resolve())
+    return actor, history, wall, cluster
 
-    if args.task == "nav":
-        from baselines.train_common import nav_scores
 
-        scores = nav_scores(actor, seeds=range(1000 * args.seed + 900, 1000 * args.seed + 905))
-    else:
-        scores = {
-            scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000, name="ppo")
-            for scene in ("paper", "clutter")
-        }
+def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
+    """``diffdrive-train --backend rllib``: train, export, score, write the record."""
+    cfg = _rllib_config(args, prog)
+    missing = missing_dependencies()
+    if missing:
+        print(f"{prog}: {missing}", file=sys.stderr)
+        raise SystemExit(2)
+    import ray
+    import torch
+
+    from baselines.train_common import POLICY, RECORD, finish_run
+
+    iterations = cfg.iterations(args.timesteps)
+    planned = iterations * cfg.train_batch
+    if planned != args.timesteps:
+        print(
+            f"training for {planned:,} steps: {args.timesteps:,} rounded up to whole train "
+            f"batches of {cfg.train_batch:,} ({iterations} iterations)"
+        )
+    torch.set_num_threads(1)  # the learner shares the machine with the env runners
+    args.out.mkdir(parents=True, exist_ok=True)
+    actor, history, wall, cluster = _train_on_cluster(cfg, args, planned)
     record = {
-        "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),
         "backend": "rllib",
         "timesteps": history[-1]["timesteps"],
         "timesteps_requested": args.timesteps,
@@ -521,29 +543,59 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
         "exported": {"model": "final", "iteration": len(history)},
         "warm_start": None,
         "iterations": history,
-        "final_scores": scores,
         "versions": {
             "ray": ray.__version__,
             "torch": torch.__version__,
             "gymnasium": gym.__version__,
         },
     }
-    (args.out / RECORD).write_text(json.dumps(record, indent=2) + "\n")
     out = args.out.as_posix()
-    print(f"trained {record['timesteps']:,} steps in {wall:.0f} s on {cluster}")
-    if args.task == "nav":
-        for name, summary in scores.items():
-            print(f"  {name}: {summary['goals_hit_mean']:.1f} of 5 goals hit")
-    else:
-        print("benchmark metrics of the exported policy (medians of 5 seeds x 1000 periods):")
-        for scene, summary in scores.items():
-            print(f"  {scores_line(scene, summary)}")
-    print(f"wrote {out}/{POLICY} (numpy policy), {out}/{RECORD} (its record), {out}/checkpoint")
-    if args.ship:
-        models = Path(__file__).parent / "models"
-        for name, target in ((POLICY, task["policy"]), (RECORD, task["record"])):
-            shutil.copy(args.out / name, models / target)
-        print(f"shipped: {models / task['policy']} and {models / task['record']} replaced")
-    spec = f"baselines.ppo:NumpyPolicy.load(path={(out + '/' + POLICY)!r})"
-    # --track: a policy trained for one task has that task's observation (roam and nav differ)
-    print(f'benchmark it: diffdrive-bench --track {args.task} --controller "{spec}"')
+    finish_run(
+        args,
+        argv,
+        prog,
+        actor,
+        record,
+        headline=f"trained {record['timesteps']:,} steps in {wall:.0f} s on {cluster}",
+        files=[
+            f"wrote {out}/{POLICY} (numpy policy), {out}/{RECORD} (its record), {out}/checkpoint"
+            " (rllib_train.load_algorithm resumes it)"
+        ],
+    )
+
+
+def load_algorithm(checkpoint: str | Path, address: str | None = None, num_cpus: int | None = None):
+    """The RLlib algorithm saved in ``checkpoint`` (OUT/checkpoint of a run), ready to train on:
+    ``algo = load_algorithm("runs/rllib/checkpoint"); algo.train()``.
+
+    ``Algorithm.from_checkpoint`` alone fails in a fresh process ("Environment
+    `diffdrive-rllib` doesn't exist"): the env creator must be registered with Ray Tune first
+    (``register_env(ENV_NAME, make_env)``), which this does. Without an open Ray session it
+    connects as the trainer does: to ``address`` (or RAY_ADDRESS), else a local cluster of
+    ``num_cpus`` CPUs (default: the run's env runners, read from the checkpoint's config); the
+    caller calls ``ray.shutdown()`` when done."""
+    from ray.rllib.algorithms.algorithm import Algorithm
+    from ray.tune.registry import register_env
+
+    path = Path(checkpoint).resolve()
+    if not path.is_dir():
+        raise ValueError(f"checkpoint: {str(checkpoint)!r} is not a folder (OUT/checkpoint)")
+    register_env(ENV_NAME, make_env)
+    runners = _checkpoint_env_runners(path)
+    if runners is None and num_cpus is None:
+        raise ValueError(
+            f"checkpoint {str(checkpoint)!r} has no policy.json beside it to read its env "
+            "runners from: give num_cpus (one per env runner of the run) or an address"
+        )
+    runners = runners or 0
+    start_ray(address, num_cpus or max(runners, 1), needed=runners)
+    return Algorithm.from_checkpoint(str(path))
+
+
+def _checkpoint_env_runners(path: Path) -> int | None:
+    """The env runners of the run that wrote ``path``, from its record beside it
+    (OUT/policy.json), or None without one."""
+    record = path.parent / "policy.json"
+    if not record.is_file():
+        return None
+    return int(json.loads(record.read_text())["config"]["env_runners"])

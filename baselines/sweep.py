@@ -27,10 +27,12 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from baselines import rllib_train
+from baselines.train_common import POLICY, RECORD, TRAIN_SEED_STRIDE, training_seed
 from diffdrive_env.cli_types import non_negative_int, positive_int
 
 PROG = "python -m baselines.sweep"
@@ -102,22 +104,6 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> list[dict]:
     if missing:
         print(f"{prog}: {missing}", file=sys.stderr)
         raise SystemExit(2)
-    import ray
-    from ray import tune
-    from ray.rllib.core import (
-        COMPONENT_LEARNER,
-        COMPONENT_LEARNER_GROUP,
-        COMPONENT_RL_MODULE,
-    )
-    from ray.rllib.core.rl_module.rl_module import RLModule
-    from ray.rllib.utils.metrics import (
-        ENV_RUNNER_RESULTS,
-        EPISODE_RETURN_MEAN,
-        NUM_ENV_STEPS_SAMPLED_LIFETIME,
-    )
-
-    from baselines.train import POLICY, RECORD, TRAIN_SEED_STRIDE
-
     cfg = rllib_train.RLlibConfig(
         env_runners=args.env_runners,
         envs_per_runner=args.envs_per_runner,
@@ -126,78 +112,13 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> list[dict]:
         epochs=args.epochs,
     )
     steps = cfg.iterations(args.timesteps) * cfg.train_batch
-    # A trial needs 1 CPU for its learner plus one per env runner: the cluster must hold one.
-    opened = rllib_train.start_ray(args.address, args.num_cpus, needed=cfg.env_runners + 1)
     out = args.out.resolve()
-    out.mkdir(parents=True, exist_ok=True)
     grid = list(itertools.product(args.seeds, args.lr, args.ent_coef))
-    try:
-        config = rllib_train.train_config(cfg, seed=0).training(
-            lr=tune.grid_search(sorted(set(args.lr))),
-            entropy_coeff=tune.grid_search(sorted(set(args.ent_coef))),
-        )
-        # Tune varies the seed RLlib sees; seeds start at 1000 x seed as in a single run.
-        config = config.debugging(
-            seed=tune.grid_search([TRAIN_SEED_STRIDE * s for s in sorted(set(args.seeds))])
-        )
-        start = time.perf_counter()
-        tuner = tune.Tuner(
-            "PPO",
-            param_space=config,
-            run_config=tune.RunConfig(
-                name="tune",
-                storage_path=str(out),
-                stop={f"{ENV_RUNNER_RESULTS}/{NUM_ENV_STEPS_SAMPLED_LIFETIME}": steps},
-                checkpoint_config=tune.CheckpointConfig(checkpoint_at_end=True),
-                verbose=1,
-            ),
-        )
-        results = tuner.fit()
-        wall = time.perf_counter() - start
-    finally:
-        if opened:
-            ray.shutdown()
-
+    results, wall = _run_tuner(cfg, args, steps, out)
     errors = [r.error for r in results if r.error is not None]
     if errors:
         raise SystemExit(f"{len(errors)} of {len(grid)} trials failed; first: {errors[0]}")
-    trials = []
-    for result in results:
-        params = result.config
-        seed = int(params["seed"]) // TRAIN_SEED_STRIDE
-        name = f"seed{seed}_lr{params['lr']:g}_ent{params['entropy_coeff']:g}"
-        history = result.metrics_dataframe
-        column = f"{ENV_RUNNER_RESULTS}/{EPISODE_RETURN_MEAN}"
-        # The column is missing while no episode of the trial has ended (a short trial).
-        values = history[column] if column in history else [np.nan] * len(history)
-        returns = [None if not np.isfinite(v) else round(float(v), 3) for v in values]
-        # Export from the checkpoint's RLModule alone: no env runners are started for it.
-        module_path = (
-            Path(result.checkpoint.path)
-            / COMPONENT_LEARNER_GROUP
-            / COMPONENT_LEARNER
-            / COMPONENT_RL_MODULE
-            / rllib_train.MODULE_ID
-        )
-        module = RLModule.from_checkpoint(module_path)
-        folder = out / name
-        folder.mkdir(exist_ok=True)
-        rllib_train.export_module(module, module.action_space, folder / POLICY)
-        summary = {
-            "trial": name,
-            "seed": seed,
-            "lr": params["lr"],
-            "ent_coef": params["entropy_coeff"],
-            "timesteps": int(result.metrics[ENV_RUNNER_RESULTS][NUM_ENV_STEPS_SAMPLED_LIFETIME]),
-            "final_episode_return_mean": next(
-                (r for r in reversed(returns) if r is not None), None
-            ),
-            "episode_return_mean": returns,
-            "checkpoint": str(result.checkpoint.path),
-            "policy": str(folder / POLICY),
-        }
-        (folder / RECORD).write_text(json.dumps({"backend": "rllib", **summary}, indent=2) + "\n")
-        trials.append(summary)
+    trials = [_export_trial(result, out) for result in results]
     trials.sort(
         key=lambda t: (
             -np.inf if t["final_episode_return_mean"] is None else -t["final_episode_return_mean"]
@@ -217,6 +138,90 @@ def main(argv: list[str] | None = None, prog: str = PROG) -> list[dict]:
         print(f"  {t['trial']}: episode return mean {'-' if ret is None else f'{ret:.1f}'}")
     print(f"wrote {out}/sweep.json and a numpy policy per trial ({out}/<trial>/{POLICY})")
     return trials
+
+
+def _run_tuner(cfg: Any, args: argparse.Namespace, steps: int, out: Path) -> tuple[Any, float]:
+    """Run the grid with Ray Tune on the cluster (a local one started and stopped here without
+    --address): Tune's results and the wall time."""
+    import ray
+    from ray import tune
+    from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME
+
+    # A trial needs 1 CPU for its learner plus one per env runner: the cluster must hold one.
+    opened = rllib_train.start_ray(args.address, args.num_cpus, needed=cfg.env_runners + 1)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        config = rllib_train.train_config(cfg, seed=0).training(
+            lr=tune.grid_search(sorted(set(args.lr))),
+            entropy_coeff=tune.grid_search(sorted(set(args.ent_coef))),
+        )
+        # Tune varies the seed RLlib sees; seeds start at 1000 x seed as in a single run.
+        config = config.debugging(
+            seed=tune.grid_search([training_seed(s) for s in sorted(set(args.seeds))])
+        )
+        start = time.perf_counter()
+        tuner = tune.Tuner(
+            "PPO",
+            param_space=config,
+            run_config=tune.RunConfig(
+                name="tune",
+                storage_path=str(out),
+                stop={f"{ENV_RUNNER_RESULTS}/{NUM_ENV_STEPS_SAMPLED_LIFETIME}": steps},
+                checkpoint_config=tune.CheckpointConfig(checkpoint_at_end=True),
+                verbose=1,
+            ),
+        )
+        results = tuner.fit()
+        return results, time.perf_counter() - start
+    finally:
+        if opened:
+            ray.shutdown()
+
+
+def _export_trial(result: Any, out: Path) -> dict[str, Any]:
+    """Export one trial's policy from its checkpoint to OUT/<trial>/policy.npz, write its
+    record beside it, and return its summary."""
+    from ray.rllib.core import COMPONENT_LEARNER, COMPONENT_LEARNER_GROUP, COMPONENT_RL_MODULE
+    from ray.rllib.core.rl_module.rl_module import RLModule
+    from ray.rllib.utils.metrics import (
+        ENV_RUNNER_RESULTS,
+        EPISODE_RETURN_MEAN,
+        NUM_ENV_STEPS_SAMPLED_LIFETIME,
+    )
+
+    params = result.config
+    seed = int(params["seed"]) // TRAIN_SEED_STRIDE
+    name = f"seed{seed}_lr{params['lr']:g}_ent{params['entropy_coeff']:g}"
+    history = result.metrics_dataframe
+    column = f"{ENV_RUNNER_RESULTS}/{EPISODE_RETURN_MEAN}"
+    # The column is missing while no episode of the trial has ended (a short trial).
+    values = history[column] if column in history else [np.nan] * len(history)
+    returns = [None if not np.isfinite(v) else round(float(v), 3) for v in values]
+    # Export from the checkpoint's RLModule alone: no env runners are started for it.
+    module_path = (
+        Path(result.checkpoint.path)
+        / COMPONENT_LEARNER_GROUP
+        / COMPONENT_LEARNER
+        / COMPONENT_RL_MODULE
+        / rllib_train.MODULE_ID
+    )
+    module = RLModule.from_checkpoint(module_path)
+    folder = out / name
+    folder.mkdir(exist_ok=True)
+    rllib_train.export_module(module, module.action_space, folder / POLICY)
+    summary = {
+        "trial": name,
+        "seed": seed,
+        "lr": params["lr"],
+        "ent_coef": params["entropy_coeff"],
+        "timesteps": int(result.metrics[ENV_RUNNER_RESULTS][NUM_ENV_STEPS_SAMPLED_LIFETIME]),
+        "final_episode_return_mean": next((r for r in reversed(returns) if r is not None), None),
+        "episode_return_mean": returns,
+        "checkpoint": str(result.checkpoint.path),
+        "policy": str(folder / POLICY),
+    }
+    (folder / RECORD).write_text(json.dumps({"backend": "rllib", **summary}, indent=2) + "\n")
+    return summary
 
 
 if __name__ == "__main__":

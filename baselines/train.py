@@ -1,31 +1,34 @@
-"""Train the PPO baseline with stable-baselines3 and export it for numpy.
+"""Train the PPO baseline and export it for numpy: stable-baselines3 in this process
+(--backend sb3, the default) or RLlib on a Ray cluster (--backend rllib, baselines/rllib_train.py).
 
     diffdrive-train --timesteps 1000000 --seed 0 --out runs/ppo
+    diffdrive-train --backend rllib --env-runners 2 --timesteps 200000 --out runs/rllib
 
-(also python -m baselines.train). Roaming trains on the batched env (16 robots in one process,
-baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs), navigation on a
-DummyVecEnv of 4. Training runs in whole rollouts of 2,048 steps (2,048 / N per environment), so
-the step count is rounded up to a multiple of 2,048. The policy
-is evaluated every 50,000 steps and once more at the end of training (10 episodes, clutter and
-paper scenes); the best evaluated model is exported. Written into OUT:
+(also python -m baselines.train). With sb3, roaming trains on the batched env (16 robots in one
+process, baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs), navigation on
+a DummyVecEnv of 4. Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
+so the step count is rounded up to a multiple of 2,048. The policy is evaluated every 50,000
+steps and once more at the end of training (10 episodes, clutter and paper scenes); the best
+evaluated model is exported. Written into OUT:
 
   policy.npz         the numpy actor of the best evaluated model (baselines.ppo.NumpyPolicy)
   policy.json        its record: command, steps, seed, wall time, configuration, which model
-                     was exported, every evaluation, and benchmark scores of the exported policy
+                     was exported, every evaluation, and final scores of the exported policy
+                     (on seeds no training run draws)
   best_model.zip     that model for stable-baselines3; final_model.zip the last one
   eval/evaluations.npz, checkpoints/   every evaluation's returns; a checkpoint every 100,000 steps
 
 --ship also copies policy.npz and policy.json over the shipped policy of the task
 (baselines/models/ppo_diffdrive.npz and .json for roam, ppo_nav.npz and .json for nav).
-Needs the train extra: pip install -e ".[train]".
+--backend sb3 needs the train extra: pip install -e ".[train]"; --backend rllib the rllib extra
+in a venv of its own (the options of the "RLlib backend" group below; it writes policy.npz,
+policy.json and an RLlib checkpoint/).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -38,7 +41,9 @@ import numpy as np
 import diffdrive_env  # noqa: F401  (registers the ids)
 from baselines import rllib_train
 from baselines.train_common import (  # noqa: F401  (re-exported: train's public names)
+    EVAL_OFFSET,
     EVAL_SEED_BASE,
+    FINAL_SCORE_SEEDS,
     MAX_SEED,
     NAV_PRESETS,
     POLICY,
@@ -46,9 +51,13 @@ from baselines.train_common import (  # noqa: F401  (re-exported: train's public
     SHIPPED,
     TASKS,
     TRAIN_SEED_STRIDE,
+    WARM_START_OFFSET,
     RandomStartPose,
+    check_training_seeds,
+    finish_run,
     nav_scores,
     scores_line,
+    training_seed,
 )
 
 INSTALL = 'pip install -e ".[train]"'
@@ -181,16 +190,14 @@ def _seed(text: str) -> int:
 
 
 def _timesteps(text: str) -> int:
-    rollout = PPOConfig().rollout
+    """A positive step count (``_`` and ``,`` allowed as separators); each backend checks its
+    own minimum (sb3: one rollout) and rounds up to its own unit."""
     try:
         value = int(text.replace("_", "").replace(",", ""))
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < rollout:
-        raise argparse.ArgumentTypeError(
-            f"must be at least {rollout} (one rollout: PPO updates after every {rollout} steps),"
-            f" got {value}"
-        )
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
 
 
@@ -240,7 +247,7 @@ def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: 
         scenes = [cfg.scenes[i % len(cfg.scenes)] for i in range(num_envs)]
         presets = [presets[i % len(presets)] for i in range(num_envs)]
         venv = DummyVecEnv([_env_factory(sc, env_id, p) for sc, p in zip(scenes, presets)])
-    venv.seed(TRAIN_SEED_STRIDE * seed)  # env i: 1000 seed + i (SB3 adds i)
+    venv.seed(training_seed(seed))  # env i: 1000 seed + i (SB3 adds i)
     if vec_env == "native":  # episode returns for SB3's logs, as Monitor gives single envs
         from stable_baselines3.common.vec_env import VecMonitor
 
@@ -277,16 +284,19 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         "--timesteps",
         type=_timesteps,
         default=1_000_000,
-        help=f"environment steps to train for, at least {cfg.rollout}; rounded up to a multiple "
-        f"of {cfg.rollout}",
+        help=f"environment steps to train for; sb3: at least {cfg.rollout}, rounded up to a "
+        f"multiple of {cfg.rollout} (one rollout); rllib: rounded up to a multiple of "
+        "--train-batch",
     )
     parser.add_argument(
         "--seed",
         type=_seed,
         default=0,
-        help=f"seed of PPO and of the environments, 0 to {MAX_SEED}; training environment i "
-        "resets first with seed 1000 x SEED + i and evaluation environment i with 1000 x SEED + "
-        f"500 + i, all below {EVAL_SEED_BASE:,}, where the benchmark's evaluation seeds start",
+        help=f"seed of the trainer and of the environments, 0 to {MAX_SEED}; sb3: training "
+        "env i resets first with seed 1000 x SEED + i, evaluation env i with 1000 x SEED + "
+        "500 + i; rllib: env i of env runner w with 1000 x SEED + w x n + i (n: "
+        f"--envs-per-runner); all below {EVAL_SEED_BASE:,}, where the benchmark's evaluation "
+        f"seeds start (the final scores use seeds from {FINAL_SCORE_SEEDS[0]:,})",
     )
     parser.add_argument(
         "--task",
@@ -407,68 +417,44 @@ def _callbacks(cfg: PPOConfig, out: Path, eval_env: Any, planned: int) -> tuple[
     return evaluation, [Progress(), evaluation, checkpoints]
 
 
-def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
-    args = build_parser(prog).parse_args(argv)
-    if args.backend == "rllib":
-        return rllib_train.run(args, argv, prog)
-    missing = _missing_dependencies()
-    if missing:
-        print(f"{prog}: {missing}", file=sys.stderr)
+def _sb3_config(args: argparse.Namespace, prog: str) -> tuple[PPOConfig, str]:
+    """The run's PPOConfig and vec env kind from the command line (exit 2 on a bad mix)."""
+    cfg = PPOConfig()
+    if args.timesteps < cfg.rollout:
+        print(
+            f"{prog}: --timesteps must be at least {cfg.rollout} with --backend sb3 (one "
+            f"rollout: PPO updates after every {cfg.rollout} steps), got {args.timesteps}",
+            file=sys.stderr,
+        )
         raise SystemExit(2)
-    import stable_baselines3
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from baselines.benchmark import evaluate_controller
-    from baselines.ppo import export_actor
-
-    cfg = (
-        PPOConfig()
-        if args.task == "roam"
-        else replace(PPOConfig(), learning_rate=NAV_LEARNING_RATE)
-    )
+    if args.task == "nav":
+        cfg = replace(cfg, learning_rate=NAV_LEARNING_RATE)
     vec_env = args.vec_env or ("native" if args.task == "roam" else "dummy")
     if vec_env == "native" and args.task != "roam":
         print(f"{prog}: --vec-env native is for --task roam (DiffDriveNav-v0 has no batched env)")
         raise SystemExit(2)
     num_envs = args.num_envs or (DEFAULT_NUM_ENVS if vec_env == "native" else 4)
-    cfg = replace(cfg, n_steps=cfg.rollout // num_envs, num_envs=num_envs)
-    planned = cfg.planned_timesteps(args.timesteps)
-    if planned != args.timesteps:
-        print(
-            f"training for {planned:,} steps: {args.timesteps:,} rounded up to whole rollouts "
-            f"of {cfg.rollout:,}"
-        )
-    torch.set_num_threads(1)
-    args.out.mkdir(parents=True, exist_ok=True)
-    task = TASKS[args.task]
-    env_id = task["env_id"]
-    venv = training_envs(cfg, args.task, num_envs, vec_env, args.seed)
-    eval_env = DummyVecEnv([_env_factory(scene, env_id) for scene in ("clutter", "paper")])
-    eval_env.seed(TRAIN_SEED_STRIDE * args.seed + 500)
-    model = make_ppo(cfg, venv, args.seed)
-    start = time.perf_counter()
-    warm = None
-    if args.task == "nav":
-        warm = _warm_start(model, cfg.scenes, NAV_PRESETS, TRAIN_SEED_STRIDE * args.seed + 700)
-        print(
-            f"warm start: behaviour cloning of GoToGoal on {warm['samples']:,} steps, action "
-            f"RMS error {warm['rms_error']:.3f}"
-        )
-    evaluation, callbacks = _callbacks(cfg, args.out, eval_env, planned)
-    model.learn(total_timesteps=args.timesteps, callback=callbacks)
-    wall = time.perf_counter() - start
-    model.save(args.out / "final_model.zip")
+    try:
+        check_training_seeds(args.seed, num_envs, f"--num-envs {num_envs}")
+    except ValueError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    return replace(cfg, n_steps=cfg.rollout // num_envs, num_envs=num_envs), vec_env
 
-    # Export the best evaluated model (PPO's return is not monotonic in training time); the
-    # final model is always among the evaluated ones. EvalCallback keeps the first best.
+
+def _export_best(evaluation: Any, out: Path, cfg: PPOConfig) -> tuple[Any, dict, str]:
+    """Export the best evaluated model (PPO's return is not monotonic in training time; the
+    final model is always among the evaluated ones, EvalCallback keeps the first best): the
+    numpy actor, the record's ``exported`` entry and words for what was exported."""
+    from stable_baselines3 import PPO
+
+    from baselines.ppo import export_actor
+
     means = [float(np.mean(r)) for r in evaluation.evaluations_results]
     steps = [int(t) for t in evaluation.evaluations_timesteps]
     best = int(np.argmax(means))
     is_final = best == len(means) - 1
-    best_model = PPO.load(args.out / "best_model.zip", device="cpu")
-    actor = export_actor(best_model, args.out / POLICY)
+    actor = export_actor(PPO.load(out / "best_model.zip", device="cpu"), out / POLICY)
     exported = {
         "model": "best_model.zip",
         "timesteps": steps[best],
@@ -480,19 +466,57 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         what = f"the final model (step {steps[best]:,})"
     else:
         what = f"the model of step {steps[best]:,} (the final model scored lower)"
+    evaluations = f"{len(means)} evaluation{'s' if len(means) > 1 else ''}"
+    what += (
+        f": mean return {means[best]:.1f} over {cfg.eval_episodes} episodes, the best of "
+        f"{evaluations}"
+    )
+    return actor, exported, what
 
-    if args.task == "nav":
-        scores = nav_scores(
-            actor,
-            seeds=range(TRAIN_SEED_STRIDE * args.seed + 900, TRAIN_SEED_STRIDE * args.seed + 905),
+
+def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
+    args = build_parser(prog).parse_args(argv)
+    if args.backend == "rllib":
+        return rllib_train.run(args, argv, prog)
+    cfg, vec_env = _sb3_config(args, prog)
+    missing = _missing_dependencies()
+    if missing:
+        print(f"{prog}: {missing}", file=sys.stderr)
+        raise SystemExit(2)
+    import stable_baselines3
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    planned = cfg.planned_timesteps(args.timesteps)
+    if planned != args.timesteps:
+        print(
+            f"training for {planned:,} steps: {args.timesteps:,} rounded up to whole rollouts "
+            f"of {cfg.rollout:,}"
         )
-    else:
-        scores = {
-            scene: evaluate_controller(actor, scene=scene, seeds=range(5), steps=1000, name="ppo")
-            for scene in ("paper", "clutter")
-        }
+    torch.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    env_id = TASKS[args.task]["env_id"]
+    venv = training_envs(cfg, args.task, cfg.num_envs, vec_env, args.seed)
+    eval_env = DummyVecEnv([_env_factory(scene, env_id) for scene in ("clutter", "paper")])
+    eval_env.seed(training_seed(args.seed, EVAL_OFFSET))
+    model = make_ppo(cfg, venv, args.seed)
+    start = time.perf_counter()
+    warm = None
+    if args.task == "nav":
+        warm_seed = training_seed(args.seed, WARM_START_OFFSET)
+        warm = _warm_start(model, cfg.scenes, NAV_PRESETS, warm_seed)
+        print(
+            f"warm start: behaviour cloning of GoToGoal on {warm['samples']:,} steps, action "
+            f"RMS error {warm['rms_error']:.3f}"
+        )
+    evaluation, callbacks = _callbacks(cfg, args.out, eval_env, planned)
+    model.learn(total_timesteps=args.timesteps, callback=callbacks)
+    wall = time.perf_counter() - start
+    model.save(args.out / "final_model.zip")
+    actor, exported, what = _export_best(evaluation, args.out, cfg)
+    means = [float(np.mean(r)) for r in evaluation.evaluations_results]
+    steps = [int(t) for t in evaluation.evaluations_timesteps]
     record = {
-        "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),
         "timesteps": int(model.num_timesteps),
         "timesteps_requested": args.timesteps,
         "seed": args.seed,
@@ -502,39 +526,24 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         "exported": exported,
         "warm_start": warm,
         "evaluations": [{"timesteps": t, "mean_return": round(m, 3)} for t, m in zip(steps, means)],
-        "final_scores": scores,
         "versions": {
             "stable_baselines3": stable_baselines3.__version__,
             "torch": torch.__version__,
         },
     }
-    (args.out / RECORD).write_text(json.dumps(record, indent=2) + "\n")
-
     out = args.out.as_posix()
-    evaluations = f"{len(means)} evaluation{'s' if len(means) > 1 else ''}"
-    print(
-        f"trained {model.num_timesteps:,} steps in {wall:.0f} s; exported {what}: mean return "
-        f"{means[best]:.1f} over {cfg.eval_episodes} episodes, the best of {evaluations}"
+    finish_run(
+        args,
+        argv,
+        prog,
+        actor,
+        record,
+        headline=f"trained {model.num_timesteps:,} steps in {wall:.0f} s; exported {what}",
+        files=[
+            f"wrote {out}/{POLICY} (numpy policy) and {out}/{RECORD} (its record)",
+            f"  and best_model.zip, final_model.zip (SB3), eval/, checkpoints/ in {out}",
+        ],
     )
-    if args.task == "nav":
-        print("goals hit per episode by the exported policy (5 episodes each):")
-        for name, summary in scores.items():
-            print(f"  {name}: {summary['goals_hit_mean']:.1f} of 5")
-    else:
-        print("benchmark metrics of the exported policy (medians of 5 seeds x 1000 periods):")
-        for scene, summary in scores.items():
-            print(f"  {scores_line(scene, summary)}")
-    print(f"wrote {out}/{POLICY} (numpy policy) and {out}/{RECORD} (its record)")
-    print(f"  and best_model.zip, final_model.zip (SB3), eval/, checkpoints/ in {out}")
-    if args.ship:
-        models = Path(__file__).parent / "models"
-        shipped = {POLICY: task["policy"], RECORD: task["record"]}
-        for name, target in shipped.items():
-            shutil.copy(args.out / name, models / target)
-        print(f"shipped: {models / shipped[POLICY]} and {models / shipped[RECORD]} replaced")
-    spec = f"baselines.ppo:NumpyPolicy.load(path={(out + '/' + POLICY)!r})"
-    # --track: a policy trained for one task has that task's observation (roam and nav differ)
-    print(f'benchmark it: diffdrive-bench --track {args.task} --controller "{spec}"')
 
 
 if __name__ == "__main__":

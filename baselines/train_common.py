@@ -1,17 +1,26 @@
 """What both trainers share (baselines.train for stable-baselines3, baselines.rllib_train for
-RLlib): the tasks and the files a run writes, the seed ranges, the random start poses of the paper
-room, and the scores of an exported policy. A module of its own so that neither trainer imports
+RLlib): the tasks and the files a run writes, every seed a training run draws, the random start
+poses of the paper room, and the finish of a run (the final scores of the exported policy, the
+record, the printed summary and --ship). A module of its own so that neither trainer imports
 the other's internals (no import circle); baselines.train re-exports these names."""
 
 from __future__ import annotations
 
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 
+from baselines.benchmark.splits import EVAL_SEED_BASE
 from diffdrive_env.sim.scenes import free_space_grid
 
 __all__ = [
     "EVAL_SEED_BASE",
+    "FINAL_SCORE_SEEDS",
     "MAX_SEED",
     "NAV_PRESETS",
     "POLICY",
@@ -20,8 +29,12 @@ __all__ = [
     "TASKS",
     "TRAIN_SEED_STRIDE",
     "RandomStartPose",
+    "check_training_seeds",
+    "final_scores",
+    "finish_run",
     "nav_scores",
     "scores_line",
+    "training_seed",
 ]
 
 POLICY, RECORD = "policy.npz", "policy.json"
@@ -39,12 +52,40 @@ SHIPPED = {POLICY: TASKS["roam"]["policy"], RECORD: TASKS["roam"]["record"]}
 NAV_PRESETS = ("default", "realistic", "default", "realistic")
 
 
-# Every seed a training run draws is below EVAL_SEED_BASE, where the benchmark's protocol v1
-# evaluation seeds start: a shipped policy is always scored on layouts and robots it never saw.
+# Every seed a training run draws is training_seed(SEED, offset) = TRAIN_SEED_STRIDE x SEED +
+# offset, below EVAL_SEED_BASE, where the benchmark's evaluation seeds start (the benchmark's
+# constant, imported: one home); check_training_seeds refuses a run whose seeds would reach it.
+# Offsets: training env i is i (RLlib: w x n + i for env i of runner w), SB3's evaluation env i
+# 500 + i, the navigation warm start's env i 700 + i.
 TRAIN_SEED_STRIDE = 1000
 MAX_SEED = 9_999
-EVAL_SEED_BASE = 10_000_000
+EVAL_OFFSET = 500  # SB3's periodic evaluation (model selection), 2 envs
+WARM_START_OFFSET = 700  # the navigation warm start's behaviour cloning, one env per scene
 assert TRAIN_SEED_STRIDE * (MAX_SEED + 1) <= EVAL_SEED_BASE
+# The final scores of a run: the same 5 seeds for every run, above every training seed and
+# apart from the benchmark's public dev seeds (EVAL_SEED_BASE + k for a few hundred k).
+FINAL_SCORE_SEEDS = range(2 * EVAL_SEED_BASE, 2 * EVAL_SEED_BASE + 5)
+FINAL_SCORE_STEPS = 1000  # control periods of a roam final-score episode
+
+
+def training_seed(seed: int, offset: int = 0) -> int:
+    """The seed of a training run's ``offset``-th draw for ``--seed seed``."""
+    return TRAIN_SEED_STRIDE * seed + offset
+
+
+def check_training_seeds(seed: int, envs: int, what: str) -> None:
+    """``ValueError`` unless every seed of a run with ``envs`` training envs (offsets 0 to
+    envs - 1, beside the fixed offsets above) is below EVAL_SEED_BASE; ``what`` names the
+    options that set ``envs`` in the message."""
+    if not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"seed must be in [0, {MAX_SEED}], got {seed}")
+    highest = training_seed(seed, max(envs - 1, WARM_START_OFFSET + len(NAV_PRESETS) - 1))
+    if highest >= EVAL_SEED_BASE:
+        raise ValueError(
+            f"{what} ({envs} training envs) with --seed {seed}: the envs' seeds would reach "
+            f"{EVAL_SEED_BASE:,}, where the benchmark's evaluation seeds start; use fewer envs "
+            "or a smaller --seed"
+        )
 
 
 class RandomStartPose(gym.Wrapper):
@@ -96,3 +137,73 @@ def scores_line(scene: str, scores: dict[str, dict[str, float]]) -> str:
         if key in scores:
             parts.append(f"{label} {fmt.format(scores[key]['median'])},")
     return " ".join(parts).rstrip(",")
+
+
+def final_scores(actor, task: str) -> dict[str, dict[str, Any]]:
+    """The final scores of an exported policy, on FINAL_SCORE_SEEDS (never a training seed):
+    goals hit per episode for ``nav``, the benchmark's median metrics of ``FINAL_SCORE_STEPS``
+    control periods in each scene for ``roam``."""
+    if task == "nav":
+        return nav_scores(actor, seeds=FINAL_SCORE_SEEDS)
+    from baselines.benchmark import evaluate_controller
+
+    return {
+        scene: evaluate_controller(
+            actor, scene=scene, seeds=FINAL_SCORE_SEEDS, steps=FINAL_SCORE_STEPS, name="ppo"
+        )
+        for scene in ("paper", "clutter")
+    }
+
+
+def _print_scores(task: str, scores: dict[str, dict[str, Any]]) -> None:
+    episodes = len(FINAL_SCORE_SEEDS)
+    if task == "nav":
+        print(f"goals hit per episode by the exported policy ({episodes} episodes each):")
+        for name, summary in scores.items():
+            print(f"  {name}: {summary['goals_hit_mean']:.1f} of 5")
+    else:
+        print(
+            "benchmark metrics of the exported policy (medians of "
+            f"{episodes} seeds x {FINAL_SCORE_STEPS} periods):"
+        )
+        for scene, summary in scores.items():
+            print(f"  {scores_line(scene, summary)}")
+
+
+def finish_run(
+    args: Any,
+    argv: list[str] | None,
+    prog: str,
+    actor: Any,
+    record: dict[str, Any],
+    headline: str,
+    files: list[str],
+) -> dict[str, Any]:
+    """The end of every training run, for both trainers: score the exported ``actor`` (already
+    saved as OUT/policy.npz) on FINAL_SCORE_SEEDS, write OUT/policy.json (the command, then
+    ``record`` with the final scores before its versions), print ``headline``, the scores and
+    ``files`` (lines naming what the run wrote), copy the policy over the shipped one with
+    --ship, and print the command that ranks it. Returns the record."""
+    scores = final_scores(actor, args.task)
+    versions = record.pop("versions", None)
+    full = {
+        "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),
+        **record,
+        "final_scores": scores,
+        "versions": versions,
+    }
+    (args.out / RECORD).write_text(json.dumps(full, indent=2) + "\n")
+    print(headline)
+    _print_scores(args.task, scores)
+    for line in files:
+        print(line)
+    task = TASKS[args.task]
+    if args.ship:
+        models = Path(__file__).parent / "models"
+        for name, target in ((POLICY, task["policy"]), (RECORD, task["record"])):
+            shutil.copy(args.out / name, models / target)
+        print(f"shipped: {models / task['policy']} and {models / task['record']} replaced")
+    spec = f"baselines.ppo:NumpyPolicy.load(path={(args.out.as_posix() + '/' + POLICY)!r})"
+    # --track: a policy trained for one task has that task's observation (roam and nav differ)
+    print(f'benchmark it: diffdrive-bench --track {args.task} --controller "{spec}"')
+    return full

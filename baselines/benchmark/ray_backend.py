@@ -95,6 +95,7 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
             f"--address {address!r}: no Ray cluster answers there ({e}); start one with "
             "`ray start --head` on the head machine, or check the address and port"
         ) from None
+    check_token_setup()
     try:
         done = subprocess.run(
             [sys.executable, "-c", _PROBE, address],
@@ -108,14 +109,62 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
             f"{timeout:g} s; check the port (the head's GCS port, 6379 by default)"
         ) from None
     if done.returncode != 0:
-        last = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
-        if "AuthenticationError" in last:
-            raise ClusterError(
-                f"--address {address!r}: the cluster requires token authentication (Ray's "
-                "default): run with RAY_AUTH_MODE=token and the cluster's token in "
-                "~/.ray/auth_token or RAY_AUTH_TOKEN"
+        raise ClusterError(f"--address {address!r}: {_refusal(done.stderr)}")
+
+
+def token_available() -> bool:
+    """True if this machine holds a Ray token where Ray 2.60 looks for one: the RAY_AUTH_TOKEN
+    variable, the file RAY_AUTH_TOKEN_PATH names, or ``~/.ray/auth_token``."""
+    if os.environ.get("RAY_AUTH_TOKEN", "").strip():
+        return True
+    path = os.environ.get("RAY_AUTH_TOKEN_PATH") or os.path.join(
+        os.path.expanduser("~"), ".ray", "auth_token"
+    )
+    try:
+        with open(path, encoding="utf-8") as f:
+            return bool(f.read().strip())
+    except OSError:
+        return False
+
+
+TOKEN_WHERE = (
+    "~/.ray/auth_token (or the RAY_AUTH_TOKEN variable, or a file named by RAY_AUTH_TOKEN_PATH)"
+)
+
+
+def check_token_setup() -> None:
+    """``ClusterError`` if RAY_AUTH_MODE=token is set but this machine has no token: Ray's GCS
+    client then dies on a C++ check ("has_token") whose last line names nothing useful."""
+    if os.environ.get("RAY_AUTH_MODE", "").strip().lower() == "token" and not token_available():
+        raise ClusterError(
+            "RAY_AUTH_MODE=token is set but this machine has no Ray token: copy the head's "
+            f"~/.ray/auth_token to {TOKEN_WHERE}"
+        )
+
+
+def _refusal(stderr: str) -> str:
+    """Why the probe of a listening head failed, in words a user can act on."""
+    lines = [line.strip() for line in stderr.strip().splitlines() if line.strip()]
+    text = "\n".join(lines)
+    token_mode = os.environ.get("RAY_AUTH_MODE", "").strip().lower() == "token"
+    if "InvalidAuthToken" in text or "AuthenticationError" in text:
+        if not token_mode and token_available():
+            return (
+                "the cluster requires token authentication: run with RAY_AUTH_MODE=token (Ray "
+                "sends this machine's token to an explicit address only then)"
             )
-        raise ClusterError(f"--address {address!r}: the Ray head did not answer: {last[:300]}")
+        if not token_mode:
+            return (
+                "the cluster requires token authentication: run with RAY_AUTH_MODE=token and "
+                f"the head's token in {TOKEN_WHERE}"
+            )
+        return (
+            "the head refused this machine's Ray token (it is not the cluster's): copy the "
+            f"head's ~/.ray/auth_token to {TOKEN_WHERE}"
+        )
+    check = next((line for line in lines if "Check failed" in line), None)
+    last = check or (lines or ["(no message)"])[-1]
+    return f"the Ray head did not accept the connection: {last[:300]}"
 
 
 class RayCluster:
@@ -132,7 +181,9 @@ class RayCluster:
     def __enter__(self) -> RayCluster:
         ray = self._ray
         start = time.perf_counter()
-        if self.address not in (None, "auto"):
+        if self.address == "auto":
+            check_token_setup()
+        elif self.address is not None:
             check_reachable(self.address, CONNECT_TIMEOUT)
         kwargs: dict[str, Any] = {
             "include_dashboard": False,
