@@ -328,3 +328,245 @@ def test_a_two_node_cluster_joined_by_address_equals_the_local_backend(tmp_path,
     _assert_same_run(tmp_path / "local", tmp_path / "ray")
     board = json.loads((tmp_path / "ray" / "leaderboard.json").read_text())
     assert board["controllers"]["scripted"]["success_fraction"] == 1.0
+
+
+# -- token authentication, as docs/guides/ray-cluster.md writes it -------------------------------
+
+RAY_CLI = [sys.executable, "-m", "ray.scripts.scripts"]  # `ray` of this interpreter
+
+
+def _env(home: Path, mode: str | None, temp: str | None = None) -> dict[str, str]:
+    """This process's environment with HOME ``home`` (where Ray looks for ~/.ray/auth_token)
+    and RAY_AUTH_MODE ``mode`` (None: unset), no token in the environment."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("RAY_AUTH", "RAY_ADDRESS"))}
+    env.update(HOME=str(home), RAY_USAGE_STATS_ENABLED="0")
+    if mode is not None:
+        env["RAY_AUTH_MODE"] = mode
+    if temp is not None:
+        env["RAY_TMPDIR"] = temp
+    return env
+
+
+def _start(command, env, log_path: Path) -> tuple[subprocess.Popen, object]:
+    log = open(log_path, "w")  # noqa: SIM115 - closed by the caller
+    return subprocess.Popen(command, stdout=log, stderr=log, env=env, start_new_session=True), log
+
+
+def _probe(address: str, home: Path, mode: str | None, monkeypatch) -> str:
+    """check_reachable's verdict from a driver whose home is ``home``: "ok" or its message."""
+    with monkeypatch.context() as m:
+        for key in [k for k in os.environ if k.startswith("RAY_AUTH")]:
+            m.delenv(key)
+        m.setenv("HOME", str(home))
+        if mode is not None:
+            m.setenv("RAY_AUTH_MODE", mode)
+        try:
+            ray_backend.check_reachable(address, 20.0)
+        except ray_backend.ClusterError as e:
+            return str(e)
+    return "ok"
+
+
+@pytest.fixture
+def token_head(tmp_path):
+    """A head whose home holds a token (`ray get-auth-token --generate`, then `ray start
+    --head`), on loopback, one CPU: ``(address, head home, temp dir, log)``; killed at the end."""
+    head_home = tmp_path / "head-home"
+    head_home.mkdir()
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths must be short
+    generate = subprocess.run(
+        [*RAY_CLI, "get-auth-token", "--generate"],
+        env=_env(head_home, None),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert generate.returncode == 0, generate.stderr[-2000:]
+    assert (head_home / ".ray" / "auth_token").is_file()
+    port = _free_port()
+    # fmt: off
+    command = [
+        *RAY_CLI, "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
+        "--include-dashboard=false", f"--temp-dir={temp}", "--object-store-memory=100000000",
+        "--num-cpus=1", "--block", "--disable-usage-stats",
+    ]
+    # fmt: on
+    head, log = _start(command, _env(head_home, None), tmp_path / "head.log")
+    try:
+        address = f"127.0.0.1:{port}"
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and head.poll() is None:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.5)
+        yield address, head_home, temp, tmp_path / "head.log"
+    finally:
+        _end_group(head)
+        log.close()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+@needs_ray
+@pytest.mark.slow
+def test_the_documented_token_sequence_joins_a_node_and_errors_name_what_is_missing(
+    tmp_path, token_head, monkeypatch
+):
+    address, head_home, _, head_log = token_head
+    # a node whose home has no token cannot join, and says so
+    node_home = tmp_path / "node-home"
+    node_home.mkdir()
+    join = [*RAY_CLI, "start", f"--address={address}", "--node-ip-address=127.0.0.1",
+            "--num-cpus=1", "--object-store-memory=100000000", "--disable-usage-stats"]  # fmt: skip
+    refused = subprocess.run(
+        join, env=_env(node_home, "token"), capture_output=True, text=True, timeout=120
+    )
+    assert refused.returncode != 0
+    assert "no authentication token was found" in refused.stdout + refused.stderr
+    # drivers: each missing piece is named
+    assert "no Ray token" in _probe(address, node_home, "token", monkeypatch)
+    assert "requires token authentication" in _probe(address, node_home, None, monkeypatch)
+    (node_home / ".ray").mkdir()
+    (node_home / ".ray" / "auth_token").write_text("0" * 64)
+    assert "refused this machine's Ray token" in _probe(address, node_home, "token", monkeypatch)
+    # the documented steps: the head's token copied, RAY_AUTH_MODE=token for the node
+    shutil.copy(head_home / ".ray" / "auth_token", node_home / ".ray" / "auth_token")
+    assert "run with RAY_AUTH_MODE=token" in _probe(address, node_home, None, monkeypatch)
+    assert _probe(address, node_home, "token", monkeypatch) == "ok"
+    node, log = _start([*join, "--block"], _env(node_home, "token"), tmp_path / "node.log")
+    try:
+        code = (
+            "import ray, sys, time; ray.init(address=sys.argv[1], logging_level='ERROR')\n"
+            "for _ in range(60):\n"
+            "    if sum(n['Alive'] for n in ray.nodes()) == 2: sys.exit(0)\n"
+            "    time.sleep(1)\n"
+            "sys.exit(1)"
+        )
+        nodes = subprocess.run(
+            [sys.executable, "-c", code, address],
+            env=_env(node_home, "token"),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert nodes.returncode == 0, (tmp_path / "node.log").read_text()[-2000:]
+    finally:
+        _end_group(node)
+        log.close()
+    assert "Token authentication is enabled" in head_log.read_text()
+
+
+@needs_ray
+@pytest.mark.slow
+def test_a_head_started_without_a_token_has_token_authentication_off(tmp_path):
+    """What the guide warns about: `ray start --head` in a home without a token writes none
+    and runs without authentication (so the guide generates the token first)."""
+    home = tmp_path / "home"
+    home.mkdir()
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
+    port = _free_port()
+    # fmt: off
+    command = [
+        *RAY_CLI, "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
+        "--include-dashboard=false", f"--temp-dir={temp}", "--object-store-memory=100000000",
+        "--num-cpus=1", "--block", "--disable-usage-stats",
+    ]
+    # fmt: on
+    head, log = _start(command, _env(home, None), tmp_path / "head.log")
+    try:
+        deadline = time.monotonic() + 90
+        text = ""
+        while time.monotonic() < deadline and "Token authentication is" not in text:
+            time.sleep(0.5)
+            text = (tmp_path / "head.log").read_text()
+        assert "Token authentication is disabled" in text
+        assert not (home / ".ray" / "auth_token").exists()
+    finally:
+        _end_group(head)
+        log.close()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+_LOCAL = """
+import json, subprocess, sys
+import ray
+from baselines import rllib_train
+opened = rllib_train.start_ray(None, 1, needed=1)
+address = ray.get_runtime_context().gcs_address
+nodes = [n["NodeManagerAddress"] for n in ray.nodes() if n["Alive"]]
+print(json.dumps({"opened": opened, "address": address, "cpus": ray.cluster_resources()["CPU"],
+                  "nodes": len(nodes)}), flush=True)
+sys.stdin.readline()  # the test probes the cluster meanwhile
+ray.shutdown()
+"""
+
+
+@needs_ray
+@pytest.mark.slow
+@pytest.mark.parametrize("current", ["another cluster", "a stale file"])
+def test_rllib_without_address_starts_its_own_cluster(current, tmp_path, token_head, monkeypatch):
+    """Beside another cluster that Ray would join (its address in Ray's "current cluster"
+    file), or with that file left by a dead one, the trainer's local cluster is its own; it
+    requires the token it generated (a driver without it is refused)."""
+    foreign, _, _, _ = token_head
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
+    try:
+        target = foreign if current == "another cluster" else f"127.0.0.1:{_free_port()}"
+        Path(temp, "ray_current_cluster").write_text(target)
+        home = tmp_path / "driver-home"
+        home.mkdir()
+        env = _env(home, None, temp)
+        env["PYTHONPATH"] = str(Path(__file__).parents[2])
+        local = subprocess.Popen(
+            [sys.executable, "-c", _LOCAL],
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            line = local.stdout.readline()
+            assert line, local.stderr.read()[-3000:]
+            info = json.loads(line)
+            assert info["opened"] is True and info["address"] != foreign
+            assert info["cpus"] == 1.0 and info["nodes"] == 1
+            # a new local cluster authenticates: its token is in the driver's home, and a
+            # driver elsewhere without it is refused
+            assert (home / ".ray" / "auth_token").is_file()
+            stranger = tmp_path / "stranger"
+            stranger.mkdir()
+            verdict = _probe(info["address"], stranger, None, monkeypatch)
+            assert "requires token authentication" in verdict
+        finally:
+            local.communicate("\n", timeout=120)
+        assert local.returncode == 0
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def test_token_mode_without_a_token_names_what_is_missing(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.setenv("RAY_AUTH_MODE", "token")
+    monkeypatch.delenv("RAY_AUTH_TOKEN", raising=False)
+    monkeypatch.delenv("RAY_AUTH_TOKEN_PATH", raising=False)
+    with pytest.raises(ray_backend.ClusterError, match="has no Ray token: copy the head's"):
+        ray_backend.check_token_setup()
+    monkeypatch.setenv("RAY_AUTH_TOKEN", "abc")
+    ray_backend.check_token_setup()  # a token in the environment is one
+    monkeypatch.delenv("RAY_AUTH_TOKEN")
+    (tmp_path / ".ray").mkdir()
+    (tmp_path / ".ray" / "auth_token").write_text("abc\n")
+    ray_backend.check_token_setup()
+    monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
+    (tmp_path / ".ray" / "auth_token").unlink()
+    ray_backend.check_token_setup()  # no token needed
+
+
+def test_a_failed_check_of_rays_is_quoted_not_the_last_backtrace_line():
+    stderr = (
+        "[...] Check failed: something || other An unexpected system state\n"
+        "*** StackTrace Information ***\n/usr/bin/python(_start+0x21) [0x55] _start\n"
+    )
+    assert "Check failed: something" in ray_backend._refusal(stderr)
