@@ -25,8 +25,86 @@ def test_too_few_timesteps_is_an_argparse_error(timesteps, capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert "--timesteps" in err
-    assert ("at least 2048" in err) or ("not an integer" in err)
+    assert ("at least 2048" in err) or ("at least 1," in err) or ("not an integer" in err)
     assert not Path("/nonexistent/never-created").exists()
+
+
+def test_final_scores_use_seeds_no_training_run_draws(monkeypatch):
+    """Every seed a run can draw (training envs, SB3's evaluation and the warm start, RLlib's
+    env runners, at the largest --seed and env counts the commands accept) lies below
+    EVAL_SEED_BASE; the final scores use FINAL_SCORE_SEEDS, above it and apart from the
+    benchmark's dev seeds; both tasks' final scores go through them."""
+    from baselines import train_common
+
+    final = set(train_common.FINAL_SCORE_SEEDS)
+    assert len(final) == 5 and min(final) >= train_common.EVAL_SEED_BASE
+    dev = {train_common.EVAL_SEED_BASE + k for k in range(100_000)}
+    assert not final & dev
+    highest = 0
+    for seed in (0, 1, train_common.MAX_SEED):
+        for envs in (4, 16, 256, 512, 1024, 2048):  # SB3 --num-envs
+            try:
+                train_common.check_training_seeds(seed, envs, "--num-envs")
+            except ValueError:
+                assert train_common.training_seed(seed, envs - 1) >= train_common.EVAL_SEED_BASE
+                continue
+            fixed = [train_common.EVAL_OFFSET + 1, train_common.WARM_START_OFFSET + 3]
+            highest = max(highest, *(train_common.training_seed(seed, o) for o in fixed))
+            highest = max(highest, train_common.training_seed(seed, envs - 1))
+        for runners, per_runner in ((0, 1), (2, 2), (15, 4), (63, 16)):
+            envs = (runners + 1) * per_runner
+            try:
+                train_common.check_training_seeds(seed, envs, "--env-runners")
+            except ValueError:
+                continue
+            # env i of runner w: RLlib's seed + w + i, plus _SeedOffset's w x (n - 1)
+            for w in range(runners + 1):
+                offset = w * (per_runner - 1)
+                for i in range(per_runner):
+                    highest = max(highest, train_common.training_seed(seed) + w + i + offset)
+    assert highest < train_common.EVAL_SEED_BASE <= min(final)
+    # the SB3 trainer at the largest --seed refuses env counts whose seeds would reach it
+    with pytest.raises(SystemExit):
+        train.main(["--seed", str(train_common.MAX_SEED), "--num-envs", "2048", "--out", "/x"])
+    assert not Path("/x").exists()
+    seen = []
+    monkeypatch.setattr(train_common, "nav_scores", lambda actor, seeds: seen.append(seeds) or {})
+    import baselines.benchmark as bench
+
+    def fake(actor, scene, seeds, steps, name):
+        seen.append(seeds)
+        return {}
+
+    monkeypatch.setattr(bench, "evaluate_controller", fake)
+    train_common.final_scores(None, "nav")
+    train_common.final_scores(None, "roam")
+    assert [set(s) for s in seen] == [final] * 3  # nav; roam's paper and clutter
+
+
+def test_rllib_timesteps_are_not_held_to_sb3s_rollout(monkeypatch, capsys, tmp_path):
+    """--backend rllib rounds up to its train batch: 1000 steps are not refused with SB3's
+    rollout (the missing extra is what stops this run here)."""
+    monkeypatch.setitem(sys.modules, "ray.rllib", None)
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--backend", "rllib", "--timesteps", "1000", "--out", str(tmp_path / "r")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "needs" in err and "rollout" not in err and "2048" not in err
+    with pytest.raises(SystemExit):
+        train.main(["--timesteps", "1000", "--out", str(tmp_path / "r")])
+    assert "at least 2048 with --backend sb3" in capsys.readouterr().err
+
+
+def test_help_speaks_of_each_backend_in_its_own_terms(capsys):
+    with pytest.raises(SystemExit):
+        train.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--backend rllib the rllib extra" in text
+    text = text.split("options:", 1)[1]
+    seed = text.split("--seed SEED", 1)[1].split("--task", 1)[0]
+    assert "rllib: env i of env runner w with 1000 x SEED + w x n + i" in seed
+    timesteps = text.split("--timesteps TIMESTEPS", 1)[1].split("--seed", 1)[0]
+    assert "rllib: rounded up to a multiple of --train-batch" in timesteps
 
 
 def test_timesteps_round_up_to_whole_rollouts():
