@@ -242,7 +242,8 @@ def ray_cluster():
     if os.environ.get("RAY_ADDRESS"):
         ray.init(address=os.environ["RAY_ADDRESS"])
     else:
-        ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1")
+        # "local": a cluster of its own, even beside another one on this machine
+        ray.init(address="local", num_cpus=2, include_dashboard=False)
     yield ray
     ray.shutdown()
 
@@ -287,6 +288,27 @@ def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, 
     np.testing.assert_array_equal(load_controller(spec).weights[0], policy.weights[0])
     # leaving did not stop the cluster it joined
     assert ray_cluster.cluster_resources().get("CPU") == 2
+    # the printed command ranks it on its own track, every episode played
+    from tests.baselines.test_train import _run_the_printed_benchmark_command
+
+    _run_the_printed_benchmark_command(run.stdout, tmp_path / "bench", "roam")
+
+    # resume from the checkpoint in a fresh process: load_algorithm registers the env first
+    resume = (
+        "import sys; from baselines import rllib_train\n"
+        "algo = rllib_train.load_algorithm(sys.argv[1], address=sys.argv[2])\n"
+        "result = algo.train()\n"
+        "print('lifetime', result['env_runners']['num_env_steps_sampled_lifetime'])\n"
+        "algo.stop()\n"
+    )
+    fresh = subprocess.run(
+        [sys.executable, "-c", resume, str(out / "checkpoint"), address],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert fresh.returncode == 0, fresh.stderr[-3000:]
+    assert "lifetime 4096" in fresh.stdout  # 2048 restored + one more batch
 
 
 @pytest.mark.slow
