@@ -21,7 +21,7 @@ evaluated model is exported. Written into OUT:
 --ship also copies policy.npz and policy.json over the shipped policy of the task
 (baselines/models/ppo_diffdrive.npz and .json for roam, ppo_nav.npz and .json for nav).
 --backend sb3 needs the train extra: pip install -e ".[train]"; --backend rllib the rllib extra
-in a venv of its own (the options of the "RLlib backend" group below; it writes policy.npz,
+in a venv of its own (its options are in their own group below; it writes policy.npz,
 policy.json and an RLlib checkpoint/).
 """
 
