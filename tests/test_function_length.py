@@ -12,9 +12,6 @@ MAX_LINES = 80
 # (file, function) pairs still over MAX_LINES, in files being reworked elsewhere; remove an
 # entry when its function is split. An empty set makes this a plain limit for every function.
 ALLOWED = {
-    ("baselines/train.py", "main"),
-    ("baselines/rllib_train.py", "run"),
-    ("baselines/sweep.py", "main"),
     ("diffdrive_env/sim/robot.py", "__init__"),
 }
 
