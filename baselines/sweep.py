@@ -39,12 +39,12 @@ PROG = "python -m baselines.sweep"
 
 
 def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
-    from baselines.train import MAX_SEED, _HelpFormatter, _seed
+    from baselines.train import MAX_SEED, HelpFormatter, seed_argument
 
     cfg = rllib_train.RLlibConfig()
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=_HelpFormatter)
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument(
-        "--seeds", type=_seed, nargs="+", default=[0, 1], help=f"seeds, 0 to {MAX_SEED}"
+        "--seeds", type=seed_argument, nargs="+", default=[0, 1], help=f"seeds, 0 to {MAX_SEED}"
     )
     parser.add_argument(
         "--lr", type=float, nargs="+", default=[cfg.learning_rate], help="learning rates"

@@ -169,7 +169,7 @@ def _warm_start(model, scenes, presets, seed: int) -> dict[str, float]:
     }
 
 
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """Defaults after every option's help (unless the help says its own), and the description
     as written."""
 
@@ -179,7 +179,7 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescrip
         return super()._get_help_string(action)
 
 
-def _seed(text: str) -> int:
+def seed_argument(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -279,7 +279,7 @@ def make_ppo(cfg: PPOConfig, venv: Any, seed: int) -> Any:
 
 def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
     cfg = PPOConfig()
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=_HelpFormatter)
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument(
         "--timesteps",
         type=_timesteps,
@@ -290,7 +290,7 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--seed",
-        type=_seed,
+        type=seed_argument,
         default=0,
         help=f"seed of the trainer and of the environments, 0 to {MAX_SEED}; sb3: training "
         "env i resets first with seed 1000 x SEED + i, evaluation env i with 1000 x SEED + "

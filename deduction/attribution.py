@@ -20,11 +20,11 @@ import numpy as np
 
 from deduction.kinematics import (
     METHODS,
-    _check_method,
-    _increments,
-    _radii,
-    _track,
+    check_method,
+    check_track_width,
+    check_wheel_radius,
     deduce,
+    position_increments,
     wheel_to_twist,
     wrap_angle,
 )
@@ -38,7 +38,7 @@ def one_step_errors(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     dt = traj.dt
     s, dtheta = v * dt, w * dt
     start = traj.true[:-1]
-    dx, dy = _increments(s, start[:, 2], dtheta, traj.method)
+    dx, dy = position_increments(s, start[:, 2], dtheta, traj.method)
     predicted = np.column_stack([start[:, 0] + dx, start[:, 1] + dy])
     pos = np.linalg.norm(predicted - traj.true[1:, :2], axis=1)
     heading = np.abs(wrap_angle(start[:, 2] + dtheta - traj.true[1:, 2]))
@@ -107,14 +107,14 @@ def drift_decomposition(
     Returns ``{part}_vec`` (2,) [m], ``{part}_m`` (signed projections) [m], ``total_vec``,
     ``total_m`` = |D_N - X_N|, ``controller_vec`` and ``controller_m``.
     """
-    r_l, r_r = _radii(true_wheel_radius)
-    track = _track(true_track_width)
-    _check_method(traj.method)
+    r_l, r_r = check_wheel_radius(true_wheel_radius)
+    track = check_track_width(true_track_width)
+    check_method(traj.method)
     speeds = traj.wheel_speeds_cmd if traj.source == "commanded" else traj.wheel_speeds
     v, w = wheel_to_twist(speeds, (r_l, r_r), track)
     dt = traj.dt
     s, dtheta = v * dt, w * dt
-    bx, by = _increments(s, np.zeros_like(s), dtheta, traj.method)  # in the frame of pose k
+    bx, by = position_increments(s, np.zeros_like(s), dtheta, traj.method)  # in the frame of pose k
     phi = np.concatenate([[0.0], np.cumsum(dtheta)])  # heading of the odometry from 0
     c, si = np.cos(phi[:-1]), np.sin(phi[:-1])
     p = np.zeros((len(s) + 1, 2))  # odometry positions from the origin at heading 0

@@ -31,12 +31,14 @@ SMALL_TURN = 1e-9  # [rad] below this, exact uses the midpoint formula (0/0 othe
 INF, isfinite = math.inf, math.isfinite
 
 
-def _check_method(method: str) -> None:
+def check_method(method: str) -> None:
+    """``ValueError`` for an integration method not in ``METHODS``."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
 
 
-def _radii(wheel_radius: Any) -> tuple[float, float]:
+def check_wheel_radius(wheel_radius: Any) -> tuple[float, float]:
+    """(left, right) wheel radii [m] from one radius or a pair, each finite and > 0."""
     arr = np.asarray(wheel_radius, dtype=np.float64)
     if arr.shape == ():
         arr = np.array([arr, arr])
@@ -49,7 +51,8 @@ def _radii(wheel_radius: Any) -> tuple[float, float]:
     return float(arr[0]), float(arr[1])
 
 
-def _track(track_width: Any) -> float:
+def check_track_width(track_width: Any) -> float:
+    """The track width [m] as a float, finite and > 0."""
     try:
         value = float(track_width)
     except (TypeError, ValueError):
@@ -97,13 +100,13 @@ def wheel_to_twist(
     ws = _floats("wheel_speeds", wheel_speeds, "(..., 2)")
     if ws.ndim == 0 or ws.shape[-1] != 2:
         raise ValueError(f"wheel_speeds must have shape (..., 2) (left, right), got {ws.shape}")
-    r_l, r_r = _radii(wheel_radius)
-    track = _track(track_width)
+    r_l, r_r = check_wheel_radius(wheel_radius)
+    track = check_track_width(track_width)
     v_l, v_r = ws[..., 0] * r_l, ws[..., 1] * r_r
     return (v_l + v_r) / 2, (v_r - v_l) / track
 
 
-def _increments(
+def position_increments(
     s: np.ndarray, theta0: np.ndarray, dtheta: np.ndarray, method: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """Position increments for step lengths s, start headings theta0 and turns dtheta."""
@@ -154,7 +157,7 @@ def step_pose(
     elif isinstance(wheel_radius, (int, float)):
         r_l = r_r = _positive("wheel_radius", wheel_radius, "m")
     else:
-        r_l, r_r = _radii(wheel_radius)
+        r_l, r_r = check_wheel_radius(wheel_radius)
     if not (type(dt) is float and 0 < dt < INF):
         dt = _positive("dt", dt, "s")
     if not (type(track_width) is float and 0 < track_width < INF):
@@ -219,7 +222,7 @@ def deduce(
     >>> deduce([[10.0, 10.0]] * 4, 0.1, 0.05, 0.2)[-1].tolist()
     [0.2, 0.0, 0.0]
     """
-    _check_method(method)
+    check_method(method)
     ws = _floats("wheel_speeds", wheel_speeds, "(N, 2)")
     if ws.ndim != 2 or ws.shape[1] != 2:
         raise ValueError(f"wheel_speeds must have shape (N, 2), got {ws.shape}")
@@ -247,7 +250,7 @@ def deduce(
     v, w = wheel_to_twist(ws, wheel_radius, track_width)
     s, dtheta = v * dts, w * dts
     headings = start_arr[2] + np.concatenate([[0.0], np.cumsum(dtheta)])
-    dx, dy = _increments(s, headings[:-1], dtheta, method)
+    dx, dy = position_increments(s, headings[:-1], dtheta, method)
     poses = np.empty((n + 1, 3))
     poses[0, :2] = start_arr[:2]
     poses[1:, 0] = start_arr[0] + np.cumsum(dx)

@@ -10,7 +10,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 
-from deduction.kinematics import METHODS, SMALL_TURN, _radii, _track, wrap_angle
+from deduction.kinematics import (
+    METHODS,
+    SMALL_TURN,
+    check_track_width,
+    check_wheel_radius,
+    wrap_angle,
+)
 from deduction.trajectory import Trajectory
 from deduction.wrapper import SOURCES
 
@@ -94,8 +100,8 @@ class DeadReckoningVector(VectorWrapper):
             raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
         self.autoreset_mode = _autoreset_mode(env)
         n = env.num_envs
-        radius_override = None if wheel_radius is None else _radii(wheel_radius)
-        track_override = None if track_width is None else _track(track_width)
+        radius_override = None if wheel_radius is None else check_wheel_radius(wheel_radius)
+        track_override = None if track_width is None else check_track_width(track_width)
         super().__init__(env)
         self.method = method
         self._method_code = METHODS.index(method)  # paper, euler, midpoint, exact

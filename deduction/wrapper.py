@@ -8,7 +8,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from deduction.kinematics import METHODS, SMALL_TURN, _radii, _track, wrap_angle
+from deduction.kinematics import (
+    METHODS,
+    SMALL_TURN,
+    check_track_width,
+    check_wheel_radius,
+    wrap_angle,
+)
 from deduction.trajectory import Trajectory
 
 SOURCES = ("measured", "commanded")
@@ -60,8 +66,8 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
         if source not in SOURCES:
             raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
-        self._radius_override = None if wheel_radius is None else _radii(wheel_radius)
-        self._track_override = None if track_width is None else _track(track_width)
+        self._radius_override = None if wheel_radius is None else check_wheel_radius(wheel_radius)
+        self._track_override = None if track_width is None else check_track_width(track_width)
         gym.utils.RecordConstructorArgs.__init__(
             self, method=method, source=source, wheel_radius=wheel_radius, track_width=track_width
         )

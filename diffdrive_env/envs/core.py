@@ -38,13 +38,16 @@ def write_observations(
     max_wheel_speed clipped to [-1, 1], then the task's entries."""
     n = ranges.shape[1]
     speed = config.robot.max_wheel_speed
-    obs[rows, :n] = ranges / config.sensor.max_range
-    obs[rows, n] = np.minimum(np.maximum(measured[:, 0] / speed, -1.0), 1.0)
-    obs[rows, n + 1] = np.minimum(np.maximum(measured[:, 1] / speed, -1.0), 1.0)
+    # every env in order (the single env; a batched step without resets): plain slices
+    target = obs if len(rows) == len(obs) else obs[rows]
+    target[:, :n] = ranges / config.sensor.max_range
+    target[:, n : n + 2] = np.minimum(np.maximum(measured / speed, -1.0), 1.0)
     if task.obs_size:
         extra = np.zeros((len(rows), task.obs_size))
         task.observe(rows, extra)
-        obs[rows, n + 2 :] = extra
+        target[:, n + 2 :] = extra
+    if target is not obs:
+        obs[rows] = target
 
 
 def step_info(
@@ -107,21 +110,25 @@ def env_info(info: dict[str, Any], i: int) -> dict[str, Any]:
     masks dropped, and ``final_obs``/``final_info`` left out (they belong to the episode that
     ended)."""
     out: dict[str, Any] = {}
+    get = info.get
     for key, value in info.items():
-        if key.startswith("_") or key in ("final_obs", "final_info"):
+        if key[:1] == "_" or key == "final_obs" or key == "final_info":
             continue
-        mask = info.get("_" + key)
+        mask = get("_" + key)
         if mask is not None and not mask[i]:
             continue
-        if isinstance(value, dict):
+        if type(value) is np.ndarray:
+            if value.dtype == object:
+                out[key] = value[i]
+            elif value.ndim == 1:
+                out[key] = value[i].item()
+            else:
+                out[key] = value[i].copy()
+        elif isinstance(value, dict):
             out[key] = env_info(value, i)
         elif isinstance(value, np.ndarray):
             item = value[i]
-            if isinstance(item, np.generic):
-                item = item.item()
-            elif isinstance(item, np.ndarray):
-                item = item.copy()
-            out[key] = item
+            out[key] = item.item() if isinstance(item, np.generic) else item
         else:
             out[key] = value
     return out

@@ -64,7 +64,7 @@ def test_every_config_field_has_a_changed_value():
     assert set(CHANGED) == set(FIELD_GROUP)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _default_rollout(env_id: str, steps: int, preset: str) -> list:
     return _rollout(env_id, steps, preset=preset)
 
@@ -114,12 +114,12 @@ def test_nav_terminates_on_a_collision_when_asked():
             "DiffDriveNav-v0", scene="empty", terminate_on_collision=terminate, num_goals=1
         )
         env.reset(seed=0, options={"start_pose": [2.0, 0.0, 0.0]})  # facing the east wall
-        for t in range(200):
+        for _ in range(200):
             _, reward, term, trunc, info = env.step(np.array([1.0, 1.0]))
             if info["collision"] or term:
                 break
         assert info["collision"]
-        assert term == terminate, t
+        assert term == terminate
         assert info["rewards"]["collision"] == -1.0
 
 
