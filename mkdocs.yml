@@ -60,6 +60,7 @@ nav:
       - Run on a Ray cluster: guides/ray-cluster.md
       - Export to evo: guides/evo.md
   - Performance: performance.md
+  - Architecture: architecture.md
   - Design notes: design-notes.md
   - Troubleshooting: troubleshooting.md
   - Contributing: contributing.md
