@@ -61,11 +61,30 @@ def step_info(
     t: np.ndarray,
     dt: float,
     at_reset: np.ndarray,
+    row: int | None = None,
 ) -> dict[str, Any]:
     """The ``info`` of every env (Gymnasium's vector format, masks for the partial entries):
     true pose, measured and commanded wheel speeds [rad/s], cumulative encoder ticks, contact,
-    the named reward terms, time and control period, then the task's entries."""
-    info: dict[str, Any] = {
+    the named reward terms, time and control period, then the task's entries.
+
+    With ``row``, that env's ``info`` alone, as the single env reports it (``env_info`` of the
+    batched one: plain Python scalars and arrays), built without the batch."""
+    if row is not None:
+        info = {
+            "pose": pose[row].copy(),
+            "wheel_speeds": measured[row].copy(),
+            "wheel_speeds_cmd": commanded[row].copy(),
+            "encoder_ticks": ticks[row].copy(),
+            "collision": bool(collision[row]),
+            "rewards": {term: float(rewards[term][row]) for term in task.reward_terms},
+            "t": float(t[row]),
+            "dt": dt,
+        }
+        extra = task.info(at_reset)
+        if extra:
+            info.update(env_info(extra, row))
+        return info
+    info = {
         "pose": pose.copy(),
         "wheel_speeds": measured.copy(),
         "wheel_speeds_cmd": commanded.copy(),

@@ -15,7 +15,6 @@ from gymnasium.error import ResetNeeded
 from diffdrive_env.config import EnvConfig, make_config
 from diffdrive_env.envs.checks import check_actions
 from diffdrive_env.envs.core import (
-    env_info,
     observation_bounds,
     robot_info,
     step_info,
@@ -229,7 +228,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         self.task.reset(0, EpisodeStart(self._pose, scene, cfg, self.np_random))
         zero = np.zeros((1, 2))
         obs = self._observe(zero)
-        info = self._info(zero, zero, False, dict.fromkeys(self.reward_terms, 0.0), _FRESH)
+        info = self._info(zero, zero, False, dict.fromkeys(self.reward_terms, (0.0,)), _FRESH)
         info["robot"] = self._robot_info()
         if self.render_mode == "human":
             self.render()
@@ -296,19 +295,19 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         rewards: dict,
         at_reset: np.ndarray,
     ) -> dict[str, Any]:
-        batch = step_info(
+        return step_info(
             self.task,
             np.array((self._pose,)),
             measured,
             commanded,
             self._encoders.counts,
-            np.array((collision,)),
-            {term: np.asarray(value).reshape(1) for term, value in rewards.items()},
-            np.array((self._steps * self._dt,)),
+            (collision,),
+            rewards,
+            (self._steps * self._dt,),
             self._dt,
             at_reset,
+            row=0,
         )
-        return env_info(batch, 0)
 
     # -- rendering ----------------------------------------------------------------------------
     def set_trail(

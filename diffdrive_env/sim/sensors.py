@@ -9,6 +9,11 @@ import numpy as np
 from diffdrive_env.config import EncoderConfig, RangeSensorConfig
 from diffdrive_env.sim.raycast import EdgeTable, cast_many
 
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency; the kernel runs uncompiled
+    numba = None
+
 
 def polygon_edges(polygons: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Start points (S, 2) and edge vectors (S, 2) of every edge of the given CCW polygons.
@@ -45,6 +50,14 @@ def add_noise_many(
     arithmetic on the draws is batched (clipping and dropout commute)."""
     n = dist.shape[1]
     std, dropout = cfg.range_noise_std, cfg.dropout
+    if len(rngs) == 1:  # one sensor (the single env): the same draws, without the stacking
+        rng, row = rngs[0], dist[0]
+        if std > 0:
+            row += rng.normal(0.0, std, n)
+            np.minimum(np.maximum(row, cfg.min_range, out=row), cfg.max_range, out=row)
+        if dropout > 0:
+            row[rng.random(n) < dropout] = cfg.max_range
+        return dist
     if std > 0:
         if dropout > 0:
             draws = [(rng.normal(0.0, std, n), rng.random(n)) for rng in rngs]
@@ -107,6 +120,24 @@ class RangeSensor:
         return add_reading_noise(self.cast(x, y, theta), self.cfg, rng)
 
 
+def _count_kernel(angles, last, scale, dt, counts, measured):  # pragma: no cover - compiled
+    """Counts (floor of angle x scale; scale 0: the exact angles) and measured speeds of every
+    wheel, ``last`` moved on to the angles counted now."""
+    for i in range(angles.shape[0]):
+        for w in range(2):
+            if scale > 0:
+                counted = math.floor(angles[i, w] * scale)
+                counts[i, w] = counted
+                now = counted / scale
+            else:
+                now = angles[i, w]
+            measured[i, w] = (now - last[i, w]) / dt
+            last[i, w] = now
+
+
+_count = _count_kernel if numba is None else numba.njit(cache=True, nogil=True)(_count_kernel)
+
+
 class Encoders:
     """Incremental encoders on both wheels of ``num_envs`` robots.
 
@@ -122,6 +153,7 @@ class Encoders:
         self.last = np.zeros((num_envs, 2))  # [rad] counted angles at the last measurement
         self.counts = np.zeros((num_envs, 2), dtype=np.int64)  # cumulative ticks
         self.noise_std = np.full(num_envs, cfg.encoder_noise_std)
+        self._noisy = bool((self.noise_std > 0).any())
 
     @property
     def ticks(self) -> tuple[int, int]:
@@ -134,23 +166,18 @@ class Encoders:
         self.counts[i] = 0
         if noise_std is not None:
             self.noise_std[i] = noise_std
+            self._noisy = bool((self.noise_std > 0).any())
 
     def measure_many(
         self, angles: np.ndarray, dt: float, rngs: list, stepped: np.ndarray
     ) -> np.ndarray:
         """(N, 2) measured wheel speeds [rad/s] over the period that just ended, from the wheel
         angles (N, 2); only the robots ``stepped`` draw their noise."""
-        if self.cfg.ticks_per_rev:
-            scale = self._scale
-            counted = np.floor(angles * scale)
-            self.counts = counted.astype(np.int64)
-            now = counted / scale
-        else:
-            now = angles.copy()
-        measured = (now - self.last) / dt
-        self.last = now
-        for i in np.flatnonzero((self.noise_std > 0) & stepped).tolist():
-            measured[i] += rngs[i].normal(0.0, self.noise_std[i], 2)
+        measured = np.empty_like(self.last)
+        _count(angles, self.last, self._scale, dt, self.counts, measured)
+        if self._noisy:
+            for i in np.flatnonzero((self.noise_std > 0) & stepped).tolist():
+                measured[i] += rngs[i].normal(0.0, self.noise_std[i], 2)
         return measured
 
     def measure(

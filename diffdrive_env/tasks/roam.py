@@ -17,7 +17,7 @@ except ImportError:  # pragma: no cover - numba is a dependency; the kernel runs
 
 def _roam_kernel(rows, prev, pose, action, last, collision, weights, out):  # pragma: no cover
     """The reward terms (progress, collision, spin, jerk) and their sum of the envs ``rows``
-    into ``out`` (N, 5); ``last`` (the previous actions) is updated. Scalar ``math`` (libm, as
+    into ``out`` (5, N); ``last`` (the previous actions) is updated. Scalar ``math`` (libm, as
     CPython's): the same bits with or without numba, on every SIMD path."""
     progress_w, collision_p, spin_p, jerk_p = weights[0], weights[1], weights[2], weights[3]
     for j in range(rows.shape[0]):
@@ -33,14 +33,14 @@ def _roam_kernel(rows, prev, pose, action, last, collision, weights, out):  # pr
         d_r = action[i, 1] - last[i, 1]
         jerk = d_l * d_l + d_r * d_r  # products, not ** 2: a fixed rounding
         last[i, 0], last[i, 1] = action[i, 0], action[i, 1]
-        out[i, 0] = progress_w * forward
-        out[i, 1] = -collision_p if collision[i] else 0.0
-        out[i, 2] = -spin_p * abs(turn)
-        out[i, 3] = -jerk_p * jerk
+        out[0, i] = progress_w * forward
+        out[1, i] = -collision_p if collision[i] else 0.0
+        out[2, i] = -spin_p * abs(turn)
+        out[3, i] = -jerk_p * jerk
         total = 0.0
         for k in range(4):  # in order, plainly: sum() is compensated on Python 3.12+
-            total += out[i, k]
-        out[i, 4] = total
+            total += out[k, i]
+        out[4, i] = total
 
 
 _roam = _roam_kernel if numba is None else numba.njit(cache=True, nogil=True)(_roam_kernel)
@@ -81,7 +81,7 @@ class RoamTask(Task):
             [r.progress_weight, r.collision_penalty, r.spin_penalty, r.jerk_penalty]
         )
         self._last = np.zeros((num_envs, 2))
-        self._out = np.zeros((num_envs, 5))
+        self._none = np.zeros(num_envs, dtype=bool)
 
     def reset(self, i: int, start: EpisodeStart) -> None:
         self._last[i] = 0.0
@@ -89,14 +89,15 @@ class RoamTask(Task):
     def step(
         self, rows: np.ndarray, step: StepInput
     ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
-        out = self._out
-        out[:] = 0.0
+        out = np.zeros((5, self.num_envs))  # fresh each step: the terms go out as its rows
         _roam(
             rows, step.prev_pose, step.pose, step.action, self._last, step.collision,
             self._weights, out,
         )  # fmt: skip
-        rewards = {term: out[:, k].copy() for k, term in enumerate(self.reward_terms)}
-        terminated = np.zeros(self.num_envs, dtype=bool)
+        rewards = dict(zip(self.reward_terms, out))
         if self.reward.terminate_on_collision:
+            terminated = np.zeros(self.num_envs, dtype=bool)
             terminated[rows] = step.collision[rows]
-        return rewards, out[:, 4].copy(), terminated
+        else:
+            terminated = self._none.copy()
+        return rewards, out[4], terminated

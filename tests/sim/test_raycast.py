@@ -57,7 +57,7 @@ def test_roam_kernel_compiled_equals_plain_python():
     outs = []
     for kernel in (roam._roam, roam._roam_kernel):
         last = rng.uniform(-1, 1, (n, 2)) * 0 + 0.25
-        out = np.zeros((n, 5))
+        out = np.zeros((5, n))
         kernel(rows, prev, pose, action, last, collision, weights, out)
         outs.append(out)
         np.testing.assert_array_equal(last, action)
@@ -66,6 +66,6 @@ def test_roam_kernel_compiled_equals_plain_python():
     turn = (pose[:, 2] - prev[:, 2] + math.pi) % (2 * math.pi) - math.pi
     mid = prev[:, 2] + turn / 2
     forward = (pose[:, 0] - prev[:, 0]) * np.cos(mid) + (pose[:, 1] - prev[:, 1]) * np.sin(mid)
-    np.testing.assert_allclose(outs[0][:, 0], 10.0 * forward, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(outs[0][:, 2], -0.1 * np.abs(turn), rtol=1e-12)
-    assert (outs[0][collision, 1] == -1.0).all() and (outs[0][~collision, 1] == 0.0).all()
+    np.testing.assert_allclose(outs[0][0], 10.0 * forward, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(outs[0][2], -0.1 * np.abs(turn), rtol=1e-12)
+    assert (outs[0][1, collision] == -1.0).all() and (outs[0][1, ~collision] == 0.0).all()
