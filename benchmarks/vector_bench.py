@@ -29,7 +29,8 @@ SIZES = (1, 8, 64, 256)
 SYNC_SIZE = 8
 
 
-def _single_rate(env: gym.Env, robot_steps: int, seed: int) -> float:
+def single_rate(env: gym.Env, robot_steps: int, seed: int) -> float:
+    """Steps per second of a single env under seeded random actions (resets included)."""
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1, 1, (robot_steps, *env.action_space.shape)).astype(np.float32)
     if isinstance(env.action_space, gym.spaces.Discrete):
@@ -43,10 +44,15 @@ def _single_rate(env: gym.Env, robot_steps: int, seed: int) -> float:
     return robot_steps / (time.perf_counter() - start)
 
 
-def _vector_rate(env: gym.vector.VectorEnv, robot_steps: int, seed: int) -> float:
+def vector_rate(env: gym.vector.VectorEnv, robot_steps: int, seed: int) -> float:
+    """Robot-steps per second of a vector env under seeded random actions."""
     steps = max(1, robot_steps // env.num_envs)
     rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1, 1, (steps, env.num_envs, 2)).astype(np.float32)
+    space = env.single_action_space
+    if isinstance(space, gym.spaces.Discrete):  # Gymnasium's batched CartPole, a reference
+        actions = rng.integers(0, space.n, (steps, env.num_envs))
+    else:
+        actions = rng.uniform(-1, 1, (steps, env.num_envs, *space.shape)).astype(np.float32)
     env.reset(seed=seed)
     start = time.perf_counter()
     for action in actions:
@@ -93,11 +99,11 @@ def run(
     """Robot-steps per second of every configuration, one value per round."""
     made = {name: (make(), vec) for name, (make, vec) in makers(scene, sizes).items()}
     for env, vec in made.values():  # warm-up: imports, caches, first resets
-        (_vector_rate if vec else _single_rate)(env, 300, seed=0)
+        (vector_rate if vec else single_rate)(env, 300, seed=0)
     rates: dict[str, list[float]] = {name: [] for name in made}
     for r in range(rounds):
         for name, (env, vec) in made.items():
-            rates[name].append((_vector_rate if vec else _single_rate)(env, robot_steps, r + 1))
+            rates[name].append((vector_rate if vec else single_rate)(env, robot_steps, r + 1))
         if progress:
             progress(f"round {r + 1}/{rounds} done")
     for env, _ in made.values():

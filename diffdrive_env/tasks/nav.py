@@ -99,7 +99,9 @@ class NavTask(Task):
         self.arrivals: list[list[dict[str, Any]]] = [[] for _ in range(N)]
         self._odometry: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * N
         self._pose: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * N
-        self._odo_args: list[tuple] = [((1.0, 1.0), 1.0)] * N
+        self._odo_args: list[tuple] = [(1.0, 1.0)] * N
+        self._goal_xy: list[tuple[float, float]] = [(0.0, 0.0)] * N  # the current goal
+        self._relative: list[tuple[float, float]] = [(0.0, 0.0)] * N  # goal_relative, cached
         self._true_distance = [0.0] * N
         self._arrived = np.zeros(N, dtype=bool)
 
@@ -108,13 +110,15 @@ class NavTask(Task):
         robot = start.config.robot
         self._pose[i] = start.pose
         self._odometry[i] = start.pose  # the robot's own odometry starts at the true pose
-        self._odo_args[i] = ((robot.wheel_radius, robot.wheel_radius), robot.track_width)
+        self._odo_args[i] = (robot.wheel_radius, robot.track_width)
         self.goals[i] = self._draw_goals(start)
         self.goal_index[i] = 0
+        self._goal_xy[i] = tuple(self.goals[i, 0].tolist())
         self.hits[i] = 0
         self.arrivals[i] = []
         self._arrived[i] = False
         self._true_distance[i] = self._distance(i, start.pose)
+        self._relative[i] = self._goal_relative(i)
 
     def _draw_goals(self, start: EpisodeStart) -> np.ndarray:
         centres, free = free_space_grid(start.scene.obstacles, self.clearance)
@@ -144,16 +148,19 @@ class NavTask(Task):
 
     def current_goal(self, i: int) -> np.ndarray:
         """Env ``i``'s current goal [x, y] (the last one after the end)."""
-        return self.goals[i, min(int(self.goal_index[i]), self.options.num_goals - 1)]
+        return np.array(self._goal_xy[i])
 
     def _distance(self, i: int, pose: tuple[float, float, float]) -> float:
-        gx, gy = self.current_goal(i).tolist()
+        gx, gy = self._goal_xy[i]
         return math.hypot(gx - pose[0], gy - pose[1])  # CPython's hypot: the published bits
 
     def goal_relative(self, i: int) -> tuple[float, float]:
         """Env ``i``'s current goal [forward, left] in metres from the pose the observation uses."""
+        return self._relative[i]
+
+    def _goal_relative(self, i: int) -> tuple[float, float]:
         x, y, th = self._observed_pose(i)
-        gx, gy = self.current_goal(i).tolist()
+        gx, gy = self._goal_xy[i]
         dx, dy = gx - x, gy - y
         c, s = math.cos(th), math.sin(th)
         return dx * c + dy * s, -dx * s + dy * c
@@ -170,6 +177,7 @@ class NavTask(Task):
         self._arrival_rows: dict[int, dict[str, Any]] = {}
         for i in rows.tolist():
             values, done = self._step_one(i, step)
+            self._relative[i] = self._goal_relative(i)
             for term, value in values.items():
                 terms[term][i] = value
             # summed as the terms come: progress, hit, time, collision
@@ -211,6 +219,7 @@ class NavTask(Task):
                 if self.goal_index[i] == opts.num_goals:
                     terminated = True
                 else:
+                    self._goal_xy[i] = tuple(self.goals[i, self.goal_index[i]].tolist())
                     true_now = self._distance(i, pose)
             self._true_distance[i] = true_now
         return rewards, terminated
@@ -220,7 +229,7 @@ class NavTask(Task):
         limit = GOAL_OBS_LIMIT
         for j, i in enumerate(rows.tolist()):
             if self.goal_index[i] < self.options.num_goals:
-                fwd, left = self.goal_relative(i)
+                fwd, left = self._relative[i]
                 out[j, 0] = min(max(fwd / GOAL_SCALE, -limit), limit)
                 out[j, 1] = min(max(left / GOAL_SCALE, -limit), limit)
             else:
@@ -239,8 +248,8 @@ class NavTask(Task):
         N = self.num_envs
         info: dict[str, Any] = {
             "odometry_pose": np.array([self.odometry_pose(i) for i in range(N)]),
-            "goal": np.array([self.current_goal(i) for i in range(N)]),
-            "goal_relative": np.array([self.goal_relative(i) for i in range(N)]),
+            "goal": np.array(self._goal_xy),
+            "goal_relative": np.array(self._relative),
             "goal_index": self.goal_index.copy(),
             "goals_hit": self.hits.copy(),
         }

@@ -164,7 +164,7 @@ def dev_legs(scene, seed, preset="default", frame="odometry"):
         if "arrival" in info:
             legs.append((start, base.goals[info["arrival"]["goal"]]))
             start = info["pose"][:2].copy()
-    legs.append((start, base.goals[min(base._goal_index, base.num_goals - 1)]))  # unfinished
+    legs.append((start, base.goals[min(base.goal_index, base.num_goals - 1)]))  # unfinished
     return base.scene.obstacles, base.robot.bounding_radius, base.arrival_tolerance, legs
 
 

@@ -1,0 +1,152 @@
+"""The speed table: every env of the project against CartPole, side by side in one process.
+
+``python -m benchmarks.speed_table`` runs, in interleaved rounds of the same number of
+robot-steps each, CartPole-v1 and Gymnasium's own batched CartPole (the references), the single
+``DiffDrive-v0`` (bare and with ``DeadReckoning``), ``DiffDriveNav-v0``, and the native batched
+envs at N = 1 to 256 (bare and with ``DeadReckoningVector``), and prints one Markdown table:
+robot-steps per second (median over rounds), microseconds per robot-step, and the ratio to
+CartPole-v1 (median of the per-round ratios), with the machine's load before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+
+import diffdrive_env  # noqa: F401  (registers the ids)
+from benchmarks.vector_bench import rss_line, single_rate, vector_rate
+from diffdrive_env.cli_types import positive_int
+
+SIZES = (1, 8, 64, 256)
+CARTPOLE_BATCH = 64
+
+
+def configurations(scene: str, sizes: tuple[int, ...]) -> dict[str, tuple[Callable, bool]]:
+    """Row name -> (constructor, is a vector env), in the order each round runs them."""
+    from deduction import DeadReckoning, DeadReckoningVector
+
+    def batched(env_id: str, n: int, odometry: bool = False, **kwargs) -> Callable:
+        def make() -> gym.vector.VectorEnv:
+            mode = "vector_entry_point"
+            env = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **kwargs)
+            return DeadReckoningVector(env) if odometry else env
+
+        return make
+
+    rows: dict[str, tuple[Callable, bool]] = {
+        "CartPole-v1": (lambda: gym.make("CartPole-v1"), False),
+        f"CartPole-v1 batched x{CARTPOLE_BATCH} (Gymnasium's)": (
+            lambda: gym.make_vec(
+                "CartPole-v1", num_envs=CARTPOLE_BATCH, vectorization_mode="vector_entry_point"
+            ),
+            True,
+        ),
+        f"DiffDrive-v0 ({scene})": (lambda: gym.make("DiffDrive-v0", scene=scene), False),
+        f"DiffDrive-v0 ({scene}) + DeadReckoning": (
+            lambda: DeadReckoning(gym.make("DiffDrive-v0", scene=scene)),
+            False,
+        ),
+        "DiffDriveNav-v0 (clutter)": (lambda: gym.make("DiffDriveNav-v0"), False),
+    }
+    for n in sizes:
+        rows[f"DiffDrive-v0 batched x{n}"] = (batched("DiffDrive-v0", n, scene=scene), True)
+        rows[f"DiffDrive-v0 batched x{n} + DeadReckoningVector"] = (
+            batched("DiffDrive-v0", n, odometry=True, scene=scene),
+            True,
+        )
+    rows["DiffDriveNav-v0 batched x64"] = (batched("DiffDriveNav-v0", 64), True)
+    return rows
+
+
+def measure(
+    scene: str, robot_steps: int, rounds: int, sizes: tuple[int, ...], progress: bool = True
+) -> dict[str, list[float]]:
+    """Robot-steps per second of every configuration, one value per round (interleaved)."""
+    made = {name: (make(), vec) for name, (make, vec) in configurations(scene, sizes).items()}
+    for env, vec in made.values():  # warm-up: imports, numba's caches, first resets
+        (vector_rate if vec else single_rate)(env, 300, seed=0)
+    rates: dict[str, list[float]] = {name: [] for name in made}
+    for r in range(rounds):
+        for name, (env, vec) in made.items():
+            rate = vector_rate if vec else single_rate
+            rates[name].append(rate(env, robot_steps, r + 1))
+        if progress:
+            print(f"round {r + 1}/{rounds} done", flush=True)
+    for env, _ in made.values():
+        env.close()
+    return rates
+
+
+def table(rates: dict[str, list[float]]) -> str:
+    """The Markdown table: robot-steps/s, us per robot-step, x CartPole-v1 (per robot-step)."""
+    reference = rates["CartPole-v1"]
+    lines = [
+        "| env | robot-steps/s | µs/robot-step | × CartPole-v1 (rounds) |",
+        "|---|---:|---:|---|",
+    ]
+    for name, values in rates.items():
+        rate = statistics.median(values)
+        ratios = [a / b for a, b in zip(values, reference)]
+        spread = f"{statistics.median(ratios):.3f} ({min(ratios):.3f}-{max(ratios):.3f})"
+        lines.append(f"| {name} | {rate:,.0f} | {1e6 / rate:.1f} | {spread} |")
+    return "\n".join(lines)
+
+
+def machine() -> str:
+    """What the figures were measured on: CPU, cores, versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, numpy "
+        f"{np.__version__}, pymunk {pymunk.version}, gymnasium {gym.__version__}"
+    )
+
+
+def load() -> str:
+    """The 1-minute load average (Unix), or 'unknown'."""
+    try:
+        return f"{os.getloadavg()[0]:.2f}"
+    except OSError:
+        return "unknown"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.speed_table",
+        description=(
+            "Every env of the project against CartPole-v1, in interleaved rounds in one "
+            "process: one Markdown table (medians; ratios per robot-step)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument(
+        "--robot-steps", type=positive_int, default=6000, help="robot-steps per configuration"
+    )
+    parser.add_argument("--rounds", type=positive_int, default=5, help="interleaved rounds")
+    parser.add_argument("--scene", default="paper", choices=["paper", "clutter", "empty"])
+    parser.add_argument(
+        "--sizes", type=positive_int, nargs="+", default=list(SIZES), help="batch sizes"
+    )
+    args = parser.parse_args(argv)
+    before = load()
+    rates = measure(args.scene, args.robot_steps, args.rounds, tuple(args.sizes))
+    print()
+    print(table(rates))
+    print()
+    print(f"{args.rounds} rounds x {args.robot_steps} robot-steps; {machine()}")
+    print(f"load average (1 min): {before} before, {load()} after; {rss_line()}")
+
+
+if __name__ == "__main__":
+    main()
