@@ -216,14 +216,14 @@ def make_sb3_vec_env(
             "give the scenes as the keys of num_envs (e.g. {'clutter': 12, 'paper': 4}) or as "
             "scene=..., not both"
         )
-    groups = num_envs if isinstance(num_envs, dict) else {kwargs.pop("scene", "paper"): num_envs}
+    groups = num_envs if isinstance(num_envs, dict) else {kwargs.pop("scene", None): num_envs}
     envs = [
         gym.make_vec(
             env_id,
             num_envs=n,
             vectorization_mode="vector_entry_point",
             autoreset_mode=AutoresetMode.SAME_STEP,
-            scene=scene,
+            **({} if scene is None else {"scene": scene}),  # None: the id's default scene
             **kwargs,
         )
         for scene, n in groups.items()

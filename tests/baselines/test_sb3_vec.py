@@ -47,6 +47,35 @@ def test_vec_env_semantics_equal_dummy_vec_env_of_single_envs():
     assert ends["terminated"] > 0 and ends["truncated"] > 0  # both kinds of end were compared
 
 
+def test_nav_equals_dummy_vec_env_of_single_nav_envs():
+    """The batched DiffDriveNav-v0 through the adapter: observations, rewards, dones and the
+    terminal observations of DummyVecEnv of single nav envs, bit for bit, arrivals included."""
+    from baselines.scripted import GoToGoal
+
+    kwargs = dict(num_goals=2, arrival_tolerance=0.5, max_episode_steps=200)
+    native = make_sb3_vec_env(1, env_id="DiffDriveNav-v0", **kwargs)
+    dummy = DummyVecEnv([lambda: gym.make("DiffDriveNav-v0", **kwargs)])
+    native.seed(3)
+    dummy.seed(3)
+    obs_n, obs_d = native.reset(), dummy.reset()
+    np.testing.assert_array_equal(obs_n, obs_d)
+    pilot, ends, arrivals = GoToGoal(), 0, 0
+    for _ in range(500):
+        action = pilot.predict(obs_d)[0].astype(np.float32)
+        obs_n, rew_n, done_n, info_n = native.step(action)
+        obs_d, rew_d, done_d, info_d = dummy.step(action)
+        np.testing.assert_array_equal(obs_n, obs_d)
+        np.testing.assert_array_equal(rew_n, rew_d)
+        np.testing.assert_array_equal(done_n, done_d)
+        arrivals += "arrival" in info_d[0]
+        if done_d[0]:
+            ends += 1
+            np.testing.assert_array_equal(
+                info_n[0]["terminal_observation"], info_d[0]["terminal_observation"]
+            )
+    assert ends >= 2 and arrivals >= 2
+
+
 def test_groups_concatenate_and_seed_like_sb3():
     venv = make_sb3_vec_env({"clutter": 3, "paper": 2})
     assert venv.num_envs == 5 and venv.observation_space.shape == (34,)
