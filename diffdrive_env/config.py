@@ -26,6 +26,11 @@ FRICTION_RANGE = (0.01, 1e6)  # [-] finite mu; math.inf is accepted too (no slip
 MOTOR_TORQUE_RANGE = (0.01, 100.0)  # [N m] per wheel
 MOTOR_TIME_CONSTANT_RANGE = (0.001, 10.0)  # [s]
 WHEEL_MASS_RATIO_RANGE = (0.002, 3.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+WHEEL_RADIUS_RANGE = (0.01, 0.5)  # [m] nominal
+TRACK_WIDTH_RANGE = (0.02, 1.0)  # [m] nominal, and below chassis_width
+MAX_WHEEL_SPEED_RANGE = (0.1, 1000.0)  # [rad/s], and MAX_SUBSTEP_TRAVEL per physics step
+DRIVE_LOAD_FRACTION_RANGE = (0.05, 1.0)  # [-]
+SUBSTEPS_RANGE = (1, 1000)  # [-] physics steps per control period
 MAX_STALL_FORCE_PER_WEIGHT = 10.0  # [-] both motors' stall force 2 T / r over m g
 MAX_SUBSTEP_TRAVEL = 0.025  # [m] top speed x physics step: keeps contacts from tunnelling
 
@@ -109,12 +114,14 @@ class RobotConfig:
         _in_range(self, "mass", *MASS_RANGE)
         _in_range(self, "chassis_length", *CHASSIS_SIZE_RANGE)
         _in_range(self, "chassis_width", *CHASSIS_SIZE_RANGE)
-        for name in ("wheel_radius", "track_width", "wheel_inertia", "max_wheel_speed"):
-            _positive(self, name)
+        _in_range(self, "wheel_radius", *WHEEL_RADIUS_RANGE)
+        _in_range(self, "track_width", *TRACK_WIDTH_RANGE)
+        _positive(self, "wheel_inertia")
+        _in_range(self, "max_wheel_speed", *MAX_WHEEL_SPEED_RANGE)
         _in_range(self, "friction", *FRICTION_RANGE, allow_inf=True)
         _in_range(self, "motor_max_torque", *MOTOR_TORQUE_RANGE)
         _in_range(self, "motor_time_constant", *MOTOR_TIME_CONSTANT_RANGE)
-        _in_range(self, "drive_load_fraction", 0.05, 1.0)
+        _in_range(self, "drive_load_fraction", *DRIVE_LOAD_FRACTION_RANGE)
         # The wheels' inertia seen at the tyre against the chassis mass: Chipmunk's iterative
         # solver couples the two, and converges only while neither is negligible next to the other.
         ratio = self.wheel_inertia / self.wheel_radius**2 / self.mass
@@ -208,7 +215,7 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         _positive(self, "dt")
-        _integer(self, "substeps", 1, 1000)
+        _integer(self, "substeps", *SUBSTEPS_RANGE)
         if self.dt / self.substeps > 0.02:
             raise ValueError(
                 f"physics step dt/substeps = {self.dt / self.substeps:.4f} s is too coarse: "

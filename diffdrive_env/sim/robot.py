@@ -131,18 +131,29 @@ class Robot:
         self._motor_ptrs = tuple(j._constraint for j in self.motors)
 
         r = (self.radius_l + self.radius_r) / 2
-        self._gain = (cfg.wheel_inertia + m * r * r / 2) / cfg.motor_time_constant  # [N m s/rad]
+        self._load = cfg.wheel_inertia + m * r * r / 2  # [kg m^2] one motor's share of the robot
+        self._gain = self._load / cfg.motor_time_constant  # [N m s/rad]
         self._max_torque = cfg.motor_max_torque
-        g_l, g_r = cfg.motor_gain_error
-        self._motors = (  # (gain, torque limit) of each wheel's drive
-            (self._gain * (1 + g_l), cfg.motor_max_torque * (1 + g_l)),
-            (self._gain * (1 + g_r), cfg.motor_max_torque * (1 + g_r)),
-        )
+        self._step = math.nan  # [s] the physics step self._motors is for
 
         self.omega_l = self.omega_r = 0.0  # [rad/s] actual wheel speeds
         self.angle_l = self.angle_r = 0.0  # [rad] wheel angles, what the encoders count
         self._rolling_angle = pose[2]  # [rad] direction the wheels rolled in at the last solve
         self._last_spin = 0.0  # [rad/s] chassis spin before the last solve
+
+    def motor_loops(self, h: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(gain [N m s/rad], torque limit [N m]) of the (left, right) speed loops for physics
+        steps of ``h`` seconds.
+
+        A loop faster than the physics step cannot be followed by it: in one step the gain
+        ``K = load / tau`` would push the wheel's share of the robot ``h / tau`` times past the
+        command, and Chipmunk's warm start carries that push into the next step before a light
+        wheel can feel it. The time constant is therefore at least ``h`` (a dead-beat loop).
+        """
+        gain = self._gain if self.cfg.motor_time_constant >= h else self._load / h
+        g_l, g_r = self.cfg.motor_gain_error
+        tmax = self.cfg.motor_max_torque
+        return (gain * (1 + g_l), tmax * (1 + g_l)), (gain * (1 + g_r), tmax * (1 + g_r))
 
     def drive(self, cmd_l: float, cmd_r: float, h: float, substeps: int) -> None:
         """Run ``substeps`` physics steps of ``h`` seconds with wheel speed commands [rad/s].
@@ -160,6 +171,8 @@ class Robot:
         traction_l, traction_r = self._traction_ptrs
         motor_l, motor_r = self._motor_ptrs
         rl, rr, half_track = self.radius_l, self.radius_r, self.actual_track / 2
+        if h != self._step:
+            self._motors, self._step = self.motor_loops(h), h
         (gain_l, tmax_l), (gain_r, tmax_r) = self._motors
         wl, wr = self.omega_l, self.omega_r
         al, ar = self.angle_l, self.angle_r

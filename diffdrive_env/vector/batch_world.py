@@ -215,7 +215,7 @@ class BatchWorld:
             self._last_spin[slot] = 0.0
             self._radius[slot] = (robot.radius_l, robot.radius_r)
             self._half_track[slot] = robot.actual_track / 2
-            (gl, tl), (gr, tr) = robot._motors
+            (gl, tl), (gr, tr) = robot.motor_loops(self.h)
             self._gain[slot] = (gl, gr)
             self._tmax[slot] = (tl, tr)
         if self.count > 1:
