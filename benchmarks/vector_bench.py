@@ -108,7 +108,7 @@ def run(
 def solver_floor(scene: str = "paper", num_envs: int = 64, periods: int = 100) -> float:
     """Microseconds per robot-step of Chipmunk's solve alone (the substeps of one control
     period, nothing else) in a batch of ``num_envs``: what no Python batching can remove."""
-    from pymunk._chipmunk import lib
+    from diffdrive_env.sim import chipmunk
 
     env = gym.make_vec(
         "DiffDrive-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", scene=scene
@@ -117,12 +117,12 @@ def solver_floor(scene: str = "paper", num_envs: int = 64, periods: int = 100) -
     world = env.unwrapped._world
     for _ in range(20):
         env.step(np.full((num_envs, 2), 0.5, np.float32))
-    space, h, substeps = world._space._space, world.h, world.substeps
+    space, h, substeps = chipmunk.space_handle(world.space), world.h, world.substeps
     best = math.inf
     for _ in range(5):
         start = time.perf_counter()
         for _ in range(periods * substeps):
-            lib.cpSpaceStep(space, h)
+            chipmunk.space_step(space, h)
         best = min(best, (time.perf_counter() - start) / periods / num_envs)
     env.close()
     return 1e6 * best

@@ -36,9 +36,9 @@ from __future__ import annotations
 import math
 
 import pymunk
-from pymunk._chipmunk import lib as _lib
 
 from diffdrive_env.config import GRAVITY, RobotConfig
+from diffdrive_env.sim import chipmunk as cp
 from diffdrive_env.sim.fleet import FloorPatch, friction_at
 
 ROBOT_COLLISION_TYPE = 1
@@ -69,6 +69,40 @@ class Robot:
         self.radius_l, self.radius_r = cfg.actual_wheel_radii
         self.actual_track = cfg.actual_track_width
 
+        self._add_chassis(space, pose)
+        # [N] friction per wheel: the drive wheels share drive_load_fraction of the weight.
+        self.wheel_load = cfg.drive_load_fraction * cfg.mass * GRAVITY / 2
+        self.max_friction_force = cfg.friction * self.wheel_load
+        self.wheels: list[pymunk.Body] = []
+        self.grounds: list[pymunk.Body] = []
+        self.traction: list[pymunk.PivotJoint] = []
+        self.motors: list[pymunk.GrooveJoint] = []
+        self.constraints: list[pymunk.Constraint] = []  # in the order added (the solver's)
+        for radius, side in ((self.radius_l, 1.0), (self.radius_r, -1.0)):
+            self._add_wheel(space, radius, side)
+        space.step(0.0)  # lets pymunk validate the bodies once; later steps go straight to C
+        self._space_ptr = cp.space_handle(space)
+        self._chassis_ptr = cp.body_handle(self.chassis)
+        self._wheel_ptrs = tuple(cp.body_handle(w) for w in self.wheels)
+        self._ground_ptrs = tuple(cp.body_handle(g) for g in self.grounds)
+        self._traction_ptrs = tuple(cp.constraint_handle(j) for j in self.traction)
+        self._motor_ptrs = tuple(cp.constraint_handle(j) for j in self.motors)
+
+        m = cfg.mass
+        r = (self.radius_l + self.radius_r) / 2
+        self._load = cfg.wheel_inertia + m * r * r / 2  # [kg m^2] one motor's share of the robot
+        self._gain = self._load / cfg.motor_time_constant  # [N m s/rad]
+        self._max_torque = cfg.motor_max_torque
+        self._step = math.nan  # [s] the physics step self._motors is for
+
+        self.omega_l = self.omega_r = 0.0  # [rad/s] actual wheel speeds
+        self.angle_l = self.angle_r = 0.0  # [rad] wheel angles, what the encoders count
+        self._rolling_angle = pose[2]  # [rad] direction the wheels rolled in at the last solve
+        self._last_spin = 0.0  # [rad/s] chassis spin before the last solve
+
+    def _add_chassis(self, space: pymunk.Space, pose: tuple[float, float, float]) -> None:
+        """The chassis body and its collision box, at ``pose``."""
+        cfg = self.cfg
         m = cfg.mass
         inertia = m * (cfg.chassis_length**2 + cfg.chassis_width**2) / 12
         self.chassis = pymunk.Body(m, inertia)
@@ -85,61 +119,36 @@ class Robot:
         )
         space.add(self.chassis, self.shape)
 
-        # [N] friction per wheel: the drive wheels share drive_load_fraction of the weight.
-        self.wheel_load = cfg.drive_load_fraction * m * GRAVITY / 2
-        self.max_friction_force = cfg.friction * self.wheel_load
-        half_track = self.actual_track / 2
-        self.wheels: list[pymunk.Body] = []
-        self.grounds: list[pymunk.Body] = []
-        self.traction: list[pymunk.PivotJoint] = []
-        self.motors: list[pymunk.GrooveJoint] = []
-        self.constraints: list[pymunk.Constraint] = []  # in the order added (the solver's)
-        for radius, side in ((self.radius_l, 1.0), (self.radius_r, -1.0)):
-            wheel = pymunk.Body(cfg.wheel_inertia / radius**2, math.inf)
-            ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            for body in (wheel, ground):
-                body.position = self.chassis.position
-                body.angle = self.chassis.angle
-            contact = (0.0, side * half_track)
-            friction = pymunk.PivotJoint(wheel, self.chassis, (0, 0), contact)
-            friction.max_bias = 0.0
-            if math.isfinite(self.max_friction_force):
-                friction.max_force = self.max_friction_force
-            # Ground frame along the rolling direction: no sideways motion (rigid), and the
-            # motor as a force-limited velocity constraint along the heading.
-            rolls = pymunk.GrooveJoint(ground, wheel, (-_GROOVE, 0), (_GROOVE, 0), (0, 0))
-            motor = pymunk.GrooveJoint(ground, wheel, (0, -_GROOVE), (0, _GROOVE), (0, 0))
-            for joint in (rolls, motor):
-                joint.max_bias = 0.0
-            motor.max_force = 0.0
-            # Chipmunk applies the constraints in the order they were added, every iteration: the
-            # traction joint last, so that a wheel and the chassis leave every solve coupled (no
-            # slip the friction limit does not allow) even where a light wheel meets a heavy
-            # chassis and the motor's push has not fully spread through them yet.
-            space.add(wheel, ground, rolls, motor, friction)
-            self.constraints += [rolls, motor, friction]
-            self.wheels.append(wheel)
-            self.grounds.append(ground)
-            self.traction.append(friction)
-            self.motors.append(motor)
-        space.step(0.0)  # lets pymunk validate the bodies once; later steps go straight to C
-        self._space_ptr = space._space
-        self._chassis_ptr = self.chassis._body
-        self._wheel_ptrs = tuple(w._body for w in self.wheels)
-        self._ground_ptrs = tuple(g._body for g in self.grounds)
-        self._traction_ptrs = tuple(j._constraint for j in self.traction)
-        self._motor_ptrs = tuple(j._constraint for j in self.motors)
-
-        r = (self.radius_l + self.radius_r) / 2
-        self._load = cfg.wheel_inertia + m * r * r / 2  # [kg m^2] one motor's share of the robot
-        self._gain = self._load / cfg.motor_time_constant  # [N m s/rad]
-        self._max_torque = cfg.motor_max_torque
-        self._step = math.nan  # [s] the physics step self._motors is for
-
-        self.omega_l = self.omega_r = 0.0  # [rad/s] actual wheel speeds
-        self.angle_l = self.angle_r = 0.0  # [rad] wheel angles, what the encoders count
-        self._rolling_angle = pose[2]  # [rad] direction the wheels rolled in at the last solve
-        self._last_spin = 0.0  # [rad/s] chassis spin before the last solve
+    def _add_wheel(self, space: pymunk.Space, radius: float, side: float) -> None:
+        """One wheel (``side`` +1 left, -1 right): its body, its ground frame, and the rolling,
+        motor and traction constraints, added to ``space`` in the solver's order."""
+        wheel = pymunk.Body(self.cfg.wheel_inertia / radius**2, math.inf)
+        ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        for body in (wheel, ground):
+            body.position = self.chassis.position
+            body.angle = self.chassis.angle
+        contact = (0.0, side * self.actual_track / 2)
+        friction = pymunk.PivotJoint(wheel, self.chassis, (0, 0), contact)
+        friction.max_bias = 0.0
+        if math.isfinite(self.max_friction_force):
+            friction.max_force = self.max_friction_force
+        # Ground frame along the rolling direction: no sideways motion (rigid), and the
+        # motor as a force-limited velocity constraint along the heading.
+        rolls = pymunk.GrooveJoint(ground, wheel, (-_GROOVE, 0), (_GROOVE, 0), (0, 0))
+        motor = pymunk.GrooveJoint(ground, wheel, (0, -_GROOVE), (0, _GROOVE), (0, 0))
+        for joint in (rolls, motor):
+            joint.max_bias = 0.0
+        motor.max_force = 0.0
+        # Chipmunk applies the constraints in the order they were added, every iteration: the
+        # traction joint last, so that a wheel and the chassis leave every solve coupled (no
+        # slip the friction limit does not allow) even where a light wheel meets a heavy
+        # chassis and the motor's push has not fully spread through them yet.
+        space.add(wheel, ground, rolls, motor, friction)
+        self.constraints += [rolls, motor, friction]
+        self.wheels.append(wheel)
+        self.grounds.append(ground)
+        self.traction.append(friction)
+        self.motors.append(motor)
 
     def motor_loops(self, h: float) -> tuple[tuple[float, float], tuple[float, float]]:
         """(gain [N m s/rad], torque limit [N m]) of the (left, right) speed loops for physics
@@ -178,14 +187,14 @@ class Robot:
         al, ar = self.angle_l, self.angle_r
         rolling, last_spin = self._rolling_angle, self._last_spin
         cos, sin = math.cos, math.sin
-        get_angle, get_spin = _lib.cpBodyGetAngle, _lib.cpBodyGetAngularVelocity
-        get_velocity, set_velocity = _lib.cpBodyGetVelocity, _lib.cpBodySetVelocity
-        set_angle, set_position = _lib.cpBodySetAngle, _lib.cpBodySetPosition
-        set_max_force, set_anchor = _lib.cpConstraintSetMaxForce, _lib.cpPivotJointSetAnchorB
-        space_step = _lib.cpSpaceStep
+        get_angle, get_spin = cp.body_get_angle, cp.body_get_angular_velocity
+        get_velocity, set_velocity = cp.body_get_velocity, cp.body_set_velocity
+        set_angle, set_position = cp.body_set_angle, cp.body_set_position
+        set_max_force, set_anchor = cp.constraint_set_max_force, cp.pivot_joint_set_anchor_b
+        space_step = cp.space_step
         # Re-centre the force-free bodies on the chassis once a period, so that their grooves
         # never run out however long the wheels slip.
-        centre = _lib.cpBodyGetPosition(chassis)
+        centre = cp.body_get_position(chassis)
         for body in (*self._wheel_ptrs, *self._ground_ptrs):
             set_position(body, centre)
         if self.floor:
@@ -230,7 +239,7 @@ class Robot:
             mu = friction_at(
                 self.floor, self.cfg.friction, x - side * half_track * s, y + side * half_track * c
             )
-            _lib.cpConstraintSetMaxForce(joint, mu * self.wheel_load)
+            cp.constraint_set_max_force(joint, mu * self.wheel_load)
 
     def friction_under_wheels(self) -> tuple[float, float]:
         """The friction coefficients under the (left, right) contact points now."""
@@ -245,8 +254,8 @@ class Robot:
     @property
     def pose(self) -> tuple[float, float, float]:
         """True (x, y, theta) of the axle midpoint, theta wrapped to (-pi, pi]."""
-        pos = _lib.cpBodyGetPosition(self._chassis_ptr)  # skips pymunk's Vec2d layer
-        return pos.x, pos.y, wrap_angle(_lib.cpBodyGetAngle(self._chassis_ptr))
+        pos = cp.body_get_position(self._chassis_ptr)  # skips pymunk's Vec2d layer
+        return pos.x, pos.y, wrap_angle(cp.body_get_angle(self._chassis_ptr))
 
     @property
     def bounding_radius(self) -> float:

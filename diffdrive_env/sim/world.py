@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import weakref
-
 import numpy as np
 import pymunk
-from pymunk._chipmunk import ffi as _ffi
-from pymunk._chipmunk import lib as _lib
 
 from diffdrive_env.config import EnvConfig
+from diffdrive_env.sim.chipmunk import release_at_end, unlink_handlers
 from diffdrive_env.sim.fleet import FloorPatch
 from diffdrive_env.sim.robot import ROBOT_COLLISION_TYPE, Robot
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, Scene, wall_boxes
@@ -54,61 +51,6 @@ def add_static(
         shapes.append(shape)
     space.add(*shapes)
     return shapes
-
-
-def release_handles(objects) -> None:
-    """Let pymunk bodies, shapes and constraints no space needs any more go by reference count.
-
-    Each keeps a cffi handle to itself as Chipmunk's user data (pymunk's way to find it again
-    from C), a cycle that only a full collection frees, with the Chipmunk memory behind it: the
-    batched env's rebuilt rooms kept ~12 KB an episode that way. This clears both the
-    handle and the user data, so using such an object in a space again raises RuntimeError
-    (cffi's from_handle on NULL) instead of reaching freed memory. Only for objects the caller
-    owns and has taken out of their space, or whose space is being freed.
-    """
-    for obj in objects:
-        if isinstance(obj, pymunk.Shape):
-            _lib.cpShapeSetUserData(obj._shape, _ffi.NULL)
-            obj.__dict__.pop("_h", None)
-        elif isinstance(obj, pymunk.Body):
-            _lib.cpBodySetUserData(obj._body, _ffi.NULL)
-            obj.__dict__.pop("_data_handle", None)
-        elif isinstance(obj, pymunk.Constraint):
-            _lib.cpConstraintSetUserData(obj._constraint, _ffi.NULL)
-            obj.__dict__.pop("_data_handle", None)
-
-
-def release_at_end(space: pymunk.Space) -> None:
-    """``release_handles`` of everything ``space`` holds now, when the space itself goes (for a
-    space whose contents never change: a ``World``'s)."""
-    objects = [*space.shapes, *space.constraints, *space.bodies, space.static_body]
-    weakref.finalize(space, release_handles, objects)
-
-
-def _mute(handler) -> None:
-    # The space is being freed: Chipmunk calls separate for every contact it still holds.
-    handler.begin = None
-    handler.separate = None
-    handler._handler.userData = _ffi.NULL  # and its own handle cycle, as release_handles
-    handler.__dict__.pop("_userData", None)
-
-
-def unlink_handlers(space: pymunk.Space) -> None:
-    """Let ``space`` be freed as soon as its last reference goes, not at a full collection.
-
-    pymunk's collision handler keeps a strong reference to its space and the space one to the
-    handler, so every space with a callback is cyclic garbage: freed only when Python's cyclic
-    collector next sweeps its oldest generation, which a long run reaches after hundreds of
-    episodes (Chipmunk's pools are some 30 KB a space, invisible to the collector's thresholds;
-    RSS grew ~5 MB over 200 episodes of the single env). Each handler gets a weak
-    proxy of the space instead, and a finalizer mutes its callbacks before Chipmunk's free calls
-    ``separate`` for the contacts left. Call it after every ``on_collision`` and after a copy
-    (pickling rebuilds the handlers).
-    """
-    for handler in space._handlers.values():
-        if not isinstance(handler._space, weakref.ProxyType):
-            handler._space = weakref.proxy(space)
-            weakref.finalize(space, _mute, handler)
 
 
 class ContactCounter:

@@ -34,21 +34,14 @@ import math
 import numpy as np
 import pymunk
 import pymunk.batch as pbatch
-from pymunk._chipmunk import lib as _lib
 
 from diffdrive_env.config import EnvConfig
+from diffdrive_env.sim import chipmunk as cp
 from diffdrive_env.sim.fleet import FloorPatch
 from diffdrive_env.sim.robot import ROBOT_COLLISION_TYPE, Robot
 from diffdrive_env.sim.scenes import Scene, wall_boxes
 from diffdrive_env.sim.sensors import arena_edges, polygon_edges
-from diffdrive_env.sim.world import (
-    OBSTACLE_COLLISION_TYPE,
-    add_static,
-    make_space,
-    release_at_end,
-    release_handles,
-    unlink_handlers,
-)
+from diffdrive_env.sim.world import OBSTACLE_COLLISION_TYPE, add_static, make_space
 
 ROOM_SPACING = 10.0  # [m] between room centres: a 6.4 m room with walls, and a margin
 _FIELDS = (
@@ -137,7 +130,7 @@ class BatchWorld:
         self.substeps = substeps
         self.offsets = room_offsets(count)
         self.rooms: list[Room | None] = [None] * count
-        self._space: pymunk.Space | None = None
+        self.space: pymunk.Space | None = None  # every room's, built by build_many
         self._walls: list[list[pymunk.Shape]] = []
         # The same objects as the callbacks' (changed in place only).
         self._watch = RoomContacts(count)
@@ -164,18 +157,18 @@ class BatchWorld:
 
     # -- building rooms ----------------------------------------------------------------------
     def _new_space(self) -> None:
-        self._space = make_space(hash_buckets(self.count))
-        self._space.on_collision(
+        self.space = make_space(hash_buckets(self.count))
+        self.space.on_collision(
             ROBOT_COLLISION_TYPE,
             OBSTACLE_COLLISION_TYPE,
             begin=self._watch.begin,
             separate=self._watch.separate,
         )
-        unlink_handlers(self._space)
+        cp.unlink_handlers(self.space)
         # A many-room space keeps its walls for good; a single room is rebuilt whole per
         # episode, as World is (the tree's order depends on what was added and removed).
         self._walls = [
-            add_static(self._space, wall_boxes(), tuple(o)) if self.count > 1 else []
+            add_static(self.space, wall_boxes(), tuple(o)) if self.count > 1 else []
             for o in self.offsets
         ]
 
@@ -200,11 +193,11 @@ class BatchWorld:
             self._remove(slot)
             ox, oy = self.offsets[slot]
             if self.count == 1:  # World's order: walls, then obstacles
-                shapes = add_static(self._space, [*wall_boxes(), *scene.obstacles])
+                shapes = add_static(self.space, [*wall_boxes(), *scene.obstacles])
             else:
-                shapes = add_static(self._space, list(scene.obstacles), (ox, oy))
+                shapes = add_static(self.space, list(scene.obstacles), (ox, oy))
             # The robot's floor patches stay in its room's frame: traction looks them up there.
-            robot = Robot(self._space, cfg.robot, (start[0] + ox, start[1] + oy, start[2]), floor)
+            robot = Robot(self.space, cfg.robot, (start[0] + ox, start[1] + oy, start[2]), floor)
             self._slot_of_shape[robot.shape] = slot
             edges = arena_edges_with(scene)
             self.rooms[slot] = Room(cfg, scene, floor, robot, shapes, edges)
@@ -221,7 +214,7 @@ class BatchWorld:
         if self.count > 1:
             self._reorder_constraints()
         else:  # a single room's space holds one episode, as World's
-            release_at_end(self._space)
+            cp.release_at_end(self.space)
         self._index()
 
     def _remove(self, slot: int) -> None:
@@ -229,7 +222,7 @@ class BatchWorld:
         if room is None or self.count == 1:
             return
         robot = room.robot
-        space = self._space
+        space = self.space
         area = room.shapes[0].bb if room.shapes else None
         for shape in room.shapes[1:]:
             area = area.merge(shape.bb)
@@ -240,33 +233,26 @@ class BatchWorld:
             # episode). A query that accepts nothing sweeps them now; the live
             # entries keep their order, so the solver's contact order does not change.
             space.bb_query(area, _SWEEP)
-        for shape in room.shapes:  # pymunk's static body keeps a record of its shapes
-            space.static_body._shapes.pop(shape, None)
+        cp.forget_static_shapes(space, room.shapes)
         space.remove(robot.shape)
         space.remove(*robot.constraints)
         space.remove(robot.chassis, *robot.wheels, *robot.grounds)
-        # pymunk keeps removed shapes alive until its next Space.step, which never comes here
-        # (the substeps call cpSpaceStep): nothing is removed mid-step, so let them go now.
-        space._removed_shapes.clear()
-        release_handles([*room.shapes, robot.shape, *robot.constraints, robot.chassis])
-        release_handles([*robot.wheels, *robot.grounds])
+        cp.drop_removed_shapes(space)
+        cp.release_handles([*room.shapes, robot.shape, *robot.constraints, robot.chassis])
+        cp.release_handles([*robot.wheels, *robot.grounds])
         self._slot_of_shape.pop(robot.shape, None)
         self.rooms[slot] = None
 
     def _reorder_constraints(self) -> None:
         """Re-add every constraint room by room, each robot's in the order it added them."""
         constraints = [c for room in self.rooms if room is not None for c in room.robot.constraints]
-        space_ptr = self._space._space
-        for c in constraints:  # straight to Chipmunk: pymunk's own records stay the same
-            _lib.cpSpaceRemoveConstraint(space_ptr, c._constraint)
-        for c in constraints:
-            _lib.cpSpaceAddConstraint(space_ptr, c._constraint)
+        cp.readd_constraints(self.space, constraints)
 
     def _index(self) -> None:
         """Where each robot's bodies are in the space's body records (they move on rebuilds)."""
         buf = self._buffer
         buf.clear()
-        pbatch.get_space_bodies(self._space, pbatch.BodyFields.BODY_ID, buf)
+        pbatch.get_space_bodies(self.space, pbatch.BodyFields.BODY_ID, buf)
         ids = np.frombuffer(buf.int_buf(), dtype=np.uintp)
         where = {int(body_id): i for i, body_id in enumerate(ids.tolist())}
         self._records = len(ids)
@@ -280,16 +266,16 @@ class BatchWorld:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        if self._space is not None:
-            unlink_handlers(self._space)  # the copy's space has fresh handlers and objects
+        if self.space is not None:
+            cp.unlink_handlers(self.space)  # the copy's space has fresh handlers and objects
             if self.count == 1:
-                release_at_end(self._space)
+                cp.release_at_end(self.space)
 
     # -- stepping ----------------------------------------------------------------------------
     def _read(self) -> np.ndarray:
         buf = self._buffer
         buf.clear()
-        pbatch.get_space_bodies(self._space, _FIELDS, buf)
+        pbatch.get_space_bodies(self.space, _FIELDS, buf)
         return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self._records, 6).copy()
 
     def _write(self, fields: pbatch.BodyFields, records: np.ndarray) -> None:
@@ -302,7 +288,7 @@ class BatchWorld:
             writer = self._writers[fields] = (buf, store)
         buf, store = writer
         store[...] = records
-        pbatch.set_space_bodies(self._space, fields, buf)
+        pbatch.set_space_bodies(self.space, fields, buf)
 
     def step(self, cmd: np.ndarray) -> np.ndarray:
         """One control period with wheel speed commands ``cmd`` (N, 2) [rad/s].
@@ -323,8 +309,8 @@ class BatchWorld:
         ci = self._chassis_rec
         wli, wri = self._wheel_rec[:, 0], self._wheel_rec[:, 1]
         gli, gri = self._ground_rec[:, 0], self._ground_rec[:, 1]
-        set_max_force, set_anchor = _lib.cpConstraintSetMaxForce, _lib.cpPivotJointSetAnchorB
-        space_step, space_ptr = _lib.cpSpaceStep, self._space._space
+        set_max_force, set_anchor = cp.constraint_set_max_force, cp.pivot_joint_set_anchor_b
+        space_step, space_ptr = cp.space_step, cp.space_handle(self.space)
         motors, traction = self._motor_ptrs, self._traction_ptrs
 
         rec = self._read()

@@ -26,6 +26,7 @@ import pytest
 
 import diffdrive_env  # noqa: F401  (registers the ids)
 from deduction import DeadReckoning, DeadReckoningVector
+from diffdrive_env.sim import chipmunk
 
 LINUX = sys.platform.startswith("linux")
 
@@ -108,7 +109,7 @@ def test_a_robot_held_across_the_reset_stays_readable(no_collector):
 def test_a_released_shape_used_in_a_space_again_raises_instead_of_crashing():
     import pymunk
 
-    from diffdrive_env.sim.world import release_handles
+    from diffdrive_env.sim.chipmunk import release_handles
 
     space, body = pymunk.Space(), pymunk.Body(1.0, 1.0)
     shape = pymunk.Circle(body, 0.5)
@@ -133,8 +134,8 @@ def test_a_rebuilt_room_frees_its_robot_and_obstacles_at_once(no_collector):
     del room
     envs.reset(seed=1)
     assert all(r() is None for r in refs)
-    assert not world._space._removed_shapes
-    assert len(world._space.shapes) == sum(len(r.shapes) + 1 for r in world.rooms) + 3 * 4
+    assert chipmunk.removed_shapes(world.space) == 0
+    assert len(world.space.shapes) == sum(len(r.shapes) + 1 for r in world.rooms) + 3 * 4
 
 
 def rss_window(step, samples: int, per_sample: int, episodes) -> tuple[float, float, float]:

@@ -285,7 +285,7 @@ def test_rebuilt_rooms_leave_nothing_behind():
     the static body's shapes stay as many as one episode's."""
     venv = make_native(4, scene="clutter", max_episode_steps=2)
     venv.reset(seed=0)
-    space = venv.unwrapped._world._space
+    space = venv.unwrapped._world.space
     sizes = []
     for t in range(600):
         venv.step(np.zeros((4, 2)))
