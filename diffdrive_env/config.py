@@ -25,14 +25,14 @@ CHASSIS_SIZE_RANGE = (0.05, 1.0)  # [m] length and width of the collision box
 FRICTION_RANGE = (0.01, 1e6)  # [-] finite mu; math.inf is accepted too (no slip)
 MOTOR_TORQUE_RANGE = (0.01, 100.0)  # [N m] per wheel
 MOTOR_TIME_CONSTANT_RANGE = (0.001, 10.0)  # [s]
-WHEEL_MASS_RATIO_RANGE = (0.002, 3.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+WHEEL_MASS_RATIO_RANGE = (0.1, 3.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
 WHEEL_RADIUS_RANGE = (0.01, 0.5)  # [m] nominal
 TRACK_WIDTH_RANGE = (0.02, 1.0)  # [m] nominal, and below chassis_width
 MAX_WHEEL_SPEED_RANGE = (0.1, 1000.0)  # [rad/s], and MAX_SUBSTEP_TRAVEL per physics step
 DRIVE_LOAD_FRACTION_RANGE = (0.05, 1.0)  # [-]
 SUBSTEPS_RANGE = (1, 1000)  # [-] physics steps per control period
 MAX_STALL_FORCE_PER_WEIGHT = 10.0  # [-] both motors' stall force 2 T / r over m g
-MAX_SUBSTEP_TRAVEL = 0.025  # [m] top speed x physics step: keeps contacts from tunnelling
+MAX_SUBSTEP_TRAVEL = 0.01  # [m] top speed x physics step: bounds the overlap of a contact
 
 
 def _real(obj: Any, name: str, *, allow_inf: bool = False) -> float:
@@ -123,7 +123,8 @@ class RobotConfig:
         _in_range(self, "motor_time_constant", *MOTOR_TIME_CONSTANT_RANGE)
         _in_range(self, "drive_load_fraction", *DRIVE_LOAD_FRACTION_RANGE)
         # The wheels' inertia seen at the tyre against the chassis mass: Chipmunk's iterative
-        # solver couples the two, and converges only while neither is negligible next to the other.
+        # solver couples the two, and converges only while neither is negligible next to the other
+        # (lighter wheels than 0.1 x mass let a chassis that turns on an impact gain energy).
         ratio = self.wheel_inertia / self.wheel_radius**2 / self.mass
         low, high = WHEEL_MASS_RATIO_RANGE
         if not low <= ratio <= high:
@@ -300,8 +301,9 @@ class EnvConfig:
         if travel > MAX_SUBSTEP_TRAVEL:
             raise ValueError(
                 f"at top speed (max_wheel_speed x wheel radius = {top_speed:.3g} m/s) the robot "
-                f"moves {travel:.3g} m in one physics step (dt / substeps); keep it <= "
-                f"{MAX_SUBSTEP_TRAVEL} m so that contacts cannot tunnel: raise substeps to at "
+                f"moves {travel:.4g} m in one physics step (dt / substeps); keep it <= "
+                f"{MAX_SUBSTEP_TRAVEL} m (a contact overlaps by up to about twice that): raise "
+                "substeps to at "
                 f"least {math.ceil(top_speed * sim.dt / MAX_SUBSTEP_TRAVEL)} or lower "
                 "max_wheel_speed"
             )

@@ -196,19 +196,27 @@ def top_speed_ratios(overrides: dict[str, Any], seconds: float = 3.0) -> tuple[f
     return chassis / top_speed, wheel / top_speed
 
 
-IMPACTS = {
-    "head-on": ("empty", (2.0, 0.0, 0.0)),  # into the +x wall
-    "corner": ("empty", (2.0, 2.0, math.pi / 4)),  # into the (+x, +y) corner
-    "obstacle-45deg": ("paper", (-0.5, -0.3, math.pi / 4)),  # into the table's lower face
-}
+IMPACTS = ("head-on", "corner", "oblique")
 
 
 def impact(overrides: dict[str, Any], kind: str = "head-on", seconds: float = 5.0):
-    """Full throttle into a wall, a corner or an obstacle: (max overlap [m], max energy gain
-    per physics step beyond the motors' work and the solver's precision [J], touched)."""
-    scene, start = IMPACTS[kind]
-    env = gym.make("DiffDrive-v0", scene=scene, **overrides)
-    dt = env.unwrapped.config.sim.dt
-    rec = drive_substeps(env, [(1.0, 1.0)] * int(round(seconds / dt)), start=start)
+    """Full throttle from standstill into a wall: "head-on" (the +x wall), "corner" (the
+    (+x, +y) corner, at 45 degrees) or "oblique" (the +x wall at 45 degrees: a chassis corner
+    first, as into an obstacle's face; walls and obstacles are the same static boxes), from 0.5 m
+    away, until 0.5 s after the first contact (or ``seconds``).
+
+    Returns (max overlap [m], max energy gain per physics step beyond the motors' work and the
+    solver's precision [J], touched), from ``physics_probe.drive_substeps``.
+    """
+    env = gym.make("DiffDrive-v0", scene="empty", **overrides)
+    cfg = env.unwrapped.config
+    reach = cfg.robot.bounding_radius
+    start = {
+        "head-on": (2.5 - cfg.robot.chassis_length / 2, 0.0, 0.0),
+        "corner": ((2.5 - reach) / 1.0,) * 2 + (math.pi / 4,),
+        "oblique": (2.5 - reach, -1.5, math.pi / 4),
+    }[kind]
+    periods = int(round(seconds / cfg.sim.dt))
+    rec = drive_substeps(env, [(1.0, 1.0)] * periods, start=start, settle=0.5)
     env.close()
     return max(rec.overlap), max(rec.energy_gain), any(rec.in_contact)

@@ -58,16 +58,22 @@ class Record:
     pose: list[tuple[float, float, float]] = field(default_factory=list)
 
 
-def drive_substeps(env: gym.Env, commands, seed: int = 0, start=None) -> Record:
+def drive_substeps(
+    env: gym.Env, commands, seed: int = 0, start=None, settle: float | None = None
+) -> Record:
     """Reset, then run each (left, right) command in [-1, 1] for one control period, substep by
-    substep, recording energy balance, contact and overlap after every substep."""
+    substep, recording energy balance, contact and overlap after every substep; with ``settle``,
+    stop ``settle`` seconds after the first contact."""
     env.reset(seed=seed, options=None if start is None else {"start_pose": list(start)})
     world = env.unwrapped.world
     robot = world.robot
     h, n = world.substep_dt, world.cfg.sim.substeps
     top = robot.max_wheel_speed
     rec = Record()
+    left = None  # substeps to go once in contact (with settle)
     for cmd_l, cmd_r in commands:
+        if left is not None and left <= 0:
+            break
         for _ in range(n):
             before = kinetic_energy(robot)
             speeds_before = [w.velocity.length for w in robot.wheels]
@@ -85,4 +91,8 @@ def drive_substeps(env: gym.Env, commands, seed: int = 0, start=None) -> Record:
             rec.in_contact.append(force > 0 or bool(world.space.shape_query(robot.shape)))
             rec.overlap.append(overlap(world))
             rec.pose.append(robot.pose)
+            if settle is not None:
+                if left is None and rec.in_contact[-1]:
+                    left = round(settle / h)
+                left = None if left is None else left - 1
     return rec

@@ -1,0 +1,101 @@
+"""The README's physics claims at every corner of the accepted ranges, all parameters together.
+
+Swept (``tests/sim/corner_sweep.py``): mass, friction (up to ``math.inf``), motor torque, motor
+time constant, wheel inertia (as its ratio to the mass), substeps, chassis length and width,
+track width, wheel radius, top wheel speed and drive load fraction. The quick tests take every
+pair of parameters at every combination of their ends, the others at their defaults (substeps
+at its upper end, 1000 physics steps a period, only in the slow ones); the slow tests add a
+seeded sample of corners with every parameter at an end, and of points inside the ranges.
+
+Claims, for a full-throttle drive from standstill:
+
+- in free space the chassis and the wheels' surfaces never exceed ``SPEED_LIMIT`` (1.02) times
+  the commanded top speed;
+- driven into a wall, head-on, at 45 degrees (a chassis corner first, as into an obstacle's
+  face) or into a corner of the arena, the chassis overlaps it by less than
+  ``OVERLAP_PER_TRAVEL`` (2) times the distance the robot moves in one physics step at top speed
+  (at most ``MAX_SUBSTEP_TRAVEL``, 1 cm: so under 2 cm everywhere);
+- in every physics step the kinetic energy of chassis and wheels grows by no more than the
+  motors' work (to ``physics_probe.SOLVER_PRECISION`` of the kinetic energy).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+
+from diffdrive_env.config import MAX_SUBSTEP_TRAVEL, make_config
+from tests.sim import corner_sweep as cs
+
+OVERLAP_PER_TRAVEL = 2.0  # [-] measured worst: 1.8 (a 1 m square chassis, head-on)
+
+PAIRS = list(itertools.combinations(cs.PARAMETERS, 2))
+
+
+def _corners(a: str, b: str, *, slow: bool) -> list[dict[str, str]]:
+    out = []
+    for ea, eb in itertools.product(cs.ENDS[a], cs.ENDS[b]):
+        ends = {a: ea, b: eb}
+        if (ends.get("substeps") == "high") == slow:
+            out.append(ends)
+    return out
+
+
+def _travel(overrides) -> float:
+    """[m] the robot's travel in one physics step at its top speed."""
+    cfg = make_config(**overrides)
+    return cfg.robot.max_wheel_speed * max(cfg.robot.actual_wheel_radii) * (
+        cfg.sim.dt / cfg.sim.substeps
+    )
+
+
+def check_speed(ends) -> None:
+    chassis, wheel = cs.top_speed_ratios(cs.resolve(ends))
+    assert chassis <= cs.SPEED_LIMIT and wheel <= cs.SPEED_LIMIT, (cs.name(ends), chassis, wheel)
+
+
+def check_impacts(ends, kinds=cs.IMPACTS) -> None:
+    overrides = cs.resolve(ends)
+    limit = OVERLAP_PER_TRAVEL * _travel(overrides)
+    assert limit <= OVERLAP_PER_TRAVEL * MAX_SUBSTEP_TRAVEL
+    for kind in kinds:
+        overlap, energy_gain, _ = cs.impact(overrides, kind)
+        assert overlap < limit, (cs.name(ends), kind, overlap, limit)
+        assert energy_gain <= 0, (cs.name(ends), kind, energy_gain)
+
+
+@pytest.mark.parametrize("pair", PAIRS, ids=["-".join(p) for p in PAIRS])
+def test_full_throttle_stays_under_the_top_speed_at_every_corner_pair(pair):
+    for ends in _corners(*pair, slow=False):
+        check_speed(ends)
+
+
+@pytest.mark.parametrize("pair", PAIRS, ids=["-".join(p) for p in PAIRS])
+def test_impacts_stay_out_and_add_no_energy_at_every_corner_pair(pair):
+    for ends in _corners(*pair, slow=False):
+        check_impacts(ends)
+
+
+def test_the_defaults_are_corners_of_nothing_refused():
+    """The presets and the fleet's extremes stay accepted (the refusals leave them alone)."""
+    for preset in ("default", "ideal", "realistic"):
+        make_config(preset)  # the realistic one validates its fleet's extreme robots too
+    assert _travel({}) < MAX_SUBSTEP_TRAVEL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pair", [p for p in PAIRS if "substeps" in p], ids=lambda p: "-".join(p))
+def test_a_thousand_substeps_at_every_corner_pair(pair):
+    for ends in _corners(*pair, slow=True):
+        check_speed(ends)
+        check_impacts(ends, kinds=("head-on", "oblique"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(5))
+def test_random_corners_and_random_points_inside_the_ranges(seed):
+    # 5 x (20 corners + 20 points): 200 configurations with every parameter off its default.
+    for ends in cs.random_corners(20, seed) + cs.random_configs(20, 100 + seed):
+        check_speed(ends)
+        check_impacts(ends)
