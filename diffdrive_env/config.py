@@ -29,10 +29,11 @@ WHEEL_MASS_RATIO_RANGE = (0.1, 3.0)  # [-] (wheel_inertia / wheel_radius**2) / m
 WHEEL_RADIUS_RANGE = (0.01, 0.5)  # [m] nominal
 TRACK_WIDTH_RANGE = (0.02, 1.0)  # [m] nominal, and below chassis_width
 MAX_WHEEL_SPEED_RANGE = (0.1, 1000.0)  # [rad/s], and MAX_SUBSTEP_TRAVEL per physics step
+MAX_TOP_SPEED = 5.0  # [m/s] max_wheel_speed x the larger actual wheel radius
 DRIVE_LOAD_FRACTION_RANGE = (0.05, 1.0)  # [-]
 SUBSTEPS_RANGE = (1, 1000)  # [-] physics steps per control period
 MAX_STALL_FORCE_PER_WEIGHT = 10.0  # [-] both motors' stall force 2 T / r over m g
-MAX_SUBSTEP_TRAVEL = 0.01  # [m] top speed x physics step: bounds the overlap of a contact
+MAX_SUBSTEP_TRAVEL = 0.015  # [m] top speed x physics step: bounds the overlap of a contact
 
 
 def _real(obj: Any, name: str, *, allow_inf: bool = False) -> float:
@@ -147,6 +148,13 @@ class RobotConfig:
                 f"{stall:.3g} times the robot's weight; at most {MAX_STALL_FORCE_PER_WEIGHT:g} "
                 "times is accepted (contacts cannot hold more): lower motor_max_torque or raise "
                 "mass"
+            )
+        top_speed = self.max_wheel_speed * max(self.actual_wheel_radii)
+        if top_speed > MAX_TOP_SPEED:
+            raise ValueError(
+                f"max_wheel_speed {self.max_wheel_speed} rad/s x wheel_radius (actual, with error) "
+                f"gives a top speed of {top_speed:.4g} m/s; at most {MAX_TOP_SPEED:g} m/s is "
+                "accepted (faster, contacts gain energy): lower max_wheel_speed or wheel_radius"
             )
         if self.track_width * (1 + self.track_width_error) >= self.chassis_width:
             raise ValueError(

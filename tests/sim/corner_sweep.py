@@ -26,6 +26,7 @@ from diffdrive_env.config import (
     MASS_RANGE,
     MAX_STALL_FORCE_PER_WEIGHT,
     MAX_SUBSTEP_TRAVEL,
+    MAX_TOP_SPEED,
     MAX_WHEEL_SPEED_RANGE,
     MOTOR_TIME_CONSTANT_RANGE,
     MOTOR_TORQUE_RANGE,
@@ -127,7 +128,7 @@ def resolve(ends: dict[str, str | float]) -> dict[str, Any]:
     substeps = _SIM.substeps if end is None else round(_between(sub_low, SUBSTEPS_RANGE[1], end))
     # The top wheel speed: its range, and at most MAX_SUBSTEP_TRAVEL per physics step.
     travel_high = MAX_SUBSTEP_TRAVEL / (dt / substeps) / v["wheel_radius"] * _EDGE
-    speed_high = min(MAX_WHEEL_SPEED_RANGE[1], travel_high)
+    speed_high = min(MAX_WHEEL_SPEED_RANGE[1], travel_high, MAX_TOP_SPEED / v["wheel_radius"])
     end = ends.get("max_wheel_speed")
     speed = min(_ROBOT.max_wheel_speed, speed_high)
     speed = speed if end is None else _between(MAX_WHEEL_SPEED_RANGE[0], speed_high, end)

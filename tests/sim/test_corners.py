@@ -14,7 +14,7 @@ Claims, for a full-throttle drive from standstill:
 - driven into a wall, head-on, at 45 degrees (a chassis corner first, as into an obstacle's
   face) or into a corner of the arena, the chassis overlaps it by less than
   ``OVERLAP_PER_TRAVEL`` (2) times the distance the robot moves in one physics step at top speed
-  (at most ``MAX_SUBSTEP_TRAVEL``, 1 cm: so under 2 cm everywhere);
+  (at most ``MAX_SUBSTEP_TRAVEL``, 1.5 cm: so under 3 cm everywhere);
 - in every physics step the kinetic energy of chassis and wheels grows by no more than the
   motors' work (to ``physics_probe.SOLVER_PRECISION`` of the kinetic energy).
 """
@@ -28,7 +28,7 @@ import pytest
 from diffdrive_env.config import MAX_SUBSTEP_TRAVEL, make_config
 from tests.sim import corner_sweep as cs
 
-OVERLAP_PER_TRAVEL = 2.0  # [-] measured worst: 1.8 (a 1 m square chassis, head-on)
+OVERLAP_PER_TRAVEL = 2.0  # [-] measured worst: 1.44 (a 5 cm chassis of 200 kg, head-on)
 
 PAIRS = list(itertools.combinations(cs.PARAMETERS, 2))
 

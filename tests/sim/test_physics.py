@@ -9,11 +9,13 @@ import pytest
 from deduction import deduce
 from diffdrive_env.config import GRAVITY
 from tests.helpers import path_length, rollout
+from tests.sim.test_stability import with_mass
 
 
 @pytest.mark.parametrize(
     "overrides, bound",
-    [({}, 0.00004), ({"mass": 200.0}, 0.0003)],  # README: 0.004 % and, at 200 kg, 0.03 %
+    # the design notes: 0.004 % and, at 200 kg (wheels in the default's proportion), 0.03 %
+    [({}, 0.00004), (with_mass(200.0), 0.0003)],
     ids=["default-mass", "200kg"],
 )
 def test_ideal_preset_true_pose_matches_exact_odometry_of_measured_speeds(overrides, bound):

@@ -20,6 +20,7 @@ from diffdrive_env.config import (
     MOTOR_TIME_CONSTANT_RANGE,
     MOTOR_TORQUE_RANGE,
     WHEEL_MASS_RATIO_RANGE,
+    RobotConfig,
 )
 from tests.sim.physics_probe import drive_substeps
 
@@ -32,6 +33,16 @@ IMPACTS = {
 }
 
 
+def with_mass(mass: float) -> dict:
+    """Overrides for a robot of ``mass``: the default wheels, or, where they would be too light
+    for it (below ``WHEEL_MASS_RATIO_RANGE``), wheels in the default robot's proportion."""
+    default = RobotConfig()
+    inertia = default.wheel_inertia
+    if inertia / default.wheel_radius**2 / mass < WHEEL_MASS_RATIO_RANGE[0]:
+        inertia *= mass / default.mass
+    return {"mass": mass, "wheel_inertia": inertia}
+
+
 def _inside(pose, bounds) -> bool:
     x0, y0, x1, y1 = bounds
     return x0 < pose[0] < x1 and y0 < pose[1] < y1
@@ -42,7 +53,7 @@ def _inside(pose, bounds) -> bool:
 @pytest.mark.parametrize("impact", list(IMPACTS))
 def test_full_throttle_impact_adds_no_energy_and_stays_out(impact, friction, mass):
     scene, start = IMPACTS[impact]
-    env = gym.make("DiffDrive-v0", scene=scene, friction=friction, mass=mass)
+    env = gym.make("DiffDrive-v0", scene=scene, friction=friction, **with_mass(mass))
     rec = drive_substeps(env, [(1.0, 1.0)] * 150, start=start)  # 7.5 s at full command
     robot = env.unwrapped.robot
     top_speed = robot.max_wheel_speed * max(robot.radius_l, robot.radius_r)
@@ -72,7 +83,7 @@ PINNED = [
 
 @pytest.mark.parametrize("friction, mass", PINNED, ids=[f"mu={f}-m={m}" for f, m in PINNED])
 def test_pinned_against_a_wall_pushes_steadily_with_what_traction_and_motors_allow(friction, mass):
-    env = gym.make("DiffDrive-v0", scene="empty", friction=friction, mass=mass)
+    env = gym.make("DiffDrive-v0", scene="empty", friction=friction, **with_mass(mass))
     rec = drive_substeps(env, [(1.0, 1.0)] * 40, start=(2.84, 0.0, 0.0))  # 1 cm from the wall
     robot = env.unwrapped.robot
     cfg = robot.cfg
@@ -133,8 +144,8 @@ FUZZ_CONFIGS = {
     "ideal": {"preset": "ideal"},
     "realistic": {"preset": "realistic", "floor_patches": 8},
     "ice": {"friction": FRICTION_RANGE[0]},
-    "heavy-no-slip": {"friction": math.inf, "mass": MASS_RANGE[1]},
-    "light-grippy": {"friction": FRICTION_RANGE[1], "mass": MASS_RANGE[0]},
+    "heavy-no-slip": {"friction": math.inf, **with_mass(MASS_RANGE[1])},
+    "light-grippy": {"friction": FRICTION_RANGE[1], **with_mass(MASS_RANGE[0])},
     "light-wheels": {"wheel_inertia": _ratio_inertia(WHEEL_MASS_RATIO_RANGE[0])},
     "heavy-wheels": {"wheel_inertia": _ratio_inertia(WHEEL_MASS_RATIO_RANGE[1])},
     "stiff-strong-motors": {
