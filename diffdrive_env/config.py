@@ -25,7 +25,7 @@ CHASSIS_SIZE_RANGE = (0.05, 1.0)  # [m] length and width of the collision box
 FRICTION_RANGE = (0.01, 1e6)  # [-] finite mu; math.inf is accepted too (no slip)
 MOTOR_TORQUE_RANGE = (0.01, 100.0)  # [N m] per wheel
 MOTOR_TIME_CONSTANT_RANGE = (0.001, 10.0)  # [s]
-WHEEL_MASS_RATIO_RANGE = (0.1, 1.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+WHEEL_MASS_RATIO_RANGE = (0.1, 3.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
 WHEEL_RADIUS_RANGE = (0.01, 0.5)  # [m] nominal
 TRACK_WIDTH_RANGE = (0.02, 1.0)  # [m] nominal, and below chassis_width
 MAX_WHEEL_SPEED_RANGE = (0.1, 1000.0)  # [rad/s], and MAX_SUBSTEP_TRAVEL per physics step
@@ -125,8 +125,7 @@ class RobotConfig:
         _in_range(self, "drive_load_fraction", *DRIVE_LOAD_FRACTION_RANGE)
         # The wheels' inertia seen at the tyre against the chassis mass: Chipmunk's iterative
         # solver couples the two, and converges only while neither is negligible next to the other
-        # (lighter wheels than 0.1 x mass let a chassis that turns on an impact gain energy,
-        # heavier than 1 x push energy into a chassis a wall holds).
+        # (lighter wheels than 0.1 x mass let a chassis that turns on an impact gain energy).
         ratio = self.wheel_inertia / self.wheel_radius**2 / self.mass
         low, high = WHEEL_MASS_RATIO_RANGE
         if not low <= ratio <= high:

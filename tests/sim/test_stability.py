@@ -35,12 +35,10 @@ IMPACTS = {
 
 def with_mass(mass: float) -> dict:
     """Overrides for a robot of ``mass``: the default wheels, or, where they would be too light
-    or too heavy for it (outside ``WHEEL_MASS_RATIO_RANGE``), wheels in the default robot's
-    proportion."""
+    for it (below ``WHEEL_MASS_RATIO_RANGE``), wheels in the default robot's proportion."""
     default = RobotConfig()
     inertia = default.wheel_inertia
-    low, high = WHEEL_MASS_RATIO_RANGE
-    if not low <= inertia / default.wheel_radius**2 / mass <= high:
+    if inertia / default.wheel_radius**2 / mass < WHEEL_MASS_RATIO_RANGE[0]:
         inertia *= mass / default.mass
     return {"mass": mass, "wheel_inertia": inertia}
 
