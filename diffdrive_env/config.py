@@ -25,9 +25,15 @@ CHASSIS_SIZE_RANGE = (0.05, 1.0)  # [m] length and width of the collision box
 FRICTION_RANGE = (0.01, 1e6)  # [-] finite mu; math.inf is accepted too (no slip)
 MOTOR_TORQUE_RANGE = (0.01, 100.0)  # [N m] per wheel
 MOTOR_TIME_CONSTANT_RANGE = (0.001, 10.0)  # [s]
-WHEEL_MASS_RATIO_RANGE = (0.002, 3.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+WHEEL_MASS_RATIO_RANGE = (0.1, 3.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+WHEEL_RADIUS_RANGE = (0.01, 0.5)  # [m] nominal
+TRACK_WIDTH_RANGE = (0.02, 1.0)  # [m] nominal, and below chassis_width
+MAX_WHEEL_SPEED_RANGE = (0.1, 1000.0)  # [rad/s], and MAX_SUBSTEP_TRAVEL per physics step
+MAX_TOP_SPEED = 5.0  # [m/s] max_wheel_speed x the larger actual wheel radius
+DRIVE_LOAD_FRACTION_RANGE = (0.05, 1.0)  # [-]
+SUBSTEPS_RANGE = (1, 1000)  # [-] physics steps per control period
 MAX_STALL_FORCE_PER_WEIGHT = 10.0  # [-] both motors' stall force 2 T / r over m g
-MAX_SUBSTEP_TRAVEL = 0.025  # [m] top speed x physics step: keeps contacts from tunnelling
+MAX_SUBSTEP_TRAVEL = 0.015  # [m] top speed x physics step: bounds the overlap of a contact
 
 
 def _real(obj: Any, name: str, *, allow_inf: bool = False) -> float:
@@ -109,14 +115,17 @@ class RobotConfig:
         _in_range(self, "mass", *MASS_RANGE)
         _in_range(self, "chassis_length", *CHASSIS_SIZE_RANGE)
         _in_range(self, "chassis_width", *CHASSIS_SIZE_RANGE)
-        for name in ("wheel_radius", "track_width", "wheel_inertia", "max_wheel_speed"):
-            _positive(self, name)
+        _in_range(self, "wheel_radius", *WHEEL_RADIUS_RANGE)
+        _in_range(self, "track_width", *TRACK_WIDTH_RANGE)
+        _positive(self, "wheel_inertia")
+        _in_range(self, "max_wheel_speed", *MAX_WHEEL_SPEED_RANGE)
         _in_range(self, "friction", *FRICTION_RANGE, allow_inf=True)
         _in_range(self, "motor_max_torque", *MOTOR_TORQUE_RANGE)
         _in_range(self, "motor_time_constant", *MOTOR_TIME_CONSTANT_RANGE)
-        _in_range(self, "drive_load_fraction", 0.05, 1.0)
+        _in_range(self, "drive_load_fraction", *DRIVE_LOAD_FRACTION_RANGE)
         # The wheels' inertia seen at the tyre against the chassis mass: Chipmunk's iterative
-        # solver couples the two, and converges only while neither is negligible next to the other.
+        # solver couples the two, and converges only while neither is negligible next to the other
+        # (lighter wheels than 0.1 x mass let a chassis that turns on an impact gain energy).
         ratio = self.wheel_inertia / self.wheel_radius**2 / self.mass
         low, high = WHEEL_MASS_RATIO_RANGE
         if not low <= ratio <= high:
@@ -139,6 +148,13 @@ class RobotConfig:
                 f"{stall:.3g} times the robot's weight; at most {MAX_STALL_FORCE_PER_WEIGHT:g} "
                 "times is accepted (contacts cannot hold more): lower motor_max_torque or raise "
                 "mass"
+            )
+        top_speed = self.max_wheel_speed * max(self.actual_wheel_radii)
+        if top_speed > MAX_TOP_SPEED:
+            raise ValueError(
+                f"max_wheel_speed {self.max_wheel_speed} rad/s x wheel_radius (actual, with error) "
+                f"gives a top speed of {top_speed:.4g} m/s; at most {MAX_TOP_SPEED:g} m/s is "
+                "accepted (faster, contacts gain energy): lower max_wheel_speed or wheel_radius"
             )
         if self.track_width * (1 + self.track_width_error) >= self.chassis_width:
             raise ValueError(
@@ -208,7 +224,7 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         _positive(self, "dt")
-        _integer(self, "substeps", 1, 1000)
+        _integer(self, "substeps", *SUBSTEPS_RANGE)
         if self.dt / self.substeps > 0.02:
             raise ValueError(
                 f"physics step dt/substeps = {self.dt / self.substeps:.4f} s is too coarse: "
@@ -293,8 +309,9 @@ class EnvConfig:
         if travel > MAX_SUBSTEP_TRAVEL:
             raise ValueError(
                 f"at top speed (max_wheel_speed x wheel radius = {top_speed:.3g} m/s) the robot "
-                f"moves {travel:.3g} m in one physics step (dt / substeps); keep it <= "
-                f"{MAX_SUBSTEP_TRAVEL} m so that contacts cannot tunnel: raise substeps to at "
+                f"moves {travel:.4g} m in one physics step (dt / substeps); keep it <= "
+                f"{MAX_SUBSTEP_TRAVEL} m (a contact overlaps by up to about twice that): raise "
+                "substeps to at "
                 f"least {math.ceil(top_speed * sim.dt / MAX_SUBSTEP_TRAVEL)} or lower "
                 "max_wheel_speed"
             )
