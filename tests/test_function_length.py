@@ -11,9 +11,7 @@ PACKAGES = ("diffdrive_env", "deduction", "baselines", "benchmarks")
 MAX_LINES = 80
 # (file, function) pairs still over MAX_LINES, in files being reworked elsewhere; remove an
 # entry when its function is split. An empty set makes this a plain limit for every function.
-ALLOWED = {
-    ("diffdrive_env/sim/robot.py", "__init__"),
-}
+ALLOWED: set[tuple[str, str]] = set()  # every function fits now; keep it so
 
 
 def long_functions(limit: int = MAX_LINES) -> dict[tuple[str, str], int]:
