@@ -109,3 +109,16 @@ def test_vector_numbers_round_trip_through_json_and_replot_draws_them(tmp_path, 
         with pytest.raises(SystemExit):
             main(argv)
     assert not (tmp_path / "x.png").exists()
+
+
+def test_speed_table_prints_every_row(capsys):
+    from benchmarks import speed_table
+
+    speed_table.main(["--robot-steps", "200", "--rounds", "1", "--sizes", "1", "2"])
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and "---" not in line]
+    names = [row.split(" | ")[0].lstrip("| ") for row in rows[1:]]
+    assert names[0] == "CartPole-v1" and "DiffDriveNav-v0 batched x64" in names
+    assert "DiffDrive-v0 batched x2 + DeadReckoningVector" in names
+    assert rows[1].endswith("| 1.000 (1.000-1.000) |")  # CartPole against itself
+    assert "load average (1 min):" in out
