@@ -6,7 +6,7 @@
 
 (also python -m baselines.train). With sb3, roaming trains on the batched env (16 robots in one
 process, baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs), navigation on
-a DummyVecEnv of 4. Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
+a DummyVecEnv of 4 (--vec-env native: the batched DiffDriveNav-v0, both robots in every scene). Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
 so the step count is rounded up to a multiple of 2,048. The policy is evaluated every 50,000
 steps and once more at the end of training (10 episodes, clutter and paper scenes); the best
 evaluated model is exported. Written into OUT:
@@ -226,7 +226,13 @@ def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: 
         from baselines.sb3_vec import VectorEnvAdapter
 
         quarter = num_envs // 4
-        groups = [("clutter", 3 * quarter, False), ("paper", quarter, True)]
+        groups = [("clutter", 3 * quarter, False, "default"), ("paper", quarter, True, "default")]
+        if task == "nav":  # every scene on both robots, as the DummyVecEnv set-up: halves
+            groups = [
+                (scene, n - n // 2 if preset == "default" else n // 2, start, preset)
+                for scene, n, start, _ in groups
+                for preset in ("default", "realistic")
+            ]
         venv = VectorEnvAdapter(
             [
                 gym.make_vec(
@@ -235,9 +241,11 @@ def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: 
                     vectorization_mode="vector_entry_point",
                     autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
                     scene=scene,
+                    preset=preset,
                     random_start=random_start,
                 )
-                for scene, n, random_start in groups
+                for scene, n, random_start, preset in groups
+                if n
             ]
         )
     else:
@@ -324,9 +332,9 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         choices=["native", "dummy"],
         default=None,
         metavar="{native,dummy}",
-        help="native: the batched env in one process (baselines.sb3_vec; roam only); dummy: "
-        "SB3's DummyVecEnv of single envs (default: native for roam, dummy for nav, which has "
-        "no batched env)",
+        help="native: the batched env in one process (baselines.sb3_vec; for nav half of each "
+        "scene's robots are realistic ones); dummy: SB3's DummyVecEnv of single envs (default: "
+        "native for roam, dummy for nav, the shipped navigation policy's set-up)",
     )
     parser.add_argument(
         "--ship",
@@ -430,9 +438,6 @@ def _sb3_config(args: argparse.Namespace, prog: str) -> tuple[PPOConfig, str]:
     if args.task == "nav":
         cfg = replace(cfg, learning_rate=NAV_LEARNING_RATE)
     vec_env = args.vec_env or ("native" if args.task == "roam" else "dummy")
-    if vec_env == "native" and args.task != "roam":
-        print(f"{prog}: --vec-env native is for --task roam (DiffDriveNav-v0 has no batched env)")
-        raise SystemExit(2)
     num_envs = args.num_envs or (DEFAULT_NUM_ENVS if vec_env == "native" else 4)
     try:
         check_training_seeds(args.seed, num_envs, f"--num-envs {num_envs}")

@@ -107,6 +107,26 @@ def test_help_speaks_of_each_backend_in_its_own_terms(capsys):
     assert "rllib: rounded up to a multiple of --train-batch" in timesteps
 
 
+def test_nav_trains_on_the_batched_nav_env_with_both_robots_in_every_scene():
+    pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    from dataclasses import replace
+
+    from diffdrive_env.vector import DiffDriveNavVectorEnv
+
+    cfg = replace(train.PPOConfig(), num_envs=16, n_steps=128)
+    venv = train.training_envs(cfg, "nav", 16, "native", 0)
+    assert venv.num_envs == 16
+    assert all(isinstance(e, DiffDriveNavVectorEnv) for e in venv.venv.vector_envs)
+    pairs = list(zip(venv.get_attr("scene_name"), venv.get_attr("preset")))
+    counts = {pair: pairs.count(pair) for pair in set(pairs)}
+    assert counts == {
+        ("clutter", "default"): 6,
+        ("clutter", "realistic"): 6,
+        ("paper", "default"): 2,
+        ("paper", "realistic"): 2,
+    }
+
+
 def test_timesteps_round_up_to_whole_rollouts():
     cfg = train.PPOConfig()
     assert cfg.rollout == 2048
