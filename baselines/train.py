@@ -6,7 +6,8 @@
 
 (also python -m baselines.train). With sb3, roaming trains on the batched env (16 robots in one
 process, baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs), navigation on
-a DummyVecEnv of 4 (--vec-env native: the batched DiffDriveNav-v0, both robots in every scene). Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
+a DummyVecEnv of 4 (--vec-env native: the batched DiffDriveNav-v0, both robots in every scene).
+Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
 so the step count is rounded up to a multiple of 2,048. The policy is evaluated every 50,000
 steps and once more at the end of training (10 episodes, clutter and paper scenes); the best
 evaluated model is exported. Written into OUT:
