@@ -205,6 +205,8 @@ def test_shell_commands_use_only_options_their_help_lists():
         if found is None:
             continue
         module, rest = found
+        if importlib.util.find_spec(module.split(".")[0]) is None:
+            continue  # another project's command (rl_zoo3) whose extra is not installed
         text = help_text(module)
         assert "usage:" in text, f"{where}: {module} --help printed no usage"
         for option in (w.split("=")[0] for w in rest if w.startswith("--")):
