@@ -38,6 +38,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
 from diffdrive_env.cli_types import non_negative_int, positive_int
 
@@ -68,8 +69,8 @@ class RLlibConfig:
     # penalty; RLlib's defaults differ (vf_clip_param 10 would clip the value loss of most
     # samples here, where returns reach hundreds), so the SB3 choices are set explicitly.
     grad_clip: float = 0.5
-    # Each env runner steps its envs as one native batched env (diffdrive_env.vector) instead
-    # of Gymnasium's SyncVectorEnv of single envs; runner w's envs all get scenes[w - 1].
+    # Each env runner steps its envs as native batched envs (diffdrive_env.vector, one per run
+    # of equal scenes) instead of Gymnasium's SyncVectorEnv of single envs; same scenes.
     batched: bool = False
     net_arch: tuple[int, ...] = (64, 64)
     activation: str = "tanh"
@@ -111,28 +112,122 @@ class _VectorSeedOffset(gym.vector.VectorWrapper):
         return self.env.reset(seed=seed, options=options)
 
 
+class ConcatVectorEnv(gym.vector.VectorEnv):
+    """Vector envs (NEXT_STEP autoreset, RLlib's) of the same spaces side by side as one: env
+    ``i`` of the whole is env ``i - lo`` of the part that holds it. ``reset(seed=s)`` resets
+    env ``i`` with ``s + i`` (each part with ``s`` plus its first index);
+    ``options["reset_mask"]`` is split over the parts, other options go to every part. Infos
+    are merged env by env (masks kept)."""
+
+    def __init__(self, parts: list[gym.vector.VectorEnv]):
+        if not parts:
+            raise ValueError("ConcatVectorEnv needs at least one vector env")
+        first = parts[0]
+        for part in parts[1:]:
+            same = (part.single_observation_space, part.single_action_space) == (
+                first.single_observation_space,
+                first.single_action_space,
+            )
+            if not same or part.metadata.get("autoreset_mode") != first.metadata.get(
+                "autoreset_mode"
+            ):
+                raise ValueError("ConcatVectorEnv: parts must share spaces and autoreset_mode")
+        if first.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP) != AutoresetMode.NEXT_STEP:
+            # RLlib's mode; the others' final_obs/final_info would need merging too
+            raise ValueError("ConcatVectorEnv: parts must be in autoreset_mode NEXT_STEP")
+        self.parts = list(parts)
+        self.bounds = np.cumsum([0] + [part.num_envs for part in parts]).tolist()
+        self.num_envs = self.bounds[-1]
+        self.metadata = dict(first.metadata)
+        self.single_observation_space = first.single_observation_space
+        self.single_action_space = first.single_action_space
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs
+        )
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+
+    def _merge(self, infos: list[dict]) -> dict:
+        from diffdrive_env.envs.core import env_info
+
+        merged: dict = {}
+        for k, info in enumerate(infos):
+            for i in range(self.parts[k].num_envs):
+                merged = self._add_info(merged, env_info(info, i), self.bounds[k] + i)
+        return merged
+
+    def reset(self, *, seed: Any = None, options: dict | None = None):
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        obs, infos = [], []
+        for k, part in enumerate(self.parts):
+            lo, hi = self.bounds[k], self.bounds[k + 1]
+            if isinstance(seed, (int, np.integer)):
+                part_seed: Any = int(seed) + lo
+            else:
+                part_seed = None if seed is None else list(seed[lo:hi])
+            part_options = dict(options)
+            if mask is not None:
+                part_options["reset_mask"] = np.asarray(mask[lo:hi], dtype=bool)
+            o, info = part.reset(seed=part_seed, options=part_options or None)
+            obs.append(o)
+            infos.append(info)
+        return np.concatenate(obs), self._merge(infos)
+
+    def step(self, actions):
+        actions = np.asarray(actions)
+        results = [
+            part.step(actions[self.bounds[k] : self.bounds[k + 1]])
+            for k, part in enumerate(self.parts)
+        ]
+        obs, reward, terminated, truncated, infos = zip(*results)
+        return (
+            np.concatenate(obs),
+            np.concatenate(reward),
+            np.concatenate(terminated),
+            np.concatenate(truncated),
+            self._merge(list(infos)),
+        )
+
+    def close_extras(self, **kwargs):
+        for part in self.parts:
+            part.close()
+
+
+def runner_scenes(scenes: tuple[str, ...] | list[str], worker: int, per_runner: int) -> list[str]:
+    """The scene of each env of env runner ``worker`` (0: the driver's local runner): env k of
+    runner w is env (w - 1) x n + k of the whole cycle, as the SB3 trainer assigns them."""
+    first = max(worker - 1, 0) * per_runner
+    return [scenes[(first + k) % len(scenes)] for k in range(per_runner)]
+
+
 def make_env(ctx: dict) -> gym.Env | gym.vector.VectorEnv:
     """RLlib's env creator: one DiffDrive env; ``ctx`` (RLlib's EnvContext) carries the env
     id, the scenes and presets to cycle through and the envs per runner (see train_config).
 
     With ``gym_env_vectorize_mode="vector_entry_point"`` RLlib asks for a whole vector env
-    (``ctx["num_envs"]``): the native batched env, runner w's envs all in scene w - 1 of the
-    cycle (the paper room from random starts)."""
+    (``ctx["num_envs"]``): runner w's envs get the scenes of the cycle that the single envs
+    would (runner_scenes), each run of one scene as a native batched env (the paper room from
+    random starts), the runs side by side in one ConcatVectorEnv."""
     import diffdrive_env  # noqa: F401  (registers the ids in this env runner's process)
     from baselines.train_common import RandomStartPose
 
     worker = int(getattr(ctx, "worker_index", 0) or 0)
     if "num_envs" in ctx:
-        scene = ctx["scenes"][max(worker - 1, 0) % len(ctx["scenes"])]
-        venv = gym.make_vec(
-            ctx["env_id"],
-            num_envs=int(ctx["num_envs"]),
-            vectorization_mode="vector_entry_point",
-            scene=scene,
-            preset=ctx["presets"][0],
-            random_start=scene == "paper",
-        )
-        return _VectorSeedOffset(venv, worker * (int(ctx["num_envs"]) - 1))
+        num_envs = int(ctx["num_envs"])
+        scenes = runner_scenes(ctx["scenes"], worker, num_envs)
+        parts = [
+            gym.make_vec(
+                ctx["env_id"],
+                num_envs=len(list(run)),
+                vectorization_mode="vector_entry_point",
+                scene=scene,
+                preset=ctx["presets"][0],
+                random_start=scene == "paper",
+            )
+            for scene, run in itertools.groupby(scenes)
+        ]
+        venv = parts[0] if len(parts) == 1 else ConcatVectorEnv(parts)
+        return _VectorSeedOffset(venv, worker * (num_envs - 1))
     per_runner = int(ctx["envs_per_runner"])
     index = max(worker - 1, 0) * per_runner + next(_ENVS_MADE) % per_runner
     scene = ctx["scenes"][index % len(ctx["scenes"])]
@@ -145,19 +240,10 @@ def make_env(ctx: dict) -> gym.Env | gym.vector.VectorEnv:
 
 
 def scenes_trained(cfg: RLlibConfig) -> list[str]:
-    """The scene of every training env, runner by runner, as make_env assigns them."""
+    """The scene of every training env, runner by runner, as make_env assigns them (the same
+    with and without ``batched``)."""
     runners = range(1, cfg.env_runners + 1) if cfg.env_runners else [0]
-    if cfg.batched:
-        return [
-            cfg.scenes[max(w - 1, 0) % len(cfg.scenes)]
-            for w in runners
-            for _ in range(cfg.envs_per_runner)
-        ]
-    return [
-        cfg.scenes[(max(w - 1, 0) * cfg.envs_per_runner + k) % len(cfg.scenes)]
-        for w in runners
-        for k in range(cfg.envs_per_runner)
-    ]
+    return [s for w in runners for s in runner_scenes(cfg.scenes, w, cfg.envs_per_runner)]
 
 
 def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", presets=("default",)):
@@ -319,8 +405,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--batched",
         action="store_true",
-        help="each env runner steps its envs as one native batched env (diffdrive_env.vector; "
-        "roam only; runner w's envs share one scene of the 3:1 clutter:paper cycle) instead of "
+        help="each env runner steps its envs as native batched envs (diffdrive_env.vector, one "
+        "per scene among its envs; roam only; the same 3:1 clutter:paper scenes) instead of "
         "SyncVectorEnv of single envs",
     )
     group.add_argument(

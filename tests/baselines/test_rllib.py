@@ -11,7 +11,7 @@ import json
 import os
 import subprocess
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -123,6 +123,92 @@ def test_scenes_cycle_over_runners_as_in_sb3_training(monkeypatch):
             built.append(env.unwrapped.scene_name)
             env.close()
     assert built == rllib_train.scenes_trained(cfg)
+
+
+class _Ctx(dict):
+    """RLlib's EnvContext as make_env reads it: a dict with the runner's worker_index."""
+
+    def __init__(self, worker_index, **kw):
+        super().__init__(**kw)
+        self.worker_index = worker_index
+
+
+@pytest.mark.parametrize("runners,per_runner", [(2, 2), (1, 4), (3, 3)])
+def test_batched_runners_train_on_the_scenes_the_record_names(runners, per_runner):
+    """--batched: every runner's envs get the scenes the single envs would (the paper room
+    too), and scenes_trained says so; the same list as without --batched."""
+    cfg = rllib_train.RLlibConfig(env_runners=runners, envs_per_runner=per_runner, batched=True)
+    built = []
+    for worker in range(1, runners + 1):
+        ctx = _Ctx(
+            worker,
+            env_id="DiffDrive-v0",
+            scenes=list(cfg.scenes),
+            presets=["default"],
+            envs_per_runner=per_runner,
+            num_envs=per_runner,
+        )
+        venv = rllib_train.make_env(ctx)
+        inner = venv.env
+        parts = inner.parts if isinstance(inner, rllib_train.ConcatVectorEnv) else [inner]
+        for part in parts:
+            built += [part.unwrapped.scene_name] * part.num_envs
+            assert part.unwrapped.random_start == (part.unwrapped.scene_name == "paper")
+        venv.close()
+    assert built == rllib_train.scenes_trained(cfg)
+    assert built == rllib_train.scenes_trained(replace(cfg, batched=False))
+    assert "paper" in built  # every cycle here reaches the paper room
+
+
+def _assert_same(mine, theirs):
+    assert mine.keys() == theirs.keys()
+    for key, value in mine.items():
+        if isinstance(value, dict):
+            _assert_same(value, theirs[key])
+        else:
+            np.testing.assert_array_equal(value, theirs[key])
+
+
+def test_concat_vector_env_equals_its_parts_bit_for_bit():
+    """ConcatVectorEnv of a clutter and a paper batched env: observations, rewards, flags and
+    infos of env i are those of env i - lo of its own part stepped alone, over autoresets."""
+    from diffdrive_env.envs.core import env_info
+
+    def parts():
+        return [
+            gym.make_vec("DiffDrive-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                         scene="clutter", max_episode_steps=15),
+            gym.make_vec("DiffDrive-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                         scene="paper", random_start=True, max_episode_steps=15),
+        ]  # fmt: skip
+
+    whole, alone = rllib_train.ConcatVectorEnv(parts()), parts()
+    assert whole.num_envs == 3 and whole.action_space.shape == (3, 2)
+    obs, info = whole.reset(seed=40)
+    ref = [alone[0].reset(seed=40), alone[1].reset(seed=42)]
+    np.testing.assert_array_equal(obs, np.concatenate([ref[0][0], ref[1][0]]))
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(40):
+        act = rng.uniform(-1, 1, (3, 2))
+        got = whole.step(act)
+        a, b = alone[0].step(act[:2]), alone[1].step(act[2:])
+        for k in range(4):
+            np.testing.assert_array_equal(got[k], np.concatenate([a[k], b[k]]))
+        for i, (info_i, j) in enumerate([(a[4], 0), (a[4], 1), (b[4], 0)]):
+            _assert_same(env_info(got[4], i), env_info(info_i, j))
+        ended += int(np.sum(got[2] | got[3]))
+    assert ended >= 3  # the time limit ended episodes, so autoresets were compared too
+    whole.close()
+
+
+def test_concat_vector_env_refuses_other_autoreset_modes():
+    import diffdrive_env  # noqa: F401
+
+    same_step = gym.make_vec("DiffDrive-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                             autoreset_mode="SameStep")  # fmt: skip
+    with pytest.raises(ValueError, match="NEXT_STEP"):
+        rllib_train.ConcatVectorEnv([same_step, same_step])
 
 
 # -- the export, on bare RLModules (ray.rllib imported, no cluster) ------------------------------
