@@ -69,7 +69,9 @@ splits (v2):
 failures:
   a controller that raises, returns a bad action, exits, kills its worker or runs past
   --episode-timeout fails that episode (the reason is recorded) and the run goes on; a failed
-  episode counts as the worst score, so failures never improve a rank.
+  episode counts as the worst score, so failures never improve a rank. The run exits 0, unless
+  on --backend ray every episode failed for a reason outside the controllers (nodes with other
+  versions than this driver, lost Ray workers or nodes): then it exits 1 saying why.
 
 on a cluster:
   ray start --head on one machine, ray start --address=HEAD:6379 on the others, then
@@ -233,9 +235,10 @@ def bench_main(argv: list[str]) -> int:
     print(protocol_text(shown, split) if split else protocol_text(shown), flush=True)
     start = time.perf_counter()
     startup = ""
+    outside = None  # why every episode failed outside the controllers, if they all did
     try:
         if args.backend == "ray":
-            board, seconds = _run_on_ray(args, specs, protocol, split)
+            board, seconds, outside = _run_on_ray(args, specs, protocol, split)
             startup = f" (Ray start-up {seconds:.1f} s of it)"
         else:
             board = run_benchmark(
@@ -271,6 +274,9 @@ def bench_main(argv: list[str]) -> int:
             f"the test split's key is in {args.out}/{KEY_FILE_NAME}: keep it to rerun the "
             "split, publish it to let others check the run"
         )
+    if outside is not None:
+        print(f"diffdrive-bench: {outside}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -296,8 +302,9 @@ def _split(args: argparse.Namespace, parser: argparse.ArgumentParser) -> SplitKe
 
 def _run_on_ray(
     args: argparse.Namespace, specs: list[str], protocol: Protocol, split: SplitKey | None
-) -> tuple[dict, float]:
-    """The run on Ray (joined or started here); the leaderboard and Ray's start-up seconds."""
+) -> tuple[dict, float, str | None]:
+    """The run on Ray (joined or started here): the leaderboard, Ray's start-up seconds and,
+    if every episode failed for a reason outside the controllers, that reason."""
     with RayCluster(args.address, args.workers) as cluster:
         where = "started a local" if args.address is None else f"joined the {args.address}"
         print(
@@ -315,7 +322,7 @@ def _run_on_ray(
             split=split,
             track=args.track,
         )
-        return board, cluster.startup_seconds
+        return board, cluster.startup_seconds, cluster.failed_outside()
 
 
 def main(argv: list[str] | None = None) -> int:

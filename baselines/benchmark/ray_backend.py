@@ -21,8 +21,11 @@ What Ray adds, and how it is handled:
   that has not ended ``GRACE`` seconds past ``--episode-timeout`` from its start is cancelled
   with ``force=True`` (Ray kills its worker process) and fails.
 - Floating-point results of a long rollout can change in the last bits with numpy, pymunk or
-  gymnasium versions: every task reports its node's versions, and an episode from a node whose
-  versions differ from the driver's fails saying so, rather than enter the leaderboard.
+  gymnasium versions: every task checks its node's versions against the driver's, and an
+  episode on a node whose versions differ is not run and fails saying so, rather than enter the
+  leaderboard. A run in which every episode failed outside the controllers (such versions, lost
+  tasks, workers or nodes, nodes that cannot confine) exits 1 with the reason
+  (``RayCluster.failed_outside``); a controller's own failures leave it at 0.
 - Controllers are imported on the node that runs the episode: the task works in the driver's
   working directory when the node has it (one machine, a shared file system), as the local
   backend does; elsewhere the controller's module must be importable on the node.
@@ -38,6 +41,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections import Counter
 from collections.abc import Iterator
 from typing import Any
 
@@ -177,6 +181,8 @@ class RayCluster:
         self.address, self.num_cpus = address, num_cpus
         self.startup_seconds = 0.0
         self.cpus = 0.0
+        self.episodes = 0  # episodes ended by run_episodes, failed or not
+        self.outside: list[str] = []  # the reasons of those that failed outside the controller
         self._ray = import_ray()
 
     def __enter__(self) -> RayCluster:
@@ -210,6 +216,23 @@ class RayCluster:
     def __exit__(self, *exc: Any) -> None:
         self._ray.shutdown()
 
+    def failed_outside(self) -> str | None:
+        """None unless every episode run so far failed for a reason outside the controllers
+        (a node with other versions, a lost Ray task or worker, a node that cannot confine):
+        then one line saying so, with the most frequent reason."""
+        if not self.episodes or len(self.outside) < self.episodes:
+            return None
+        (reason, count), *others = Counter(self.outside).most_common()
+        more = f"; and {len(others)} other reasons" if others else ""
+        return (
+            f"every one of the {self.episodes} episodes failed outside the controllers "
+            f"({count} of them: {reason}{more}): the cluster, not the controllers, is at fault"
+        )
+
+    def _outside(self, task: EpisodeTask, reason: str) -> EpisodeResult:
+        self.outside.append(reason)
+        return failed_result(task, reason)
+
     def run_episodes(
         self,
         tasks: list[EpisodeTask],
@@ -228,7 +251,9 @@ class RayCluster:
         expected = versions()
         cwd = os.getcwd()
         options = (confined, tuple(str(w) for w in extra_writable))
-        pending = {remote.remote(task, timeout, cwd, options): i for i, task in enumerate(tasks)}
+        pending = {
+            remote.remote(task, timeout, cwd, options, expected): i for i, task in enumerate(tasks)
+        }
         started: dict[Any, float] = {}
         limit = timeout + grace
         try:
@@ -244,25 +269,30 @@ class RayCluster:
                         value = ray.get(next(gen))
                     except ray.exceptions.RayError as e:
                         del pending[gen]
-                        yield index, failed_result(tasks[index], _ray_reason(e))
+                        self.episodes += 1
+                        yield index, self._outside(tasks[index], _ray_reason(e))
                         continue
                     if value == STARTED:
                         started[gen] = time.monotonic()
                         continue
                     del pending[gen]
-                    result, node_versions = value
+                    result, node_versions, outside = value
                     if node_versions != expected:
-                        result = failed_result(
+                        result = self._outside(
                             tasks[index],
                             f"ran on a Ray node with {node_versions}, the benchmark has "
                             f"{expected}: "
                             "its numbers would not be comparable",
                         )
+                    elif outside:
+                        self.outside.append(result.reason)
+                    self.episodes += 1
                     yield index, result
                 now = time.monotonic()
                 for gen in [g for g in pending if g in started and now - started[g] > limit]:
                     ray.cancel(gen, force=True)
                     index = pending.pop(gen)
+                    self.episodes += 1
                     reason = (
                         f"its Ray task ran past {timeout:g} s (--episode-timeout) + {grace:g} s "
                         "without ending; task cancelled, its worker process killed (step unknown)"
@@ -291,13 +321,23 @@ _KEPT: list[Any] = []  # this Ray worker's controller slot, reused by its next e
 
 
 def _episode_task(
-    task: EpisodeTask, timeout: float, cwd: str, options: tuple[bool, tuple[str, ...]]
+    task: EpisodeTask,
+    timeout: float,
+    cwd: str,
+    options: tuple[bool, tuple[str, ...]],
+    expected: dict[str, str],
 ) -> Iterator[Any]:
-    """Body of one episode's Ray task: the start marker, then ``(result, versions)``;
-    ``options``: ``(confined, extra_writable)`` for ``runner.run_episodes``."""
+    """Body of one episode's Ray task: the start marker, then ``(result, versions, outside)``
+    (``outside``: the episode failed for a reason of the node's, not the controller's);
+    ``options``: ``(confined, extra_writable)`` for ``runner.run_episodes``. On a node whose
+    versions are not ``expected`` (the driver's) the episode is not run: the driver fails it."""
     yield STARTED
     from baselines.benchmark import confine, runner
     from baselines.benchmark.report import versions
+
+    if versions() != expected:
+        yield None, versions(), True
+        return
 
     if os.path.isdir(cwd) and os.getcwd() != cwd:
         os.chdir(cwd)  # controller specs resolve as on the driver (see the module docstring)
@@ -312,8 +352,9 @@ def _episode_task(
             )
         )
     except confine.ConfinementUnavailable as e:
-        result = failed_result(task, f"on its Ray node: {e}")
-    yield result, versions()
+        yield failed_result(task, f"on its Ray node: {e}"), versions(), True
+        return
+    yield result, versions(), False
 
 
 def _end_kept() -> None:

@@ -197,6 +197,45 @@ def test_on_ray_a_node_with_other_versions_fails_its_episodes_and_no_process_out
 
 
 @needs_ray
+def test_a_run_whose_every_episode_failed_on_mismatched_nodes_exits_1_saying_why(
+    tmp_path, monkeypatch, capsys
+):
+    """A driver on another gymnasium than its nodes (as one beside the RLlib venv's 1.2.2):
+    every episode fails outside the controllers, and the run exits 1 with that reason; a
+    controller whose every episode fails by its own fault still exits 0."""
+    from baselines.benchmark import report
+
+    args = ["--protocol", "v0", "--quick", "--no-progress", "--backend", "ray", "--workers", "1"]
+    args += ["--no-builtins", "--controller", f"{FAULTY}:Raises"]
+    assert main([*args, "--out", str(tmp_path / "own")]) == 0  # the controller's own failures
+    own = capsys.readouterr().err
+    assert "outside the controllers" not in own
+    real = report.versions()
+    monkeypatch.setattr(report, "versions", lambda: {**real, "gymnasium": "1.2.2"})
+    assert main([*args, "--out", str(tmp_path / "mixed")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    total = json.loads((tmp_path / "mixed" / "run.json").read_text())["episodes_total"]
+    assert err[-1].startswith(f"diffdrive-bench: every one of the {total} episodes failed ")
+    assert "'gymnasium': '1.2.2'" in err[-1] and "would not be comparable" in err[-1]
+    board = json.loads((tmp_path / "mixed" / "leaderboard.json").read_text())
+    assert board["controllers"][f"{FAULTY}:Raises"]["success_fraction"] == 0.0
+
+
+def test_only_a_run_with_every_episode_failed_outside_is_called_so(monkeypatch):
+    """failed_outside: None while any episode succeeded or failed by its controller."""
+    cluster = object.__new__(ray_backend.RayCluster)  # no Ray needed for the bookkeeping
+    cluster.episodes, cluster.outside = 0, []
+    assert cluster.failed_outside() is None  # nothing ran
+    cluster.episodes, cluster.outside = 3, ["node lost", "node lost"]
+    assert cluster.failed_outside() is None  # one episode was the controller's (or fine)
+    cluster.outside.append("versions differ")
+    assert cluster.failed_outside() == (
+        "every one of the 3 episodes failed outside the controllers (2 of them: node lost; "
+        "and 1 other reasons): the cluster, not the controllers, is at fault"
+    )
+
+
+@needs_ray
 def test_a_globally_seeded_controller_gives_the_same_bytes_on_ray_as_with_local_workers(tmp_path):
     specs = ["tests.baselines.global_rng:GlobalDraws"]
     three = replace(ONE, seeds=(0, 1, 2))  # three episodes, two CPUs: a Ray worker serves two
