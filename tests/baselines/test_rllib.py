@@ -399,7 +399,7 @@ def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, 
 
 @pytest.mark.slow
 def test_one_iteration_on_the_batched_env(ray_cluster, tmp_path):
-    """--batched: each env runner steps the native batched env (8 robots in one process)."""
+    """--batched: each env runner steps native batched envs (8 robots in one process)."""
     address = ray_cluster.get_runtime_context().gcs_address
     out = tmp_path / "batched"
     # fmt: off
@@ -413,7 +413,36 @@ def test_one_iteration_on_the_batched_env(ray_cluster, tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     record = json.loads((out / "policy.json").read_text())
     assert record["config"]["batched"] is True and record["timesteps"] == 2048
+    # the runner's 8 envs: the 3:1 cycle twice, the paper room included (4 batched envs)
+    assert record["scenes_trained"] == ["clutter", "clutter", "clutter", "paper"] * 2
     assert NumpyPolicy.load(path=out / "policy.npz").predict(np.zeros(OBS_DIM))[0].shape == (2,)
+
+
+@pytest.mark.slow
+def test_one_nav_iteration_and_its_printed_command_ranks_it_on_the_nav_track(
+    ray_cluster, tmp_path
+):
+    """--task nav: DiffDriveNav-v0's 36 observation values, and the printed benchmark command
+    ranks the policy on the nav track, every episode played."""
+    address = ray_cluster.get_runtime_context().gcs_address
+    out = tmp_path / "nav"
+    # fmt: off
+    command = [
+        sys.executable, "-m", "baselines.train", "--backend", "rllib", "--address", address,
+        "--task", "nav", "--timesteps", "2048", "--train-batch", "2048", "--minibatch", "256",
+        "--epochs", "1", "--env-runners", "1", "--out", str(out),
+    ]
+    # fmt: on
+    run = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    record = json.loads((out / "policy.json").read_text())
+    assert record["backend"] == "rllib" and record["timesteps"] == 2048
+    assert NumpyPolicy.load(path=out / "policy.npz").obs_dim == 36
+    spec = f"baselines.ppo:NumpyPolicy.load(path={(out / 'policy.npz').as_posix()!r})"
+    assert f'diffdrive-bench --track nav --controller "{spec}"' in run.stdout
+    from tests.baselines.test_train import _run_the_printed_benchmark_command
+
+    _run_the_printed_benchmark_command(run.stdout, tmp_path / "bench", "nav")
 
 
 def test_too_small_a_cluster_is_refused_not_waited_for(monkeypatch):
