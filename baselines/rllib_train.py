@@ -477,6 +477,11 @@ def start_ray(address: str | None, num_cpus: int | None, needed: int) -> bool:
             raise SystemExit(f"diffdrive-train: {e}") from None
         if address:
             ray.init(address=address)
+            try:
+                check_nodes()
+            except SystemExit:
+                ray.shutdown()
+                raise
         else:
             # "local": a cluster of our own, never one found on this machine (ray.init would
             # join that one, and refuse num_cpus there).
@@ -491,6 +496,55 @@ def start_ray(address: str | None, num_cpus: int | None, needed: int) -> bool:
             "fewer --env-runners, or more --num-cpus (a local cluster) or nodes"
         )
     return opened
+
+
+NODE_MODULES = ("torch", "ray.rllib", "diffdrive_env", "baselines")  # what an env runner imports
+
+
+def _node_report() -> tuple[str, str | None, str | None]:
+    """On a node: its address, the first of NODE_MODULES it cannot import (with the error),
+    and its gymnasium version."""
+    import importlib
+
+    import ray
+
+    ip = ray.util.get_node_ip_address()
+    for module in NODE_MODULES:
+        try:
+            importlib.import_module(module)
+        except Exception as e:  # noqa: BLE001 - any failure to import is the node's problem
+            return ip, f"importing {module} fails there with {type(e).__name__}: {e}", None
+    return ip, None, importlib.import_module("gymnasium").__version__
+
+
+def check_nodes(timeout: float = 120.0) -> None:
+    """Refuse, in one line, a joined cluster with a node whose Ray runs in an environment that
+    cannot run env runners (no rllib extra, as a node started from the ``.[ray]`` venv: RLlib
+    then fails 200 lines later with an IndexError) or that has another gymnasium than this
+    driver. One zero-CPU probe task per live node."""
+    import ray
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    probe = ray.remote(num_cpus=0, max_retries=0)(_node_report)
+    nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive")]
+    refs = [
+        probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n, soft=False)).remote()
+        for n in nodes
+    ]
+    try:
+        reports = ray.get(refs, timeout=timeout)
+    except ray.exceptions.GetTimeoutError:
+        raise SystemExit(
+            f"diffdrive-train: the cluster's nodes did not answer a probe within {timeout:g} s"
+        ) from None
+    for ip, problem, gymnasium in reports:
+        if problem is None and gymnasium != gym.__version__:
+            problem = f"it has gymnasium {gymnasium}, this driver {gym.__version__}"
+        if problem is not None:
+            raise SystemExit(
+                f"diffdrive-train: the Ray node at {ip} cannot run env runners: {problem}; "
+                "start Ray on every node from the rllib venv (.venv-rllib/bin/ray start ...)"
+            )
 
 
 def _metric(result: dict, key: str) -> float | None:

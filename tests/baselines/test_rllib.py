@@ -6,6 +6,7 @@ The tests that need ray[rllib] skip without it: it pins gymnasium 1.2.2, so it l
 venv (docs/guides/ray-cluster.md); CI runs this file there. The cluster tests join
 RAY_ADDRESS when it is set, else start a local one of 2 CPUs, no dashboard."""
 
+import contextlib
 import itertools
 import json
 import os
@@ -443,6 +444,74 @@ def test_one_nav_iteration_and_its_printed_command_ranks_it_on_the_nav_track(
     from tests.baselines.test_train import _run_the_printed_benchmark_command
 
     _run_the_printed_benchmark_command(run.stdout, tmp_path / "bench", "nav")
+
+
+@pytest.mark.slow
+def test_a_node_without_the_rllib_extra_is_named_in_one_line(tmp_path):
+    """A head whose Ray runs where ray.rllib cannot be imported (as one started from the
+    `.[ray]` venv: dm-tree missing, shadowed here by a `tree` that fails to import) is refused
+    before training, in one line naming the module, not by RLlib's IndexError."""
+    _rllib()
+    import shutil
+    import signal
+    import socket
+    import tempfile
+    import time
+
+    shadow = tmp_path / "shadow"
+    shadow.mkdir()
+    (shadow / "tree.py").write_text("raise ModuleNotFoundError(\"No module named 'tree'\")\n")
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths must be short
+    env = {**os.environ, "RAY_AUTH_MODE": "disabled", "RAY_USAGE_STATS_ENABLED": "0"}
+    head_env = {**env, "PYTHONPATH": str(shadow)}
+    # fmt: off
+    head_command = [
+        sys.executable, "-m", "ray.scripts.scripts", "start", "--head", f"--port={port}",
+        "--node-ip-address=127.0.0.1", "--include-dashboard=false", f"--temp-dir={temp}",
+        "--object-store-memory=100000000", "--num-cpus=1", "--block", "--disable-usage-stats",
+    ]
+    # fmt: on
+    with open(tmp_path / "head.log", "w") as log:
+        head = subprocess.Popen(
+            head_command, stdout=log, stderr=log, env=head_env, start_new_session=True
+        )
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            with socket.socket() as sock:
+                if sock.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert head.poll() is None, (tmp_path / "head.log").read_text()[-2000:]
+            time.sleep(1)
+        time.sleep(3)  # the raylet registers after the GCS listens
+        # fmt: off
+        command = [
+            sys.executable, "-m", "baselines.train", "--backend", "rllib",
+            "--address", f"127.0.0.1:{port}", "--env-runners", "1", "--timesteps", "2048",
+            "--train-batch", "2048", "--out", str(tmp_path / "run"),
+        ]
+        # fmt: on
+        run = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(10)
+        except subprocess.TimeoutExpired:
+            pass
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGKILL)
+        shutil.rmtree(temp, ignore_errors=True)
+    assert run.returncode != 0
+    last = run.stderr.strip().splitlines()[-1]
+    assert last.startswith("diffdrive-train: the Ray node at 127.0.0.1 cannot run env runners")
+    assert "importing ray.rllib fails there with ModuleNotFoundError: No module named 'tree'" in (
+        last
+    )
+    assert "IndexError" not in run.stderr and "Traceback" not in run.stderr
+    assert not (tmp_path / "run" / "policy.npz").exists()
 
 
 def test_too_small_a_cluster_is_refused_not_waited_for(monkeypatch):
