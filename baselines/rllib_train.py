@@ -81,6 +81,41 @@ class RLlibConfig:
         return max(1, math.ceil(timesteps / self.train_batch))
 
 
+# RLlib 2.60's messages on every run that say nothing about this one: logger name -> the start of
+# the message (each filter drops those messages only; everything else of the logger passes).
+QUIET = {
+    # PPO on the new API stack is what this trainer asks for
+    "ray.rllib.algorithms.algorithm_config": "You are running PPO on the new API stack!",
+    # RLlib's own default RLModule still builds its config the deprecated way (in the driver
+    # and in every env runner)
+    "ray._common.deprecation": "DeprecationWarning: `RLModule(config=[RLModuleConfig object])`",
+    # the system monitor of a Trainable, for GPUs this trainer does not use
+    "ray.tune.utils.util": "Install gputil for GPU system monitoring.",
+    # advice for Tune sweeps (reuse_actors), printed when a single run's set-up took > 10 s
+    "ray.tune.trainable.trainable": "Trainable.setup took ",
+}
+
+
+class _DropStart:
+    """A logging filter that drops the records whose message starts with ``start``."""
+
+    def __init__(self, start: str):
+        self.start = start
+
+    def filter(self, record: Any) -> bool:
+        return not record.getMessage().startswith(self.start)
+
+
+def quiet_rllib() -> None:
+    """Install the QUIET filters in this process (the driver, an env runner); idempotent."""
+    import logging
+
+    for name, start in QUIET.items():
+        logger = logging.getLogger(name)
+        if not any(isinstance(f, _DropStart) and f.start == start for f in logger.filters):
+            logger.addFilter(_DropStart(start))
+
+
 # -- the environment, as each env runner builds it ----------------------------------------------
 
 _ENVS_MADE = itertools.count()  # per process: which env of this runner is being built
@@ -211,6 +246,7 @@ def make_env(ctx: dict) -> gym.Env | gym.vector.VectorEnv:
     import diffdrive_env  # noqa: F401  (registers the ids in this env runner's process)
     from baselines.train_common import RandomStartPose
 
+    quiet_rllib()  # the env runner builds its RLModule after its env
     worker = int(getattr(ctx, "worker_index", 0) or 0)
     if "num_envs" in ctx:
         num_envs = int(ctx["num_envs"])
@@ -254,6 +290,7 @@ def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", pres
 
     from baselines.train_common import training_seed
 
+    quiet_rllib()
     register_env(ENV_NAME, make_env)
     env_config = {
         "env_id": env_id,
@@ -720,6 +757,7 @@ def load_algorithm(checkpoint: str | Path, address: str | None = None, num_cpus:
     path = Path(checkpoint).resolve()
     if not path.is_dir():
         raise ValueError(f"checkpoint: {str(checkpoint)!r} is not a folder (OUT/checkpoint)")
+    quiet_rllib()
     register_env(ENV_NAME, make_env)
     runners = _checkpoint_env_runners(path)
     if runners is None and num_cpus is None:

@@ -10,6 +10,7 @@ import contextlib
 import itertools
 import json
 import os
+import re
 import subprocess
 import sys
 from dataclasses import asdict, replace
@@ -210,6 +211,22 @@ def test_concat_vector_env_refuses_other_autoreset_modes():
                              autoreset_mode="SameStep")  # fmt: skip
     with pytest.raises(ValueError, match="NEXT_STEP"):
         rllib_train.ConcatVectorEnv([same_step, same_step])
+
+
+def test_quiet_rllib_drops_exactly_rllibs_every_run_messages(caplog):
+    """The filters drop the messages of QUIET (as RLlib 2.60 words them), and only those."""
+    import logging
+
+    rllib_train.quiet_rllib()
+    rllib_train.quiet_rllib()  # idempotent: one filter per logger
+    caplog.set_level(logging.INFO)
+    for name, start in rllib_train.QUIET.items():
+        logger = logging.getLogger(name)
+        assert len(logger.filters) == 1
+        logger.warning(start + " and the rest of the message")
+        logger.warning("another warning of " + name)
+    kept = [r.getMessage() for r in caplog.records]
+    assert kept == ["another warning of " + name for name in rllib_train.QUIET]
 
 
 # -- the export, on bare RLModules (ray.rllib imported, no cluster) ------------------------------
@@ -506,7 +523,8 @@ def test_a_node_without_the_rllib_extra_is_named_in_one_line(tmp_path):
         shutil.rmtree(temp, ignore_errors=True)
     assert run.returncode != 0
     last = run.stderr.strip().splitlines()[-1]
-    assert last.startswith("diffdrive-train: the Ray node at 127.0.0.1 cannot run env runners")
+    # (at the machine's address: Ray replaces 127.0.0.1 by it)
+    assert re.match(r"diffdrive-train: the Ray node at \S+ cannot run env runners: ", last), last
     assert "importing ray.rllib fails there with ModuleNotFoundError: No module named 'tree'" in (
         last
     )
