@@ -38,6 +38,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
 from diffdrive_env.cli_types import non_negative_int, positive_int
 
@@ -68,8 +69,8 @@ class RLlibConfig:
     # penalty; RLlib's defaults differ (vf_clip_param 10 would clip the value loss of most
     # samples here, where returns reach hundreds), so the SB3 choices are set explicitly.
     grad_clip: float = 0.5
-    # Each env runner steps its envs as one native batched env (diffdrive_env.vector) instead
-    # of Gymnasium's SyncVectorEnv of single envs; runner w's envs all get scenes[w - 1].
+    # Each env runner steps its envs as native batched envs (diffdrive_env.vector, one per run
+    # of equal scenes) instead of Gymnasium's SyncVectorEnv of single envs; same scenes.
     batched: bool = False
     net_arch: tuple[int, ...] = (64, 64)
     activation: str = "tanh"
@@ -78,6 +79,41 @@ class RLlibConfig:
     def iterations(self, timesteps: int) -> int:
         """Training iterations (whole train batches) that cover ``timesteps``."""
         return max(1, math.ceil(timesteps / self.train_batch))
+
+
+# RLlib 2.60's messages on every run that say nothing about this one: logger name -> the start of
+# the message (each filter drops those messages only; everything else of the logger passes).
+QUIET = {
+    # PPO on the new API stack is what this trainer asks for
+    "ray.rllib.algorithms.algorithm_config": "You are running PPO on the new API stack!",
+    # RLlib's own default RLModule still builds its config the deprecated way (in the driver
+    # and in every env runner)
+    "ray._common.deprecation": "DeprecationWarning: `RLModule(config=[RLModuleConfig object])`",
+    # the system monitor of a Trainable, for GPUs this trainer does not use
+    "ray.tune.utils.util": "Install gputil for GPU system monitoring.",
+    # advice for Tune sweeps (reuse_actors), printed when a single run's set-up took > 10 s
+    "ray.tune.trainable.trainable": "Trainable.setup took ",
+}
+
+
+class _DropStart:
+    """A logging filter that drops the records whose message starts with ``start``."""
+
+    def __init__(self, start: str):
+        self.start = start
+
+    def filter(self, record: Any) -> bool:
+        return not record.getMessage().startswith(self.start)
+
+
+def quiet_rllib() -> None:
+    """Install the QUIET filters in this process (the driver, an env runner); idempotent."""
+    import logging
+
+    for name, start in QUIET.items():
+        logger = logging.getLogger(name)
+        if not any(isinstance(f, _DropStart) and f.start == start for f in logger.filters):
+            logger.addFilter(_DropStart(start))
 
 
 # -- the environment, as each env runner builds it ----------------------------------------------
@@ -111,28 +147,123 @@ class _VectorSeedOffset(gym.vector.VectorWrapper):
         return self.env.reset(seed=seed, options=options)
 
 
+class ConcatVectorEnv(gym.vector.VectorEnv):
+    """Vector envs (NEXT_STEP autoreset, RLlib's) of the same spaces side by side as one: env
+    ``i`` of the whole is env ``i - lo`` of the part that holds it. ``reset(seed=s)`` resets
+    env ``i`` with ``s + i`` (each part with ``s`` plus its first index);
+    ``options["reset_mask"]`` is split over the parts, other options go to every part. Infos
+    are merged env by env (masks kept)."""
+
+    def __init__(self, parts: list[gym.vector.VectorEnv]):
+        if not parts:
+            raise ValueError("ConcatVectorEnv needs at least one vector env")
+        first = parts[0]
+        for part in parts[1:]:
+            same = (part.single_observation_space, part.single_action_space) == (
+                first.single_observation_space,
+                first.single_action_space,
+            )
+            if not same or part.metadata.get("autoreset_mode") != first.metadata.get(
+                "autoreset_mode"
+            ):
+                raise ValueError("ConcatVectorEnv: parts must share spaces and autoreset_mode")
+        if first.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP) != AutoresetMode.NEXT_STEP:
+            # RLlib's mode; the others' final_obs/final_info would need merging too
+            raise ValueError("ConcatVectorEnv: parts must be in autoreset_mode NEXT_STEP")
+        self.parts = list(parts)
+        self.bounds = np.cumsum([0] + [part.num_envs for part in parts]).tolist()
+        self.num_envs = self.bounds[-1]
+        self.metadata = dict(first.metadata)
+        self.single_observation_space = first.single_observation_space
+        self.single_action_space = first.single_action_space
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs
+        )
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+
+    def _merge(self, infos: list[dict]) -> dict:
+        from diffdrive_env.envs.core import env_info
+
+        merged: dict = {}
+        for k, info in enumerate(infos):
+            for i in range(self.parts[k].num_envs):
+                merged = self._add_info(merged, env_info(info, i), self.bounds[k] + i)
+        return merged
+
+    def reset(self, *, seed: Any = None, options: dict | None = None):
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        obs, infos = [], []
+        for k, part in enumerate(self.parts):
+            lo, hi = self.bounds[k], self.bounds[k + 1]
+            if isinstance(seed, (int, np.integer)):
+                part_seed: Any = int(seed) + lo
+            else:
+                part_seed = None if seed is None else list(seed[lo:hi])
+            part_options = dict(options)
+            if mask is not None:
+                part_options["reset_mask"] = np.asarray(mask[lo:hi], dtype=bool)
+            o, info = part.reset(seed=part_seed, options=part_options or None)
+            obs.append(o)
+            infos.append(info)
+        return np.concatenate(obs), self._merge(infos)
+
+    def step(self, actions):
+        actions = np.asarray(actions)
+        results = [
+            part.step(actions[self.bounds[k] : self.bounds[k + 1]])
+            for k, part in enumerate(self.parts)
+        ]
+        obs, reward, terminated, truncated, infos = zip(*results)
+        return (
+            np.concatenate(obs),
+            np.concatenate(reward),
+            np.concatenate(terminated),
+            np.concatenate(truncated),
+            self._merge(list(infos)),
+        )
+
+    def close_extras(self, **kwargs):
+        for part in self.parts:
+            part.close()
+
+
+def runner_scenes(scenes: tuple[str, ...] | list[str], worker: int, per_runner: int) -> list[str]:
+    """The scene of each env of env runner ``worker`` (0: the driver's local runner): env k of
+    runner w is env (w - 1) x n + k of the whole cycle, as the SB3 trainer assigns them."""
+    first = max(worker - 1, 0) * per_runner
+    return [scenes[(first + k) % len(scenes)] for k in range(per_runner)]
+
+
 def make_env(ctx: dict) -> gym.Env | gym.vector.VectorEnv:
     """RLlib's env creator: one DiffDrive env; ``ctx`` (RLlib's EnvContext) carries the env
     id, the scenes and presets to cycle through and the envs per runner (see train_config).
 
     With ``gym_env_vectorize_mode="vector_entry_point"`` RLlib asks for a whole vector env
-    (``ctx["num_envs"]``): the native batched env, runner w's envs all in scene w - 1 of the
-    cycle (the paper room from random starts)."""
+    (``ctx["num_envs"]``): runner w's envs get the scenes of the cycle that the single envs
+    would (runner_scenes), each run of one scene as a native batched env (the paper room from
+    random starts), the runs side by side in one ConcatVectorEnv."""
     import diffdrive_env  # noqa: F401  (registers the ids in this env runner's process)
     from baselines.train_common import RandomStartPose
 
+    quiet_rllib()  # the env runner builds its RLModule after its env
     worker = int(getattr(ctx, "worker_index", 0) or 0)
     if "num_envs" in ctx:
-        scene = ctx["scenes"][max(worker - 1, 0) % len(ctx["scenes"])]
-        venv = gym.make_vec(
-            ctx["env_id"],
-            num_envs=int(ctx["num_envs"]),
-            vectorization_mode="vector_entry_point",
-            scene=scene,
-            preset=ctx["presets"][0],
-            random_start=scene == "paper",
-        )
-        return _VectorSeedOffset(venv, worker * (int(ctx["num_envs"]) - 1))
+        num_envs = int(ctx["num_envs"])
+        scenes = runner_scenes(ctx["scenes"], worker, num_envs)
+        parts = [
+            gym.make_vec(
+                ctx["env_id"],
+                num_envs=len(list(run)),
+                vectorization_mode="vector_entry_point",
+                scene=scene,
+                preset=ctx["presets"][0],
+                random_start=scene == "paper",
+            )
+            for scene, run in itertools.groupby(scenes)
+        ]
+        venv = parts[0] if len(parts) == 1 else ConcatVectorEnv(parts)
+        return _VectorSeedOffset(venv, worker * (num_envs - 1))
     per_runner = int(ctx["envs_per_runner"])
     index = max(worker - 1, 0) * per_runner + next(_ENVS_MADE) % per_runner
     scene = ctx["scenes"][index % len(ctx["scenes"])]
@@ -145,19 +276,10 @@ def make_env(ctx: dict) -> gym.Env | gym.vector.VectorEnv:
 
 
 def scenes_trained(cfg: RLlibConfig) -> list[str]:
-    """The scene of every training env, runner by runner, as make_env assigns them."""
+    """The scene of every training env, runner by runner, as make_env assigns them (the same
+    with and without ``batched``)."""
     runners = range(1, cfg.env_runners + 1) if cfg.env_runners else [0]
-    if cfg.batched:
-        return [
-            cfg.scenes[max(w - 1, 0) % len(cfg.scenes)]
-            for w in runners
-            for _ in range(cfg.envs_per_runner)
-        ]
-    return [
-        cfg.scenes[(max(w - 1, 0) * cfg.envs_per_runner + k) % len(cfg.scenes)]
-        for w in runners
-        for k in range(cfg.envs_per_runner)
-    ]
+    return [s for w in runners for s in runner_scenes(cfg.scenes, w, cfg.envs_per_runner)]
 
 
 def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", presets=("default",)):
@@ -168,6 +290,7 @@ def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", pres
 
     from baselines.train_common import training_seed
 
+    quiet_rllib()
     register_env(ENV_NAME, make_env)
     env_config = {
         "env_id": env_id,
@@ -319,8 +442,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--batched",
         action="store_true",
-        help="each env runner steps its envs as one native batched env (diffdrive_env.vector; "
-        "roam only; runner w's envs share one scene of the 3:1 clutter:paper cycle) instead of "
+        help="each env runner steps its envs as native batched envs (diffdrive_env.vector, one "
+        "per scene among its envs; roam only; the same 3:1 clutter:paper scenes) instead of "
         "SyncVectorEnv of single envs",
     )
     group.add_argument(
@@ -391,6 +514,11 @@ def start_ray(address: str | None, num_cpus: int | None, needed: int) -> bool:
             raise SystemExit(f"diffdrive-train: {e}") from None
         if address:
             ray.init(address=address)
+            try:
+                check_nodes()
+            except SystemExit:
+                ray.shutdown()
+                raise
         else:
             # "local": a cluster of our own, never one found on this machine (ray.init would
             # join that one, and refuse num_cpus there).
@@ -405,6 +533,55 @@ def start_ray(address: str | None, num_cpus: int | None, needed: int) -> bool:
             "fewer --env-runners, or more --num-cpus (a local cluster) or nodes"
         )
     return opened
+
+
+NODE_MODULES = ("torch", "ray.rllib", "diffdrive_env", "baselines")  # what an env runner imports
+
+
+def _node_report() -> tuple[str, str | None, str | None]:
+    """On a node: its address, the first of NODE_MODULES it cannot import (with the error),
+    and its gymnasium version."""
+    import importlib
+
+    import ray
+
+    ip = ray.util.get_node_ip_address()
+    for module in NODE_MODULES:
+        try:
+            importlib.import_module(module)
+        except Exception as e:  # noqa: BLE001 - any failure to import is the node's problem
+            return ip, f"importing {module} fails there with {type(e).__name__}: {e}", None
+    return ip, None, importlib.import_module("gymnasium").__version__
+
+
+def check_nodes(timeout: float = 120.0) -> None:
+    """Refuse, in one line, a joined cluster with a node whose Ray runs in an environment that
+    cannot run env runners (no rllib extra, as a node started from the ``.[ray]`` venv: RLlib
+    then fails 200 lines later with an IndexError) or that has another gymnasium than this
+    driver. One zero-CPU probe task per live node."""
+    import ray
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    probe = ray.remote(num_cpus=0, max_retries=0)(_node_report)
+    nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive")]
+    refs = [
+        probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n, soft=False)).remote()
+        for n in nodes
+    ]
+    try:
+        reports = ray.get(refs, timeout=timeout)
+    except ray.exceptions.GetTimeoutError:
+        raise SystemExit(
+            f"diffdrive-train: the cluster's nodes did not answer a probe within {timeout:g} s"
+        ) from None
+    for ip, problem, gymnasium in reports:
+        if problem is None and gymnasium != gym.__version__:
+            problem = f"it has gymnasium {gymnasium}, this driver {gym.__version__}"
+        if problem is not None:
+            raise SystemExit(
+                f"diffdrive-train: the Ray node at {ip} cannot run env runners: {problem}; "
+                "start Ray on every node from the rllib venv (.venv-rllib/bin/ray start ...)"
+            )
 
 
 def _metric(result: dict, key: str) -> float | None:
@@ -580,6 +757,7 @@ def load_algorithm(checkpoint: str | Path, address: str | None = None, num_cpus:
     path = Path(checkpoint).resolve()
     if not path.is_dir():
         raise ValueError(f"checkpoint: {str(checkpoint)!r} is not a folder (OUT/checkpoint)")
+    quiet_rllib()
     register_env(ENV_NAME, make_env)
     runners = _checkpoint_env_runners(path)
     if runners is None and num_cpus is None:

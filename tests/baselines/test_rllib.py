@@ -6,12 +6,14 @@ The tests that need ray[rllib] skip without it: it pins gymnasium 1.2.2, so it l
 venv (docs/guides/ray-cluster.md); CI runs this file there. The cluster tests join
 RAY_ADDRESS when it is set, else start a local one of 2 CPUs, no dashboard."""
 
+import contextlib
 import itertools
 import json
 import os
+import re
 import subprocess
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -123,6 +125,108 @@ def test_scenes_cycle_over_runners_as_in_sb3_training(monkeypatch):
             built.append(env.unwrapped.scene_name)
             env.close()
     assert built == rllib_train.scenes_trained(cfg)
+
+
+class _Ctx(dict):
+    """RLlib's EnvContext as make_env reads it: a dict with the runner's worker_index."""
+
+    def __init__(self, worker_index, **kw):
+        super().__init__(**kw)
+        self.worker_index = worker_index
+
+
+@pytest.mark.parametrize("runners,per_runner", [(2, 2), (1, 4), (3, 3)])
+def test_batched_runners_train_on_the_scenes_the_record_names(runners, per_runner):
+    """--batched: every runner's envs get the scenes the single envs would (the paper room
+    too), and scenes_trained says so; the same list as without --batched."""
+    cfg = rllib_train.RLlibConfig(env_runners=runners, envs_per_runner=per_runner, batched=True)
+    built = []
+    for worker in range(1, runners + 1):
+        ctx = _Ctx(
+            worker,
+            env_id="DiffDrive-v0",
+            scenes=list(cfg.scenes),
+            presets=["default"],
+            envs_per_runner=per_runner,
+            num_envs=per_runner,
+        )
+        venv = rllib_train.make_env(ctx)
+        inner = venv.env
+        parts = inner.parts if isinstance(inner, rllib_train.ConcatVectorEnv) else [inner]
+        for part in parts:
+            built += [part.unwrapped.scene_name] * part.num_envs
+            assert part.unwrapped.random_start == (part.unwrapped.scene_name == "paper")
+        venv.close()
+    assert built == rllib_train.scenes_trained(cfg)
+    assert built == rllib_train.scenes_trained(replace(cfg, batched=False))
+    assert "paper" in built  # every cycle here reaches the paper room
+
+
+def _assert_same(mine, theirs):
+    assert mine.keys() == theirs.keys()
+    for key, value in mine.items():
+        if isinstance(value, dict):
+            _assert_same(value, theirs[key])
+        else:
+            np.testing.assert_array_equal(value, theirs[key])
+
+
+def test_concat_vector_env_equals_its_parts_bit_for_bit():
+    """ConcatVectorEnv of a clutter and a paper batched env: observations, rewards, flags and
+    infos of env i are those of env i - lo of its own part stepped alone, over autoresets."""
+    from diffdrive_env.envs.core import env_info
+
+    def parts():
+        return [
+            gym.make_vec("DiffDrive-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                         scene="clutter", max_episode_steps=15),
+            gym.make_vec("DiffDrive-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                         scene="paper", random_start=True, max_episode_steps=15),
+        ]  # fmt: skip
+
+    whole, alone = rllib_train.ConcatVectorEnv(parts()), parts()
+    assert whole.num_envs == 3 and whole.action_space.shape == (3, 2)
+    obs, info = whole.reset(seed=40)
+    ref = [alone[0].reset(seed=40), alone[1].reset(seed=42)]
+    np.testing.assert_array_equal(obs, np.concatenate([ref[0][0], ref[1][0]]))
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(40):
+        act = rng.uniform(-1, 1, (3, 2))
+        got = whole.step(act)
+        a, b = alone[0].step(act[:2]), alone[1].step(act[2:])
+        for k in range(4):
+            np.testing.assert_array_equal(got[k], np.concatenate([a[k], b[k]]))
+        for i, (info_i, j) in enumerate([(a[4], 0), (a[4], 1), (b[4], 0)]):
+            _assert_same(env_info(got[4], i), env_info(info_i, j))
+        ended += int(np.sum(got[2] | got[3]))
+    assert ended >= 3  # the time limit ended episodes, so autoresets were compared too
+    whole.close()
+
+
+def test_concat_vector_env_refuses_other_autoreset_modes():
+    import diffdrive_env  # noqa: F401
+
+    same_step = gym.make_vec("DiffDrive-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                             autoreset_mode="SameStep")  # fmt: skip
+    with pytest.raises(ValueError, match="NEXT_STEP"):
+        rllib_train.ConcatVectorEnv([same_step, same_step])
+
+
+def test_quiet_rllib_drops_exactly_rllibs_every_run_messages(caplog):
+    """The filters drop the messages of QUIET (as RLlib 2.60 words them), and only those."""
+    import logging
+
+    rllib_train.quiet_rllib()
+    rllib_train.quiet_rllib()  # idempotent: one filter per logger
+    caplog.set_level(logging.INFO)
+    for name, start in rllib_train.QUIET.items():
+        logger = logging.getLogger(name)
+        assert len(logger.filters) == 1
+        logger.warning(start + " and the rest of the message")
+        logger.warning("another warning of " + name)
+    kept = [r.getMessage() for r in caplog.records]
+    assert kept == ["another warning of " + name for name in rllib_train.QUIET]
 
 
 # -- the export, on bare RLModules (ray.rllib imported, no cluster) ------------------------------
@@ -313,7 +417,7 @@ def test_one_training_iteration_exports_a_policy_numpy_policy_runs(ray_cluster, 
 
 @pytest.mark.slow
 def test_one_iteration_on_the_batched_env(ray_cluster, tmp_path):
-    """--batched: each env runner steps the native batched env (8 robots in one process)."""
+    """--batched: each env runner steps native batched envs (8 robots in one process)."""
     address = ray_cluster.get_runtime_context().gcs_address
     out = tmp_path / "batched"
     # fmt: off
@@ -327,7 +431,105 @@ def test_one_iteration_on_the_batched_env(ray_cluster, tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     record = json.loads((out / "policy.json").read_text())
     assert record["config"]["batched"] is True and record["timesteps"] == 2048
+    # the runner's 8 envs: the 3:1 cycle twice, the paper room included (4 batched envs)
+    assert record["scenes_trained"] == ["clutter", "clutter", "clutter", "paper"] * 2
     assert NumpyPolicy.load(path=out / "policy.npz").predict(np.zeros(OBS_DIM))[0].shape == (2,)
+
+
+@pytest.mark.slow
+def test_one_nav_iteration_and_its_printed_command_ranks_it_on_the_nav_track(
+    ray_cluster, tmp_path
+):
+    """--task nav: DiffDriveNav-v0's 36 observation values, and the printed benchmark command
+    ranks the policy on the nav track, every episode played."""
+    address = ray_cluster.get_runtime_context().gcs_address
+    out = tmp_path / "nav"
+    # fmt: off
+    command = [
+        sys.executable, "-m", "baselines.train", "--backend", "rllib", "--address", address,
+        "--task", "nav", "--timesteps", "2048", "--train-batch", "2048", "--minibatch", "256",
+        "--epochs", "1", "--env-runners", "1", "--out", str(out),
+    ]
+    # fmt: on
+    run = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    record = json.loads((out / "policy.json").read_text())
+    assert record["backend"] == "rllib" and record["timesteps"] == 2048
+    assert NumpyPolicy.load(path=out / "policy.npz").obs_dim == 36
+    spec = f"baselines.ppo:NumpyPolicy.load(path={(out / 'policy.npz').as_posix()!r})"
+    assert f'diffdrive-bench --track nav --controller "{spec}"' in run.stdout
+    from tests.baselines.test_train import _run_the_printed_benchmark_command
+
+    _run_the_printed_benchmark_command(run.stdout, tmp_path / "bench", "nav")
+
+
+@pytest.mark.slow
+def test_a_node_without_the_rllib_extra_is_named_in_one_line(tmp_path):
+    """A head whose Ray runs where ray.rllib cannot be imported (as one started from the
+    `.[ray]` venv: dm-tree missing, shadowed here by a `tree` that fails to import) is refused
+    before training, in one line naming the module, not by RLlib's IndexError."""
+    _rllib()
+    import shutil
+    import signal
+    import socket
+    import tempfile
+    import time
+
+    shadow = tmp_path / "shadow"
+    shadow.mkdir()
+    (shadow / "tree.py").write_text("raise ModuleNotFoundError(\"No module named 'tree'\")\n")
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # Ray's socket paths must be short
+    env = {**os.environ, "RAY_AUTH_MODE": "disabled", "RAY_USAGE_STATS_ENABLED": "0"}
+    head_env = {**env, "PYTHONPATH": str(shadow)}
+    # fmt: off
+    head_command = [
+        sys.executable, "-m", "ray.scripts.scripts", "start", "--head", f"--port={port}",
+        "--node-ip-address=127.0.0.1", "--include-dashboard=false", f"--temp-dir={temp}",
+        "--object-store-memory=100000000", "--num-cpus=1", "--block", "--disable-usage-stats",
+    ]
+    # fmt: on
+    with open(tmp_path / "head.log", "w") as log:
+        head = subprocess.Popen(
+            head_command, stdout=log, stderr=log, env=head_env, start_new_session=True
+        )
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            with socket.socket() as sock:
+                if sock.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert head.poll() is None, (tmp_path / "head.log").read_text()[-2000:]
+            time.sleep(1)
+        time.sleep(3)  # the raylet registers after the GCS listens
+        # fmt: off
+        command = [
+            sys.executable, "-m", "baselines.train", "--backend", "rllib",
+            "--address", f"127.0.0.1:{port}", "--env-runners", "1", "--timesteps", "2048",
+            "--train-batch", "2048", "--out", str(tmp_path / "run"),
+        ]
+        # fmt: on
+        run = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(10)
+        except subprocess.TimeoutExpired:
+            pass
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGKILL)
+        shutil.rmtree(temp, ignore_errors=True)
+    assert run.returncode != 0
+    last = run.stderr.strip().splitlines()[-1]
+    # (at the machine's address: Ray replaces 127.0.0.1 by it)
+    assert re.match(r"diffdrive-train: the Ray node at \S+ cannot run env runners: ", last), last
+    assert "importing ray.rllib fails there with ModuleNotFoundError: No module named 'tree'" in (
+        last
+    )
+    assert "IndexError" not in run.stderr and "Traceback" not in run.stderr
+    assert not (tmp_path / "run" / "policy.npz").exists()
 
 
 def test_too_small_a_cluster_is_refused_not_waited_for(monkeypatch):
