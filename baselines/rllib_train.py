@@ -643,7 +643,7 @@ def _rllib_config(args: argparse.Namespace, prog: str) -> RLlibConfig:
         batched=args.batched,
     )
     if cfg.batched and args.task != "roam":
-        print(f"{prog}: --batched is for --task roam (DiffDriveNav-v0 has no batched env)")
+        print(f"{prog}: --batched is for --task roam (the RLlib nav set-up runs single envs)")
         raise SystemExit(2)
     from baselines.train_common import check_training_seeds
 
