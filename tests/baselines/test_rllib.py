@@ -213,20 +213,31 @@ def test_concat_vector_env_refuses_other_autoreset_modes():
         rllib_train.ConcatVectorEnv([same_step, same_step])
 
 
-def test_quiet_rllib_drops_exactly_rllibs_every_run_messages(caplog):
+def test_quiet_rllib_drops_exactly_rllibs_every_run_messages():
     """The filters drop the messages of QUIET (as RLlib 2.60 words them), and only those."""
     import logging
 
+    class Keep(logging.Handler):  # on each logger itself: Ray's loggers need not propagate
+        def __init__(self) -> None:
+            super().__init__(logging.INFO)
+            self.messages: list[str] = []
+
+        def emit(self, record: logging.LogRecord) -> None:
+            self.messages.append(record.getMessage())
+
     rllib_train.quiet_rllib()
     rllib_train.quiet_rllib()  # idempotent: one filter per logger
-    caplog.set_level(logging.INFO)
+    keep = Keep()
     for name, start in rllib_train.QUIET.items():
         logger = logging.getLogger(name)
         assert len(logger.filters) == 1
-        logger.warning(start + " and the rest of the message")
-        logger.warning("another warning of " + name)
-    kept = [r.getMessage() for r in caplog.records]
-    assert kept == ["another warning of " + name for name in rllib_train.QUIET]
+        logger.addHandler(keep)
+        try:
+            logger.warning(start + " and the rest of the message")
+            logger.warning("another warning of " + name)
+        finally:
+            logger.removeHandler(keep)
+    assert keep.messages == ["another warning of " + name for name in rllib_train.QUIET]
 
 
 # -- the export, on bare RLModules (ray.rllib imported, no cluster) ------------------------------
