@@ -211,12 +211,13 @@ def test_a_run_whose_every_episode_failed_on_mismatched_nodes_exits_1_saying_why
     own = capsys.readouterr().err
     assert "outside the controllers" not in own
     real = report.versions()
-    monkeypatch.setattr(report, "versions", lambda: {**real, "gymnasium": "1.2.2"})
+    other = "1.4.0" if real["gymnasium"] == "1.2.2" else "1.2.2"  # the RLlib venv runs 1.2.2
+    monkeypatch.setattr(report, "versions", lambda: {**real, "gymnasium": other})
     assert main([*args, "--out", str(tmp_path / "mixed")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     total = json.loads((tmp_path / "mixed" / "run.json").read_text())["episodes_total"]
     assert err[-1].startswith(f"diffdrive-bench: every one of the {total} episodes failed ")
-    assert "'gymnasium': '1.2.2'" in err[-1] and "would not be comparable" in err[-1]
+    assert f"'gymnasium': '{other}'" in err[-1] and "would not be comparable" in err[-1]
     board = json.loads((tmp_path / "mixed" / "leaderboard.json").read_text())
     assert board["controllers"][f"{FAULTY}:Raises"]["success_fraction"] == 0.0
 
