@@ -9,9 +9,10 @@
 navigation on 32 of DiffDriveNav-v0, half default and half realistic ones in every scene, from a
 behaviour-cloned GoToGoal (see baselines.train.nav_config for its RL stage's settings).
 Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
-so the step count is rounded up to a multiple of 2,048. The policy is evaluated every 50,000
-steps and once more at the end of training (roam: 10 episodes, clutter and paper scenes; nav:
-12, both scenes on default and realistic robots); the best evaluated model is exported (roam:
+so the step count is rounded up to a multiple of 2,048. The policy is evaluated before training,
+every 50,000 steps and once more at the end, on the same episodes every time (roam: 10 episodes,
+clutter and paper scenes; nav: 12, both scenes on default and realistic robots; all at once on
+the batched env, baselines.train_eval); the best evaluated model is exported (roam:
 by mean return; nav: by goals hit per episode, ties by return). Written into OUT:
 
   policy.npz         the numpy actor of the best evaluated model (baselines.ppo.NumpyPolicy)
@@ -19,7 +20,7 @@ by mean return; nav: by goals hit per episode, ties by return). Written into OUT
                      was exported, every evaluation, and final scores of the exported policy
                      (on seeds no training run draws)
   best_model.zip     that model for stable-baselines3; final_model.zip the last one
-  eval/evaluations.npz every evaluation's returns
+  eval/evaluations.npz every evaluation's returns and lengths (nav: and goals hit) per episode
   checkpoints/       a checkpoint every 100,000 steps (nav: and ppo_0_steps.zip, the
                      behaviour-cloned policy the RL stage starts from)
 
@@ -66,6 +67,7 @@ from baselines.train_common import (  # noqa: F401  (re-exported: train's public
     scores_line,
     training_seed,
 )
+from baselines.train_eval import MAX_EVAL_EPISODES
 
 INSTALL = 'pip install -e ".[train]"'
 
@@ -80,17 +82,19 @@ class PPOConfig:
     # One scene per training env: random clutter layouts, and the paper room from random start
     # poses (the benchmark's paper episodes start from the room's fixed start instead).
     scenes: tuple[str, ...] = ("clutter", "clutter", "clutter", "paper")
-    num_envs: int = 4
-    n_steps: int = 512  # per env and rollout: 2048 transitions per update
-    batch_size: int = 256
-    n_epochs: int = 10
+    num_envs: int = 64
+    n_steps: int = 32  # per env and rollout: 2048 transitions per update
+    # 2048 / 512 x 5 = 20 minibatch updates per rollout (version 0.3 made 80: batch 256 x 10
+    # epochs); on roam that halved PPO's update time and scored as well (docs/guides/train-ppo.md)
+    batch_size: int = 512
+    n_epochs: int = 5
     learning_rate: float = 3e-4
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     ent_coef: float = 0.0
     net_arch: list[int] = field(default_factory=lambda: [64, 64])
-    eval_freq: int = 50_000  # transitions between evaluations (and one at the end)
+    eval_freq: int = 100_000  # transitions between evaluations (and one before and at the end)
     eval_episodes: int = 10  # spread evenly over the evaluation envs (scenes x eval_presets)
     eval_presets: tuple[str, ...] = ("default",)
     # The exported model is the evaluated one with the highest mean return ("return") or the
@@ -103,12 +107,22 @@ class PPOConfig:
     # rollouts, so that the actor's first updates use advantages of a fitted value function.
     normalize_reward: bool = False
     critic_warmup_rollouts: int = 0
+    # torch's intra-op threads for the policy's passes and PPO's update: the two cores the
+    # project's figures are measured on (1 thread: about 25 % fewer steps/s, train_bench)
+    torch_threads: int = 2
 
     def __post_init__(self) -> None:
         if not self.eval_presets or not set(self.eval_presets) <= {"default", "realistic"}:
             raise ValueError(
                 f"eval_presets must be a non-empty tuple of 'default' and 'realistic', got "
                 f"{self.eval_presets!r}"
+            )
+        if isinstance(self.eval_episodes, bool) or not isinstance(self.eval_episodes, int):
+            raise ValueError(f"eval_episodes must be a whole number, got {self.eval_episodes!r}")
+        if not 1 <= self.eval_episodes <= MAX_EVAL_EPISODES:
+            raise ValueError(
+                f"eval_episodes must be in [1, {MAX_EVAL_EPISODES}] (one seed each, between "
+                f"the run's training and warm-start seeds), got {self.eval_episodes}"
             )
         if self.select_by not in SELECT_BY:
             raise ValueError(
@@ -118,6 +132,9 @@ class PPOConfig:
             raise ValueError(
                 f"normalize_reward must be True or False, got {self.normalize_reward!r}"
             )
+        threads = self.torch_threads
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"torch_threads must be a whole number >= 1, got {threads!r}")
         warmup = self.critic_warmup_rollouts
         if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
             raise ValueError(
@@ -168,7 +185,12 @@ NAV_NUM_ENVS = 32  # robots of the batched nav env (native), half default and ha
 NAV_CRITIC_WARMUP = 20  # rollouts (40,960 steps) of critic-only training before the actor moves
 # Model selection by goals hit on both robot types: the return weighs progress, contacts and
 # time as well, and the model of the best return is not always the one that reaches most goals.
-NAV_EVAL_EPISODES = 12  # 3 per scene and robot type
+NAV_EVAL_EPISODES = 40  # 10 per scene and robot type, the same 40 at every evaluation
+# The navigation RL stage keeps version 0.3's update: 80 minibatches of 256 per rollout, and an
+# evaluation every 50,000 steps.
+NAV_BATCH_SIZE = 256
+NAV_EPOCHS = 10
+NAV_EVAL_FREQ = 50_000
 
 
 def nav_config(cfg: PPOConfig) -> PPOConfig:
@@ -178,6 +200,9 @@ def nav_config(cfg: PPOConfig) -> PPOConfig:
     return replace(
         cfg,
         learning_rate=NAV_LEARNING_RATE,
+        batch_size=NAV_BATCH_SIZE,
+        n_epochs=NAV_EPOCHS,
+        eval_freq=NAV_EVAL_FREQ,
         normalize_reward=True,
         critic_warmup_rollouts=NAV_CRITIC_WARMUP,
         eval_episodes=NAV_EVAL_EPISODES,
@@ -321,7 +346,7 @@ def _timesteps(text: str) -> int:
     return value
 
 
-DEFAULT_NUM_ENVS = 16
+DEFAULT_NUM_ENVS = PPOConfig.num_envs  # roam on the batched env
 
 
 def num_envs_argument(text: str) -> int:
@@ -402,24 +427,13 @@ def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: 
 
 
 def evaluation_envs(cfg: PPOConfig, env_id: str, seed: int) -> Any:
-    """SB3's periodic evaluation envs (clutter and paper on each of ``cfg.eval_presets``' robots,
-    raw rewards), seeded 1000 x seed + 500 + i; wrapped as the training envs are when the
-    reward is normalised, as SB3's evaluation requires (their statistics are not used: neither
-    observation nor reward is normalised there)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
+    """The run's periodic evaluation episodes (``baselines.train_eval``): ``cfg.eval_episodes``
+    over clutter and paper on each of ``cfg.eval_presets``' robots, the same episodes at every
+    evaluation, seeded 1000 x seed + 500 + k."""
+    from baselines.train_eval import FixedEpisodes, evaluation_groups
 
-    wrapped = cfg.normalize_reward  # then VecMonitor records the episodes, not Monitor
-    venv = DummyVecEnv(
-        [
-            _env_factory(scene, env_id, preset, monitor=not wrapped)
-            for preset in cfg.eval_presets
-            for scene in ("clutter", "paper")
-        ]
-    )
-    venv.seed(training_seed(seed, EVAL_OFFSET))
-    if wrapped:
-        venv = VecNormalize(VecMonitor(venv), training=False, norm_obs=False, norm_reward=False)
-    return venv
+    groups = evaluation_groups(cfg.eval_presets, cfg.eval_episodes, seed)
+    return FixedEpisodes(env_id, groups)
 
 
 def make_ppo(cfg: PPOConfig, venv: Any, seed: int) -> Any:
@@ -460,8 +474,8 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         type=seed_argument,
         default=0,
         help=f"seed of the trainer and of the environments, 0 to {MAX_SEED}; sb3: training "
-        "env i resets first with seed 1000 x SEED + i, evaluation env i with 1000 x SEED + "
-        "500 + i; rllib: env i of env runner w with 1000 x SEED + w x n + i (n: "
+        "env i resets first with seed 1000 x SEED + i, evaluation episode k with 1000 x SEED + "
+        "500 + k; rllib: env i of env runner w with 1000 x SEED + w x n + i (n: "
         f"--envs-per-runner); all below {EVAL_SEED_BASE:,}, where the benchmark's evaluation "
         f"seeds start (the final scores use seeds from {FINAL_SCORE_SEEDS[0]:,})",
     )
@@ -490,9 +504,10 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
     parser.add_argument(
         "--batch-size",
         type=batch_size_argument,
-        default=cfg.batch_size,
+        default=None,
         help="sb3: PPO's minibatch, dividing the rollout of 2048 transitions; larger minibatches "
-        "make fewer, cheaper updates per rollout (10 epochs each)",
+        f"make fewer, cheaper updates per rollout (default: {cfg.batch_size} for roam, "
+        f"{NAV_BATCH_SIZE} for nav)",
     )
     parser.add_argument(
         "--vec-env",
@@ -564,79 +579,13 @@ def critic_warmup(rollouts: int) -> Any:
     return CriticWarmup()
 
 
-def _evaluation(cfg: PPOConfig, out: Path, eval_env: Any) -> Any:
-    """SB3's EvalCallback for the run, reporting above the progress bar; built here because
-    stable-baselines3 is imported lazily."""
-    from stable_baselines3.common.callbacks import EvalCallback
-    from tqdm import tqdm
-
-    class Evaluation(EvalCallback):
-        """SB3's periodic evaluation, reported above the bar, plus one of the final model; with
-        ``select_by="goals"`` it also counts the goals hit per episode and keeps the model
-        with the most as best_model.zip (SB3 keeps the one of the best return)."""
-
-        def _init_callback(self) -> None:
-            super()._init_callback()
-            self.evaluations_goals: list[float | None] = []  # None: a task without goals
-            self._episode_goals: list[int] = []
-            self.best_key = (-np.inf, -np.inf)
-
-        def _log_success_callback(self, locals_: dict, globals_: dict) -> None:
-            super()._log_success_callback(locals_, globals_)
-            if locals_["done"] and "goals_hit" in locals_["info"]:  # nav envs only
-                self._episode_goals.append(int(locals_["info"]["goals_hit"]))
-
-        def _on_step(self) -> bool:
-            before, best = len(self.evaluations_timesteps), self.best_mean_reward
-            self._episode_goals = []
-            keep_going = super()._on_step()
-            if len(self.evaluations_timesteps) > before:
-                goals = float(np.mean(self._episode_goals)) if self._episode_goals else None
-                self.evaluations_goals.append(goals)
-                if cfg.select_by == "goals":
-                    if goals is None:
-                        raise ValueError(
-                            'select_by="goals" needs evaluation envs that report goals_hit '
-                            'in info (DiffDriveNav-v0); use select_by="return"'
-                        )
-                    key = (goals, self.last_mean_reward)
-                    new_best = key > self.best_key
-                    if new_best:
-                        self.best_key = key
-                        self.model.save(out / "best_model.zip")
-                    hit = f", {goals:.2f} goals hit per episode"
-                else:
-                    new_best, hit = self.best_mean_reward > best, ""
-                tqdm.write(
-                    f"evaluation at step {self.num_timesteps:,}: mean return "
-                    f"{self.last_mean_reward:.1f}{hit} over {self.n_eval_episodes} episodes"
-                    + (", the best so far (best_model.zip)" if new_best else "")
-                )
-            return keep_going
-
-        def _on_training_end(self) -> None:
-            # The last periodic evaluation ran before the last update: evaluate the final model.
-            self.num_timesteps = self.model.num_timesteps
-            calls, self.n_calls = self.n_calls, 0  # 0 % eval_freq == 0: evaluate now
-            self._on_step()
-            self.n_calls = calls
-
-    return Evaluation(
-        eval_env,
-        n_eval_episodes=cfg.eval_episodes,
-        eval_freq=max(cfg.eval_freq // cfg.num_envs, 1),
-        log_path=str(out / "eval"),
-        best_model_save_path=str(out) if cfg.select_by == "return" else None,
-        deterministic=True,
-        verbose=0,
-    )
-
-
 def _callbacks(cfg: PPOConfig, out: Path, eval_env: Any, planned: int) -> tuple[Any, list[Any]]:
     """The evaluation callback and the list to pass to ``learn`` (progress, evaluation,
     checkpoints); built here because stable-baselines3 is imported lazily."""
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
     from tqdm import tqdm
+
+    from baselines.train_eval import evaluation_callback
 
     n_envs = cfg.num_envs
 
@@ -653,7 +602,7 @@ def _callbacks(cfg: PPOConfig, out: Path, eval_env: Any, planned: int) -> tuple[
         def _on_training_end(self) -> None:
             self.bar.close()
 
-    evaluation = _evaluation(cfg, out, eval_env)
+    evaluation = evaluation_callback(cfg, out, eval_env, tqdm.write)
     checkpoints = CheckpointCallback(
         save_freq=max(cfg.checkpoint_freq // n_envs, 1),
         save_path=str(out / "checkpoints"),
@@ -686,7 +635,7 @@ def _sb3_config(args: argparse.Namespace, prog: str) -> tuple[PPOConfig, str]:
         print(f"{prog}: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     cfg = replace(cfg, n_steps=cfg.rollout // num_envs, num_envs=num_envs)
-    return replace(cfg, batch_size=args.batch_size), vec_env
+    return replace(cfg, batch_size=args.batch_size or cfg.batch_size), vec_env
 
 
 def _export_best(evaluation: Any, out: Path, cfg: PPOConfig) -> tuple[Any, dict, str]:
@@ -748,7 +697,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
             f"training for {planned:,} steps: {args.timesteps:,} rounded up to whole rollouts "
             f"of {cfg.rollout:,}"
         )
-    torch.set_num_threads(1)
+    torch.set_num_threads(cfg.torch_threads)
     args.out.mkdir(parents=True, exist_ok=True)
     env_id = TASKS[args.task]["env_id"]
     venv = training_envs(cfg, args.task, cfg.num_envs, vec_env, args.seed)

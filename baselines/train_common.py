@@ -59,7 +59,7 @@ NAV_PRESETS = ("default", "realistic", "default", "realistic")
 # 500 + i, the navigation warm start's env i 700 + i.
 TRAIN_SEED_STRIDE = 1000
 MAX_SEED = 9_999
-EVAL_OFFSET = 500  # SB3's periodic evaluation (model selection): 2 envs (roam), 4 (nav)
+EVAL_OFFSET = 500  # the periodic evaluation's episodes (model selection), one seed each
 WARM_START_OFFSET = 700  # the navigation warm start's behaviour cloning, one env per scene
 WARM_START_DAGGER_ROUNDS = 4  # baselines.train.warm_start's refits on the clone's own states
 # The navigation warm start's envs (baselines.train.warm_start): both scenes on both robot types,

@@ -6,21 +6,22 @@
 # (--env DiffDriveNav-v0 for navigation; `--conf-file baselines.zoo` reads this file from an
 # installed package, wherever it is run.) The values are those of diffdrive-train's PPOConfig
 # (baselines/train.py), with which the shipped roam policy was trained
-# (baselines/models/ppo_diffdrive.json: diffdrive-train --timesteps 1000000 --seed 0 --vec-env
-# dummy set-up). rl_zoo3 trains on SB3's DummyVecEnv of single envs, so the set-up is
-# diffdrive-train's `--vec-env dummy` one: 4 envs x 512 steps = 2,048 transitions per rollout.
+# (baselines/models/ppo_diffdrive.json: diffdrive-train --timesteps 1000000 --seed 0).
+# diffdrive-train steps its 64 robots in one batched env; rl_zoo3 steps 64 single envs in SB3's
+# DummyVecEnv (the same episodes, more slowly): 64 envs x 32 steps = 2,048 transitions per
+# rollout.
 # Not reproduced here: diffdrive-train's scene mix (3 clutter : 1 paper room from random start
-# poses; rl_zoo3 gives every env the same env_kwargs, so all four are clutter), its evaluation
-# on seeds 1000 x SEED + 500 + i and its export to numpy (baselines.ppo.export_actor takes the
+# poses; rl_zoo3 gives every env the same env_kwargs, so all are clutter), its evaluation
+# on seeds 1000 x SEED + 500 + k and its export to numpy (baselines.ppo.export_actor takes the
 # saved model: PPO.load(".../DiffDrive-v0.zip")).
 
 DiffDrive-v0:
   policy: 'MlpPolicy'                  # PPOConfig / make_ppo: SB3's MlpPolicy (tanh)
   n_timesteps: !!float 1e6             # docs/guides/train-ppo.md: the roam command's --timesteps
-  n_envs: 4                            # PPOConfig.num_envs (the --vec-env dummy set-up)
-  n_steps: 512                         # PPOConfig.n_steps: 4 x 512 = 2,048 per rollout
-  batch_size: 256                      # PPOConfig.batch_size
-  n_epochs: 10                         # PPOConfig.n_epochs
+  n_envs: 64                           # PPOConfig.num_envs
+  n_steps: 32                          # PPOConfig.n_steps: 64 x 32 = 2,048 per rollout
+  batch_size: 512                      # PPOConfig.batch_size
+  n_epochs: 5                          # PPOConfig.n_epochs
   learning_rate: !!float 3e-4          # PPOConfig.learning_rate (constant, no schedule)
   gamma: 0.99                          # PPOConfig.gamma
   gae_lambda: 0.95                     # PPOConfig.gae_lambda
@@ -34,17 +35,17 @@ DiffDrive-v0:
 # Navigation: the same PPO values. diffdrive-train --task nav first clones the scripted
 # GoToGoal into the actor and then fine-tunes it (baselines.train.nav_config: learning rate
 # 5e-5, exploration std 0.082, the reward normalised, the critic trained alone for its first 20
-# rollouts, on 32 batched robots); rl_zoo3 has no such warm start, so this entry is
+# rollouts, minibatches of 256 for 10 epochs, on 32 batched robots); rl_zoo3 has no such warm start, so this entry is
 # plain PPO with the roam values, which learned no navigation in 1.5 M steps
 # (docs/guides/train-ppo.md): a starting point to tune, not the shipped nav policy's recipe.
-# All four envs use the default robot (diffdrive-train alternates default and realistic).
+# All envs use the default robot (diffdrive-train's nav envs are half realistic).
 DiffDriveNav-v0:
   policy: 'MlpPolicy'                  # as DiffDrive-v0
   n_timesteps: !!float 6e5             # docs/guides/train-ppo.md: the nav command's --timesteps
-  n_envs: 4                            # PPOConfig.num_envs
-  n_steps: 512                         # PPOConfig.n_steps
-  batch_size: 256                      # PPOConfig.batch_size
-  n_epochs: 10                         # PPOConfig.n_epochs
+  n_envs: 64                           # PPOConfig.num_envs
+  n_steps: 32                          # PPOConfig.n_steps
+  batch_size: 512                      # PPOConfig.batch_size
+  n_epochs: 5                          # PPOConfig.n_epochs
   learning_rate: !!float 3e-4          # PPOConfig.learning_rate (5e-5 only after the clone)
   gamma: 0.99                          # PPOConfig.gamma
   gae_lambda: 0.95                     # PPOConfig.gae_lambda

@@ -36,6 +36,7 @@ def test_final_scores_use_seeds_no_training_run_draws(monkeypatch):
     EVAL_SEED_BASE; the final scores use FINAL_SCORE_SEEDS, above it and apart from the
     benchmark's dev seeds; both tasks' final scores go through them."""
     from baselines import train_common
+    from baselines.train_eval import MAX_EVAL_EPISODES
 
     final = set(train_common.FINAL_SCORE_SEEDS)
     assert len(final) == 5 and min(final) >= train_common.EVAL_SEED_BASE
@@ -50,7 +51,8 @@ def test_final_scores_use_seeds_no_training_run_draws(monkeypatch):
                 top = train_common.training_seed(seed, envs - 1)
                 assert envs > train_common.EVAL_OFFSET or top >= train_common.EVAL_SEED_BASE
                 continue
-            fixed = [train_common.EVAL_OFFSET + 1, train_common.WARM_START_OFFSET + 3]
+            last_eval = train_common.EVAL_OFFSET + MAX_EVAL_EPISODES - 1
+            fixed = [last_eval, train_common.WARM_START_OFFSET + train_common.WARM_START_SEEDS - 1]
             highest = max(highest, *(train_common.training_seed(seed, o) for o in fixed))
             highest = max(highest, train_common.training_seed(seed, envs - 1))
         for runners, per_runner in ((0, 1), (2, 2), (15, 4), (63, 16)):
@@ -67,7 +69,7 @@ def test_final_scores_use_seeds_no_training_run_draws(monkeypatch):
     assert highest < train_common.EVAL_SEED_BASE <= min(final)
     # one run's draws never meet: training envs 0..499, evaluation 500.., the warm start 700..
     c = train_common
-    assert c.EVAL_OFFSET + 4 <= c.WARM_START_OFFSET
+    assert c.EVAL_OFFSET + MAX_EVAL_EPISODES <= c.WARM_START_OFFSET
     assert c.WARM_START_OFFSET + c.WARM_START_SEEDS <= c.TRAIN_SEED_STRIDE
     with pytest.raises(ValueError, match="at most 500 training envs"):
         c.check_training_seeds(0, 512, "--num-envs 512")
@@ -304,13 +306,13 @@ def _tiny_nav_config():
     return replace(cfg, num_envs=4, n_steps=16, batch_size=32, n_epochs=1)
 
 
-def test_nav_normalises_the_training_reward_only_and_evaluation_is_wrapped_alike():
+def test_nav_normalises_the_training_reward_only():
     """The nav set-up scales the reward the critic learns (VecNormalize, reward only): the
-    policy reads the env's raw observation, so its numpy export needs no normalisation, and
-    SB3's periodic evaluation accepts the evaluation envs beside it."""
+    policy reads the env's raw observation, so its numpy export needs no normalisation; the
+    periodic evaluation drives the raw envs (returns in the env's own reward)."""
     pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
     import gymnasium as gym
-    from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
+    from stable_baselines3.common.vec_env import VecNormalize
 
     cfg = _tiny_nav_config()
     assert cfg.normalize_reward and cfg.critic_warmup_rollouts == train.NAV_CRITIC_WARMUP
@@ -321,9 +323,11 @@ def test_nav_normalises_the_training_reward_only_and_evaluation_is_wrapped_alike
     np.testing.assert_array_equal(obs[0], raw.reset(seed=0)[0])  # env 0: clutter, default
     _, reward, _, _ = venv.step(np.zeros((4, 2), dtype=np.float32))
     assert np.isfinite(reward).all()
-    eval_env = train.evaluation_envs(cfg, "DiffDriveNav-v0", 0)
-    sync_envs_normalization(venv, eval_env)  # raises on a layering SB3 cannot sync
-    assert not eval_env.training and not eval_env.norm_reward
+    episodes = train.evaluation_envs(cfg, "DiffDriveNav-v0", 0)
+    assert episodes.num_episodes == cfg.eval_episodes
+    assert [(g.scene, g.preset) for g in episodes.groups] == [
+        (scene, preset) for preset in ("default", "realistic") for scene in ("clutter", "paper")
+    ]
 
 
 def test_critic_warmup_keeps_the_actor_fixed_while_the_critic_learns():
@@ -365,72 +369,84 @@ def test_critic_warmup_keeps_the_actor_fixed_while_the_critic_learns():
 def test_nav_exports_the_evaluated_model_with_the_most_goals_not_the_best_return(
     tmp_path, monkeypatch
 ):
-    """Model selection for navigation: the evaluation counts each episode's goals_hit from its
-    last info, and best_model.zip (and so the export) is the model of the most goals per
-    episode, ties going to the higher return, whatever its return; roam keeps SB3's return."""
+    """Model selection for navigation: each evaluation counts the goals hit per episode, and
+    best_model.zip (and so the export) is the model of the most goals per episode, ties going
+    to the higher return, whatever its return; the model before training (step 0: the clone)
+    is among the candidates; roam selects by return."""
     pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
     import torch
-    from stable_baselines3.common import callbacks as sb3_callbacks
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
 
     from baselines.ppo import NumpyPolicy
+    from baselines.train_eval import EvalResult, FixedEpisodes
 
     cfg = _tiny_nav_config()
     assert cfg.select_by == "goals" and cfg.eval_presets == ("default", "realistic")
     assert train.PPOConfig().select_by == "return"
     cfg = train.replace(cfg, eval_freq=cfg.num_envs, eval_episodes=4)  # evaluate every call
-    # (mean return, goals hit by each of the 4 episodes) of four evaluations
+    # (mean return, goals hit by each of the 4 episodes) of the step-0 and four evaluations
     planned = [
+        (50.0, [1, 1, 1, 1]),
         (100.0, [2, 2, 2, 2]),
         (150.0, [1, 1, 1, 1]),
         (90.0, [3, 1, 2, 2]),
         (80.0, [3, 3, 3, 3]),
     ]
 
-    def fake_evaluate(model, env, n_eval_episodes, callback, **kwargs):
-        mean, goals = planned[len(evaluation.evaluations_results)]
-        for g in goals:
-            callback({"done": False, "info": {"goals_hit": 0}}, {})
-            callback({"done": True, "info": {"goals_hit": g}}, {})
-        return [mean] * n_eval_episodes, [1500] * n_eval_episodes
+    done = []  # the evaluations of the current run_evaluations()
 
-    monkeypatch.setattr(sb3_callbacks, "evaluate_policy", fake_evaluate)
+    def fake_run(self, predict):
+        mean, goals = planned[len(done)]
+        done.append(mean)
+        return EvalResult(np.full(4, mean), np.full(4, 1500), np.array(goals))
+
+    monkeypatch.setattr(FixedEpisodes, "run", fake_run)
     model = train.make_ppo(cfg, train.training_envs(cfg, "nav", 4, "native", 0), seed=0)
     eval_env = train.evaluation_envs(cfg, "DiffDriveNav-v0", 0)
-    assert eval_env.num_envs == 4  # clutter and paper on each robot type
-    evaluation, _ = train._callbacks(cfg, tmp_path, eval_env, 4 * cfg.rollout)
-    from stable_baselines3.common.logger import configure
+    assert eval_env.num_episodes == 4  # clutter and paper on each robot type
 
-    model.set_logger(configure(None, []))  # what learn() would set up
-    evaluation.init_callback(model)
-    for k in range(4):
-        model.num_timesteps = 1000 * (k + 1)
-        with torch.no_grad():
-            model.policy.log_std.fill_(-float(k + 1))  # marks the model of evaluation k
-        evaluation.on_step()
-    assert evaluation.evaluations_goals == [2.0, 1.0, 2.0, 3.0]
+    def run_evaluations():
+        done.clear()
+        evaluation, _ = train._callbacks(cfg, tmp_path, eval_env, 4 * cfg.rollout)
+        model.set_logger(configure(None, []))  # what learn() would set up
+        evaluation.init_callback(model)
+        model.num_timesteps = 0
+        evaluation.on_training_start(locals(), globals())  # step 0: the model as it starts
+        for k in range(4):
+            model.num_timesteps = 1000 * (k + 1)
+            with torch.no_grad():
+                model.policy.log_std.fill_(-float(k + 1))  # marks the model of evaluation k
+            evaluation.on_step()
+        evaluation.on_training_end()  # the final model was evaluated last: not again
+        return evaluation
+
+    evaluation = run_evaluations()
+    assert evaluation.evaluations_timesteps == [0, 1000, 2000, 3000, 4000]
+    assert evaluation.evaluations_goals == [1.0, 2.0, 1.0, 2.0, 3.0]
+    saved = np.load(tmp_path / "eval" / "evaluations.npz")
+    np.testing.assert_array_equal(saved["goals"][-1], [3, 3, 3, 3])
+    np.testing.assert_array_equal(saved["timesteps"], [0, 1000, 2000, 3000, 4000])
     actor, exported, what = train._export_best(evaluation, tmp_path, cfg)
     assert exported["timesteps"] == 4000 and exported["final_model"]
     assert exported["eval_goals_hit"] == 3.0 and exported["selected_by"] == "goals"
     assert "3.00 goals hit per episode" in what
     saved = NumpyPolicy.load(path=tmp_path / train.POLICY)
     np.testing.assert_array_equal(saved.weights[0], actor.weights[0])
-    from stable_baselines3 import PPO
-
     best = PPO.load(tmp_path / "best_model.zip", device="cpu")
     assert float(best.policy.log_std.detach()[0]) == -4.0  # the last evaluation's model
 
-    planned[3] = (80.0, [2, 2, 2, 2])  # now the first evaluation wins the tie on return
-    evaluation, _ = train._callbacks(cfg, tmp_path, eval_env, 4 * cfg.rollout)
-    evaluation.init_callback(model)
-    for k in range(4):
-        model.num_timesteps = 1000 * (k + 1)
-        with torch.no_grad():
-            model.policy.log_std.fill_(-float(k + 1))
-        evaluation.on_step()
+    planned[4] = (80.0, [2, 2, 2, 2])  # now the first evaluation wins the tie on return
+    evaluation = run_evaluations()
     _, exported, _ = train._export_best(evaluation, tmp_path, cfg)
     assert exported["timesteps"] == 1000 and not exported["final_model"]
     best = PPO.load(tmp_path / "best_model.zip", device="cpu")
     assert float(best.policy.log_std.detach()[0]) == -1.0
+
+    planned[1:] = [(40.0, [0, 0, 0, 0])] * 4  # the RL stage never beats the clone: it stays
+    evaluation = run_evaluations()
+    _, exported, _ = train._export_best(evaluation, tmp_path, cfg)
+    assert exported["timesteps"] == 0 and exported["eval_goals_hit"] == 1.0
 
 
 def test_dagger_rollouts_let_the_clone_drive_and_label_each_state_with_gotogoal():
