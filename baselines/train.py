@@ -84,9 +84,9 @@ class PPOConfig:
     scenes: tuple[str, ...] = ("clutter", "clutter", "clutter", "paper")
     num_envs: int = 64
     n_steps: int = 32  # per env and rollout: 2048 transitions per update
-    # 2048 / 512 x 5 = 20 minibatch updates per rollout (version 0.3 made 80: batch 256 x 10
-    # epochs); on roam that halved PPO's update time and scored as well (docs/guides/train-ppo.md)
-    batch_size: int = 512
+    # 2048 / 1024 x 5 = 10 minibatch updates per rollout (version 0.3 made 80: batch 256 x 10
+    # epochs): a quarter of PPO's update time, and roam scored as well (docs/guides/train-ppo.md)
+    batch_size: int = 1024
     n_epochs: int = 5
     learning_rate: float = 3e-4
     gamma: float = 0.99

@@ -20,7 +20,7 @@ DiffDrive-v0:
   n_timesteps: !!float 1e6             # docs/guides/train-ppo.md: the roam command's --timesteps
   n_envs: 64                           # PPOConfig.num_envs
   n_steps: 32                          # PPOConfig.n_steps: 64 x 32 = 2,048 per rollout
-  batch_size: 512                      # PPOConfig.batch_size
+  batch_size: 1024                     # PPOConfig.batch_size
   n_epochs: 5                          # PPOConfig.n_epochs
   learning_rate: !!float 3e-4          # PPOConfig.learning_rate (constant, no schedule)
   gamma: 0.99                          # PPOConfig.gamma
@@ -44,7 +44,7 @@ DiffDriveNav-v0:
   n_timesteps: !!float 6e5             # docs/guides/train-ppo.md: the nav command's --timesteps
   n_envs: 64                           # PPOConfig.num_envs
   n_steps: 32                          # PPOConfig.n_steps
-  batch_size: 512                      # PPOConfig.batch_size
+  batch_size: 1024                     # PPOConfig.batch_size
   n_epochs: 5                          # PPOConfig.n_epochs
   learning_rate: !!float 3e-4          # PPOConfig.learning_rate (5e-5 only after the clone)
   gamma: 0.99                          # PPOConfig.gamma
