@@ -5,7 +5,7 @@
     diffdrive-train --backend rllib --env-runners 2 --timesteps 200000 --out runs/rllib
 
 (also python -m baselines.train). With sb3, both tasks train on the batched env in one process
-(baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs): roaming on 16 robots,
+(baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs): roaming on 64 robots,
 navigation on 32 of DiffDriveNav-v0, half default and half realistic ones in every scene, from a
 behaviour-cloned GoToGoal (see baselines.train.nav_config for its RL stage's settings).
 Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
@@ -68,6 +68,7 @@ from baselines.train_common import (  # noqa: F401  (re-exported: train's public
     training_seed,
 )
 from baselines.train_eval import MAX_EVAL_EPISODES
+from diffdrive_env.cli_types import positive_int
 
 INSTALL = 'pip install -e ".[train]"'
 
@@ -191,6 +192,7 @@ NAV_EVAL_EPISODES = 40  # 10 per scene and robot type, the same 40 at every eval
 NAV_BATCH_SIZE = 256
 NAV_EPOCHS = 10
 NAV_EVAL_FREQ = 50_000
+NAV_TORCH_THREADS = 1  # minibatches of 256 gain little from a second thread, and risk contention
 
 
 def nav_config(cfg: PPOConfig) -> PPOConfig:
@@ -203,6 +205,7 @@ def nav_config(cfg: PPOConfig) -> PPOConfig:
         batch_size=NAV_BATCH_SIZE,
         n_epochs=NAV_EPOCHS,
         eval_freq=NAV_EVAL_FREQ,
+        torch_threads=NAV_TORCH_THREADS,
         normalize_reward=True,
         critic_warmup_rollouts=NAV_CRITIC_WARMUP,
         eval_episodes=NAV_EVAL_EPISODES,
@@ -510,6 +513,14 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         f"{NAV_BATCH_SIZE} for nav)",
     )
     parser.add_argument(
+        "--torch-threads",
+        type=positive_int,
+        default=None,
+        help=f"sb3: torch's threads for the policy's passes and PPO's update (default: "
+        f"{cfg.torch_threads} for roam, {NAV_TORCH_THREADS} for nav); on cores that other jobs "
+        "share, use 1: threads that contend with other work can run many times slower",
+    )
+    parser.add_argument(
         "--vec-env",
         choices=["native", "dummy"],
         default=None,
@@ -635,7 +646,8 @@ def _sb3_config(args: argparse.Namespace, prog: str) -> tuple[PPOConfig, str]:
         print(f"{prog}: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     cfg = replace(cfg, n_steps=cfg.rollout // num_envs, num_envs=num_envs)
-    return replace(cfg, batch_size=args.batch_size or cfg.batch_size), vec_env
+    cfg = replace(cfg, batch_size=args.batch_size or cfg.batch_size)
+    return replace(cfg, torch_threads=args.torch_threads or cfg.torch_threads), vec_env
 
 
 def _export_best(evaluation: Any, out: Path, cfg: PPOConfig) -> tuple[Any, dict, str]:

@@ -1,14 +1,14 @@
 """PPO's training throughput (timesteps/s of ``learn``) on the batched env and on SB3's own.
 
     python -m benchmarks.train_bench [--rounds 3] [--timesteps 8192]
-    python -m benchmarks.train_bench --profile 16,256,10,1 32,512,10,1 [--rounds 3]
+    python -m benchmarks.train_bench --profile 64,1024,5,2 16,256,10,1 [--rounds 3]
 
-Same hyperparameters for all (the shipped roaming policy's: a rollout of 2,048 transitions,
-batch 256, 10 epochs, a 64x64 MLP, one torch thread), the same 3:1 clutter:paper scene mix, in
-interleaved rounds on the same machine: SB3's ``DummyVecEnv`` and ``SubprocVecEnv`` of 4 single
-envs (the set-up ``diffdrive-train --vec-env dummy`` uses, 512 steps per env per rollout) and
-the native batched env through ``baselines.sb3_vec`` with 4 and 16 robots (``diffdrive-train``'s
-default). Needs the train extra.
+Same hyperparameters for all (the shipped roaming policy's, ``PPOConfig``: a rollout of 2,048
+transitions, minibatches of 1,024 for 5 epochs, a 64x64 MLP, 2 torch threads), the same 3:1
+clutter:paper scene mix, in interleaved rounds on the same machine: SB3's ``DummyVecEnv`` and
+``SubprocVecEnv`` of 4 single envs (the set-up ``diffdrive-train --vec-env dummy`` uses, 512
+steps per env per rollout) and the native batched env through ``baselines.sb3_vec`` with 4, 16
+and 64 robots (64: ``diffdrive-train``'s default). Needs the train extra.
 
 ``--profile N,BATCH,EPOCHS,THREADS ...`` instead times ``diffdrive-train``'s roam set-up (the
 native batched env of N robots, a rollout of 2,048 transitions, minibatches of BATCH, EPOCHS
@@ -35,6 +35,7 @@ def _setups() -> dict[str, tuple[str, int]]:
         "SubprocVecEnv x4": ("subproc", 4),
         "native x4": ("native", 4),
         "native x16": ("native", 16),
+        "native x64": ("native", 64),
     }
 
 
@@ -59,8 +60,8 @@ def timesteps_per_second(kind: str, num_envs: int, timesteps: int, seed: int) ->
 
     from baselines import train
 
-    torch.set_num_threads(1)
     cfg, venv = _make(kind, num_envs, seed)
+    torch.set_num_threads(cfg.torch_threads)
     model = train.make_ppo(cfg, venv, seed)
     start = time.perf_counter()
     model.learn(total_timesteps=timesteps)
@@ -93,7 +94,7 @@ def profile_setup(text: str) -> tuple[int, int, int, int]:
         n, batch, epochs, threads = (int(part) for part in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"{text!r}: expected four integers N,BATCH,EPOCHS,THREADS, e.g. 16,256,10,1"
+            f"{text!r}: expected four integers N,BATCH,EPOCHS,THREADS, e.g. 64,1024,5,2"
         ) from None
     num_envs_argument(str(n))  # the trainer's own check of N (a multiple of 4 dividing 2048)
     if batch < 2 or 2048 % batch or epochs < 1 or threads < 1:
@@ -185,7 +186,7 @@ def main(argv: list[str] | None = None) -> None:
         type=profile_setup,
         metavar="N,BATCH,EPOCHS,THREADS",
         help="time these roam set-ups of diffdrive-train instead, split into env, rest of the "
-        "rollout and update (e.g. 16,256,10,1, the default set-up)",
+        "rollout and update (e.g. 64,1024,5,2, the default set-up)",
     )
     args = parser.parse_args(argv)
     if args.profile:

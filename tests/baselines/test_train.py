@@ -152,6 +152,32 @@ def test_batch_size_sets_the_minibatch_and_must_divide_the_rollout(capsys):
         )
 
 
+def test_each_task_has_its_own_default_update_and_torch_threads_can_be_set(capsys):
+    """Roam: 64 robots, minibatches of 1,024 for 5 epochs, evaluations every 100,000 steps;
+    nav keeps its RL stage's update (256 x 10 epochs on 32 robots, every 50,000 steps) unless
+    --batch-size says otherwise; --torch-threads overrides the 2 threads, refusing 0."""
+    parser = train.build_parser()
+    roam, _ = train._sb3_config(parser.parse_args([]), "t")
+    assert (roam.num_envs, roam.n_steps, roam.batch_size, roam.n_epochs) == (64, 32, 1024, 5)
+    assert (roam.eval_freq, roam.torch_threads) == (100_000, 2)
+    nav, _ = train._sb3_config(parser.parse_args(["--task", "nav"]), "t")
+    assert (nav.num_envs, nav.n_steps, nav.batch_size, nav.n_epochs) == (32, 64, 256, 10)
+    assert nav.eval_freq == 50_000 and nav.eval_episodes == 40 and nav.torch_threads == 1
+    nav, _ = train._sb3_config(parser.parse_args(["--task", "nav", "--batch-size", "512"]), "t")
+    assert nav.batch_size == 512
+    one, _ = train._sb3_config(parser.parse_args(["--torch-threads", "1"]), "t")
+    assert one.torch_threads == 1 and one.batch_size == 1024
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--torch-threads", "0"])
+    assert "--torch-threads" in capsys.readouterr().err
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="torch_threads"):
+            train.PPOConfig(torch_threads=bad)
+    for bad in (0, 201, 2.0):
+        with pytest.raises(ValueError, match="eval_episodes"):
+            train.PPOConfig(eval_episodes=bad)
+
+
 def test_timesteps_round_up_to_whole_rollouts():
     cfg = train.PPOConfig()
     assert cfg.rollout == 2048
