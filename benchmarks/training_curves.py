@@ -6,8 +6,8 @@ against timesteps, the mean over runs (training seeds) with the min-max spread s
 
 Each RUN_DIR is a run's ``--out`` folder. The episode return is the run's own periodic
 evaluation (``evaluations`` in ``policy.json``: the mean return of its deterministic episodes,
-10 for roam and 12 for nav, on the run's evaluation envs). The table score is computed here:
-every checkpoint of the run
+10 for roam and 40 for nav, the same episodes at every evaluation). The table score is computed
+here: every checkpoint of the run
 (``checkpoints/ppo_*_steps.zip``, and ``final_model.zip`` at the run's last step) is exported to
 numpy and run through the benchmark's protocol v2 episodes of the run's track (taken from the
 record: roam or nav; nav in the odometry frame, as its table ranks) on one robot, each episode
