@@ -236,17 +236,22 @@ def test_training_smoke(tmp_path, capsys):
     # 3000 steps run as two whole rollouts, said up front, and the bar ends at its total
     assert "training for 4,096 steps" in captured.out
     assert "4096/4096" in captured.err and "/3000" not in captured.err
-    # the final model was evaluated and exported, and the record says so
+    # the model before training and the final one were evaluated, the better exported, and
+    # the record says so
     record = json.loads((out / "policy.json").read_text())
     assert record["timesteps"] == 4096 and record["timesteps_requested"] == 3000
     assert record["task"] == "roam"
     assert record["exported"]["model"] == "best_model.zip"
-    assert record["exported"]["final_model"] is True
-    assert record["evaluations"][-1]["timesteps"] == 4096
+    evaluations = record["evaluations"]
+    assert [e["timesteps"] for e in evaluations] == [0, 4096]
+    best = max(evaluations, key=lambda e: e["mean_return"])  # the first best
+    assert record["exported"]["timesteps"] == best["timesteps"]
+    assert record["exported"]["final_model"] is (best["timesteps"] == 4096)
     assert set(record["final_scores"]) == {"paper", "clutter"}
     for name in ("policy.npz", "best_model.zip", "final_model.zip", "eval/evaluations.npz"):
         assert (out / name).is_file(), name
-    assert "exported the final model" in captured.out
+    exported = "the final model" if best["timesteps"] == 4096 else "the model of step 0"
+    assert f"exported {exported}" in captured.out
 
     policy = NumpyPolicy.load(path=out / "policy.npz")
     action, _ = policy.predict(np.full(34, 0.5, dtype=np.float32))
