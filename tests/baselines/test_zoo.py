@@ -105,8 +105,13 @@ def test_rl_zoo3_trains_each_id_with_the_file(env_id, tmp_path):
     path = _zoo_train(env_id, tmp_path)
     assert path.is_file()
     model = PPO.load(path, device="cpu")
-    assert model.num_timesteps == 4096  # two rollouts of 4 x 512
-    assert (model.n_envs, model.n_steps, model.batch_size) == (4, 512, 256)
+    cfg = PPOConfig()
+    assert model.num_timesteps == 4096  # two rollouts of 64 x 32
+    assert (
+        (model.n_envs, model.n_steps, model.batch_size, model.n_epochs)
+        == (cfg.num_envs, cfg.n_steps, cfg.batch_size, cfg.n_epochs)
+        == (64, 32, 1024, 5)
+    )
     assert model.lr_schedule(1.0) == model.lr_schedule(0.0) == 3e-4 and model.gamma == 0.99
     assert model.policy.net_arch == [64, 64]
     env = gym.make(env_id, scene="clutter")
