@@ -10,9 +10,10 @@ navigation on 32 of DiffDriveNav-v0, half default and half realistic ones in eve
 behaviour-cloned GoToGoal (see baselines.train.nav_config for its RL stage's settings).
 Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
 so the step count is rounded up to a multiple of 2,048. The policy is evaluated before training,
-every 50,000 steps and once more at the end, on the same episodes every time (roam: 10 episodes,
-clutter and paper scenes; nav: 12, both scenes on default and realistic robots; all at once on
-the batched env, baselines.train_eval); the best evaluated model is exported (roam:
+periodically and once more at the end, on the same episodes every time (roam: 10 episodes,
+clutter and paper scenes, every 100,000 steps; nav: 40, both scenes on default and realistic
+robots, every 50,000; all at once on the batched env, baselines.train_eval); the best evaluated
+model is exported (roam:
 by mean return; nav: by goals hit per episode, ties by return). Written into OUT:
 
   policy.npz         the numpy actor of the best evaluated model (baselines.ppo.NumpyPolicy)
