@@ -110,7 +110,8 @@ class PPOConfig:
     normalize_reward: bool = False
     critic_warmup_rollouts: int = 0
     # torch's intra-op threads for the policy's passes and PPO's update: the two cores the
-    # project's figures are measured on (1 thread: about 25 % fewer steps/s, train_bench)
+    # project's figures are measured on (2 threads: about 30 % more steps/s of learn than 1,
+    # train_bench --profile 64,512,10,1 64,512,10,2)
     torch_threads: int = 2
 
     def __post_init__(self) -> None:
@@ -731,6 +732,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     wall = time.perf_counter() - start
     model.save(args.out / "final_model.zip")
     actor, exported, what = _export_best(evaluation, args.out, cfg)
+    eval_env.close()
     means = [float(np.mean(r)) for r in evaluation.evaluations_results]
     steps = [int(t) for t in evaluation.evaluations_timesteps]
     goals = evaluation.evaluations_goals

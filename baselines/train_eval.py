@@ -153,8 +153,10 @@ def evaluation_callback(
             self._goals: list[list[int]] = []
             self.best_key: tuple[float, float] | None = None
             self._every = max(cfg.eval_freq // cfg.num_envs, 1)
+            self._updated = False  # an update since the last evaluation
 
         def evaluate(self) -> None:
+            self._updated = False
             result = episodes.run(lambda obs: self.model.predict(obs, deterministic=True)[0])
             goals = result.mean_goals
             if cfg.select_by == "goals" and goals is None:
@@ -200,9 +202,13 @@ def evaluation_callback(
                 self.evaluate()
             return True
 
+        def _on_rollout_end(self) -> None:  # SB3 updates the model next
+            self._updated = True
+
         def _on_training_end(self) -> None:
-            # The last periodic evaluation ran before the last update: evaluate the final model.
-            if self.evaluations_timesteps[-1] != self.model.num_timesteps:
+            # Periodic evaluations run while a rollout is collected, before its update: the
+            # final model has not been evaluated yet (even at the same step count).
+            if self._updated:
                 self.evaluate()
 
     return Evaluation()

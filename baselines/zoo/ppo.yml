@@ -7,9 +7,8 @@
 # installed package, wherever it is run.) The values are those of diffdrive-train's PPOConfig
 # (baselines/train.py), with which the shipped roam policy was trained
 # (baselines/models/ppo_diffdrive.json: diffdrive-train --timesteps 1000000 --seed 0).
-# diffdrive-train steps its 64 robots in one batched env; rl_zoo3 steps 64 single envs in SB3's
-# DummyVecEnv (the same episodes, more slowly): 64 envs x 32 steps = 2,048 transitions per
-# rollout.
+# diffdrive-train steps its 64 robots in one batched env; rl_zoo3 steps 64 single envs one by
+# one in SB3's DummyVecEnv: 64 envs x 32 steps = 2,048 transitions per rollout.
 # Not reproduced here: diffdrive-train's scene mix (3 clutter : 1 paper room from random start
 # poses; rl_zoo3 gives every env the same env_kwargs, so all are clutter), its evaluation
 # on seeds 1000 x SEED + 500 + k and its export to numpy (baselines.ppo.export_actor takes the
@@ -35,9 +34,10 @@ DiffDrive-v0:
 # Navigation: the same PPO values. diffdrive-train --task nav first clones the scripted
 # GoToGoal into the actor and then fine-tunes it (baselines.train.nav_config: learning rate
 # 5e-5, exploration std 0.082, the reward normalised, the critic trained alone for its first 20
-# rollouts, minibatches of 256 for 10 epochs, on 32 batched robots); rl_zoo3 has no such warm start, so this entry is
-# plain PPO with the roam values, which learned no navigation in 1.5 M steps
-# (docs/guides/train-ppo.md): a starting point to tune, not the shipped nav policy's recipe.
+# rollouts, minibatches of 256 for 10 epochs, on 32 batched robots); rl_zoo3 has no such
+# warm start, so this entry is plain PPO with the roam values (version 0.3's roam values, 4 x
+# 512 steps and 256 x 10 epochs, learned no navigation in 1.5 M steps: docs/guides/train-ppo.md):
+# a starting point to tune, not the shipped nav policy's recipe.
 # All envs use the default robot (diffdrive-train's nav envs are half realistic).
 DiffDriveNav-v0:
   policy: 'MlpPolicy'                  # as DiffDrive-v0

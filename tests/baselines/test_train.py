@@ -288,7 +288,7 @@ def test_navigation_training_smoke_starts_from_the_cloned_navigator(tmp_path, ca
         (scene, preset) for scene in ("clutter", "paper") for preset in ("default", "realistic")
     }
     assert record["warm_start"]["rms_error"] < 0.2
-    assert record["exported"]["selected_by"] == "goals"  # 12 episodes, both robot types
+    assert record["exported"]["selected_by"] == "goals"  # 40 episodes, both robot types
     assert all(0 <= e["goals_hit"] <= 5 for e in record["evaluations"])
     assert record["exported"]["eval_goals_hit"] == max(
         e["goals_hit"] for e in record["evaluations"]
@@ -437,7 +437,7 @@ def test_nav_exports_the_evaluated_model_with_the_most_goals_not_the_best_return
     eval_env = train.evaluation_envs(cfg, "DiffDriveNav-v0", 0)
     assert eval_env.num_episodes == 4  # clutter and paper on each robot type
 
-    def run_evaluations():
+    def run_evaluations(last_update: bool = False):
         done.clear()
         evaluation, _ = train._callbacks(cfg, tmp_path, eval_env, 4 * cfg.rollout)
         model.set_logger(configure(None, []))  # what learn() would set up
@@ -449,7 +449,11 @@ def test_nav_exports_the_evaluated_model_with_the_most_goals_not_the_best_return
             with torch.no_grad():
                 model.policy.log_std.fill_(-float(k + 1))  # marks the model of evaluation k
             evaluation.on_step()
-        evaluation.on_training_end()  # the final model was evaluated last: not again
+        if last_update:  # the rollout ends after the evaluation at step 4000, and PPO updates
+            evaluation.on_rollout_end()
+            with torch.no_grad():
+                model.policy.log_std.fill_(-5.0)
+        evaluation.on_training_end()  # evaluates only a model updated since the last evaluation
         return evaluation
 
     evaluation = run_evaluations()
@@ -473,6 +477,17 @@ def test_nav_exports_the_evaluated_model_with_the_most_goals_not_the_best_return
     assert exported["timesteps"] == 1000 and not exported["final_model"]
     best = PPO.load(tmp_path / "best_model.zip", device="cpu")
     assert float(best.policy.log_std.detach()[0]) == -1.0
+
+    # an update after the last periodic evaluation (one at the final step count, run before
+    # that update): the final model is evaluated too, at the same step count
+    planned.append((70.0, [4, 4, 4, 4]))
+    evaluation = run_evaluations(last_update=True)
+    assert evaluation.evaluations_timesteps == [0, 1000, 2000, 3000, 4000, 4000]
+    _, exported, _ = train._export_best(evaluation, tmp_path, cfg)
+    assert exported["eval_goals_hit"] == 4.0 and exported["final_model"]
+    best = PPO.load(tmp_path / "best_model.zip", device="cpu")
+    assert float(best.policy.log_std.detach()[0]) == -5.0  # the updated final model
+    planned.pop()
 
     planned[1:] = [(40.0, [0, 0, 0, 0])] * 4  # the RL stage never beats the clone: it stays
     evaluation = run_evaluations()
