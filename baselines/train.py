@@ -463,6 +463,26 @@ def make_ppo(cfg: PPOConfig, venv: Any, seed: int) -> Any:
     )
 
 
+def _add_sb3_arguments(parser: argparse.ArgumentParser, cfg: PPOConfig) -> None:
+    """The options of the sb3 backend's PPO update (``--backend sb3``)."""
+    parser.add_argument(
+        "--batch-size",
+        type=batch_size_argument,
+        default=None,
+        help="sb3: PPO's minibatch, dividing the rollout of 2048 transitions; larger minibatches "
+        f"make fewer, cheaper updates per rollout (default: {cfg.batch_size} for roam, "
+        f"{NAV_BATCH_SIZE} for nav)",
+    )
+    parser.add_argument(
+        "--torch-threads",
+        type=positive_int,
+        default=None,
+        help=f"sb3: torch's threads for the policy's passes and PPO's update (default: "
+        f"{cfg.torch_threads} for roam, {NAV_TORCH_THREADS} for nav); on cores that other jobs "
+        "share, use 1: threads that contend with other work can run many times slower",
+    )
+
+
 def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
     cfg = PPOConfig()
     parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=HelpFormatter)
@@ -506,22 +526,7 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         f"{DEFAULT_NUM_ENVS} for roam and {NAV_NUM_ENVS} for nav with --vec-env native, 4 with "
         "dummy)",
     )
-    parser.add_argument(
-        "--batch-size",
-        type=batch_size_argument,
-        default=None,
-        help="sb3: PPO's minibatch, dividing the rollout of 2048 transitions; larger minibatches "
-        f"make fewer, cheaper updates per rollout (default: {cfg.batch_size} for roam, "
-        f"{NAV_BATCH_SIZE} for nav)",
-    )
-    parser.add_argument(
-        "--torch-threads",
-        type=positive_int,
-        default=None,
-        help=f"sb3: torch's threads for the policy's passes and PPO's update (default: "
-        f"{cfg.torch_threads} for roam, {NAV_TORCH_THREADS} for nav); on cores that other jobs "
-        "share, use 1: threads that contend with other work can run many times slower",
-    )
+    _add_sb3_arguments(parser, cfg)
     parser.add_argument(
         "--vec-env",
         choices=["native", "dummy"],
