@@ -155,15 +155,13 @@ class PPOConfig:
         return math.ceil(requested / self.rollout) * self.rollout
 
 
-def _env_factory(
-    scene: str, env_id: str = "DiffDrive-v0", preset: str = "default", monitor: bool = True
-):
+def _env_factory(scene: str, env_id: str = "DiffDrive-v0", preset: str = "default"):
     from stable_baselines3.common.monitor import Monitor
 
     def make() -> gym.Env:
         env = gym.make(env_id, scene=scene, preset=preset)
         env = RandomStartPose(env) if scene == "paper" else env
-        return Monitor(env) if monitor else env
+        return Monitor(env)
 
     return make
 
