@@ -155,11 +155,13 @@ class PPOConfig:
         return math.ceil(requested / self.rollout) * self.rollout
 
 
-def _env_factory(scene: str, env_id: str = "DiffDrive-v0", preset: str = "default"):
+def _env_factory(
+    scene: str, env_id: str = "DiffDrive-v0", preset: str = "default", **env_kwargs: Any
+):
     from stable_baselines3.common.monitor import Monitor
 
     def make() -> gym.Env:
-        env = gym.make(env_id, scene=scene, preset=preset)
+        env = gym.make(env_id, scene=scene, preset=preset, **env_kwargs)
         env = RandomStartPose(env) if scene == "paper" else env
         return Monitor(env)
 
@@ -380,9 +382,19 @@ def batch_size_argument(text: str) -> int:
     return n
 
 
-def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: int) -> Any:
+def training_envs(
+    cfg: PPOConfig,
+    task: str,
+    num_envs: int,
+    vec_env: str,
+    seed: int,
+    env_kwargs: dict[str, Any] | None = None,
+) -> Any:
     """The training VecEnv: the batched env (``native``) or a DummyVecEnv of single envs, with
-    the scene mix of ``cfg.scenes`` (3 clutter : 1 paper), seeded 1000 x seed + i."""
+    the scene mix of ``cfg.scenes`` (3 clutter : 1 paper), seeded 1000 x seed + i;
+    ``env_kwargs`` go to every env's constructor (the trainer passes none: experiments change
+    the training envs' reward options with them)."""
+    env_kwargs = env_kwargs or {}
     env_id = TASKS[task]["env_id"]
     if vec_env == "native":
         from baselines.sb3_vec import VectorEnvAdapter
@@ -405,6 +417,7 @@ def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: 
                     scene=scene,
                     preset=preset,
                     random_start=random_start,
+                    **env_kwargs,
                 )
                 for scene, n, random_start, preset in groups
                 if n
@@ -416,7 +429,9 @@ def training_envs(cfg: PPOConfig, task: str, num_envs: int, vec_env: str, seed: 
         presets = NAV_PRESETS if task == "nav" else ("default",) * len(cfg.scenes)
         scenes = [cfg.scenes[i % len(cfg.scenes)] for i in range(num_envs)]
         presets = [presets[i % len(presets)] for i in range(num_envs)]
-        venv = DummyVecEnv([_env_factory(sc, env_id, p) for sc, p in zip(scenes, presets)])
+        venv = DummyVecEnv(
+            [_env_factory(sc, env_id, p, **env_kwargs) for sc, p in zip(scenes, presets)]
+        )
     venv.seed(training_seed(seed))  # env i: 1000 seed + i (SB3 adds i)
     if vec_env == "native":  # episode returns for SB3's logs, as Monitor gives single envs
         from stable_baselines3.common.vec_env import VecMonitor

@@ -7,9 +7,12 @@ Each experiment trains PPO on the batched ``DiffDriveNav-v0`` (32 robots, half d
 realistic, the trainer's envs and seeds) with one set of changes, and prints the goals hit per
 episode by the deterministic policy on ``2 x eval_seeds`` episodes per robot type (both scenes,
 seeds 20,000,000 on, which no training run draws) after every ``--eval-every`` steps, and the
-mean wheel speed on default robots as a fraction of the top speed (a crawling policy shows),
+mean wheel speed on default robots as a fraction of the top speed (a crawling policy shows)
+and the fraction of their periods in contact,
 and first the same for the policy the RL stage starts from (step 0: the clone, or PPO's initial
-policy; the critic's rollouts leave the actor as it is):
+policy; the critic's rollouts leave the actor as it is). From the first evaluation after
+training on, ``train_return`` is the mean return of the last 100 training episodes (SB3's
+episode buffer: the stochastic policy, the training envs' reward before normalisation):
 
 - E1: plain PPO with the roam hyperparameters (no clone, exploration std 1);
 - E2: E1 with SB3's VecNormalize on observation and reward;
@@ -17,7 +20,11 @@ policy; the critic's rollouts leave the actor as it is):
 - E4: the clone, std 0.22, lr 1e-4, reward normalised, critic alone for 10 rollouts;
 - E5: the clone, std 0.082, lr 5e-5, reward normalised, critic alone for 20 rollouts;
 - E6: E5 with rollouts of 8,192 steps, 5 epochs, lr 3e-5, critic alone for 10 rollouts;
-- E7: E5 from the clone refitted by DAgger (the recipe of ``diffdrive-train --task nav``).
+- E7: E5 from the clone refitted by DAgger (the recipe of ``diffdrive-train --task nav``);
+- E8: E7 trained on a reward weighted to goals and contacts (hit 50 instead of 10, contact
+  -3 a period instead of -1; the evaluation's goals hit are the same measure);
+- E9: E7 with rollouts of 16,384 steps, minibatches of 4,096, 4 epochs, critic alone for 3
+  rollouts (8 times the data per update, 16 steps of Adam instead of 80).
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -68,6 +75,10 @@ class Experiment:
     critic_rollouts: int = 0  # rollouts of critic-only training before the rest
     rollout: int = 2048  # transitions per update
     n_epochs: int = 10
+    batch_size: int = 256  # PPO's minibatch (version 0.3's, which E1 to E7 were measured with)
+    # the training envs' reward options (DiffDriveNav-v0's keywords); evaluation keeps the
+    # env's own reward, and the goals hit are the same measure either way
+    reward: tuple[tuple[str, float], ...] = ()
 
 
 EXPERIMENTS = {
@@ -98,6 +109,14 @@ EXPERIMENTS = {
         critic_rollouts=20,
     ),
 }
+# The RL stage's own variants, all from E7's clone: the training reward weighted to goals and
+# contacts (E8), and updates from 8 times the data with fewer, larger steps (E9).
+EXPERIMENTS["E8"] = replace(
+    EXPERIMENTS["E7"], reward=(("hit_reward", 50.0), ("collision_penalty", 3.0))
+)
+EXPERIMENTS["E9"] = replace(
+    EXPERIMENTS["E7"], rollout=16_384, batch_size=4096, n_epochs=4, critic_rollouts=3
+)
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -108,10 +127,11 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
         PPOConfig(),
         learning_rate=exp.learning_rate,
         n_epochs=exp.n_epochs,
+        batch_size=exp.batch_size,
         num_envs=NUM_ENVS,
         n_steps=exp.rollout // NUM_ENVS,
     )
-    venv = training_envs(cfg, "nav", NUM_ENVS, "native", seed)
+    venv = training_envs(cfg, "nav", NUM_ENVS, "native", seed, dict(exp.reward))
     if exp.normalize != "none":
         from stable_baselines3.common.vec_env import VecNormalize
 
@@ -130,9 +150,10 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
 
 def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, float]:
     """Mean goals hit per episode by the deterministic policy, per robot type (both scenes), and
-    its mean wheel speed on default robots over the top speed."""
+    on default robots its mean wheel speed over the top speed and the fraction of control
+    periods it spends in contact."""
     normalise = getattr(venv, "norm_obs", False)
-    out, speeds = {}, []
+    out, speeds, contacts = {}, [], []
     for preset in ("default", "realistic"):
         hits = []
         for scene in ("clutter", "paper"):
@@ -149,9 +170,11 @@ def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, float]:
                     done = terminated or truncated
                     if preset == "default":
                         speeds.append(float(np.abs(info["wheel_speeds"]).mean()) / top)
+                        contacts.append(bool(info["collision"]))
                 hits.append(info["goals_hit"])
         out[preset] = float(np.mean(hits))
     out["wheel_speed"] = round(float(np.mean(speeds)), 3)
+    out["contact"] = round(float(np.mean(contacts)), 4)
     return out
 
 
@@ -209,6 +232,8 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
         model.learn(chunk, reset_num_timesteps=False)
         done += chunk
         row = {"experiment": name, "steps": done, **goals_hit(model, venv, eval_seeds)}
+        returns = [e["r"] for e in model.ep_info_buffer]  # empty until an episode ends
+        row["train_return"] = round(float(np.mean(returns)), 1) if returns else None
         row["wall_s"] = round(time.perf_counter() - start)
         print(json.dumps(row), flush=True)
         history.append(row)
@@ -221,7 +246,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E7")
+    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E9")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
     parser.add_argument("--steps", type=positive_int, default=300_000, help="after the critic's")
     parser.add_argument("--eval-every", type=positive_int, default=150_000)
@@ -233,7 +258,7 @@ def main(argv: list[str] | None = None) -> None:
             for scene in ("clutter", "paper"):
                 print(json.dumps(reward_terms(policy, scene)), flush=True)
     elif not args.experiments:
-        parser.error("name experiments (E1-E7) or --reward-terms")
+        parser.error("name experiments (E1-E9) or --reward-terms")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
     if unknown:
         parser.error(f"unknown experiments {', '.join(unknown)}; allowed: {', '.join(EXPERIMENTS)}")

@@ -22,6 +22,26 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
 
     assert e["E7"] == replace(e["E5"], dagger_rounds=WARM_START_DAGGER_ROUNDS)
     assert all(e[k].dagger_rounds == 0 for k in ("E3", "E4", "E5", "E6"))
+    # every experiment of the guide's tables keeps the minibatch it was measured with (the
+    # trainer's nav minibatch), whatever the roam default becomes
+    from baselines.train import NAV_BATCH_SIZE, NAV_EPOCHS, PPOConfig
+
+    assert all(e[f"E{k}"].batch_size == NAV_BATCH_SIZE for k in range(1, 9))
+    assert e["E7"].n_epochs == NAV_EPOCHS and PPOConfig().batch_size != NAV_BATCH_SIZE
+    # E8 and E9 change E7 in one respect each: the training reward, the update's data
+    assert e["E8"] == replace(e["E7"], reward=e["E8"].reward) and e["E8"].reward
+    assert e["E9"].reward == () and e["E9"].rollout == 8 * e["E7"].rollout
+    e9_undone = replace(e["E9"], rollout=2048, batch_size=256, n_epochs=10, critic_rollouts=20)
+    assert e9_undone == e["E7"]
+
+
+def test_an_experiments_reward_options_reach_the_training_envs_only():
+    pytest.importorskip("stable_baselines3")
+    _, venv = ne.build(replace(ne.EXPERIMENTS["E1"], reward=(("hit_reward", 50.0),)), 0)
+    batched = venv.venv.vector_envs  # VecMonitor over the adapter of the batched nav envs
+    assert len(batched) == 4 and all(env.options.hit_reward == 50.0 for env in batched)
+    _, venv = ne.build(ne.EXPERIMENTS["E1"], 0)
+    assert all(env.options.hit_reward == 10.0 for env in venv.venv.vector_envs)
 
 
 @pytest.mark.slow
@@ -34,7 +54,10 @@ def test_an_experiment_trains_and_reports_goals_per_robot_type(capsys):
     row = json.loads(rows[-1])
     assert row["experiment"] == "E5" and row["steps"] == 2048
     assert 0 <= row["default"] <= 5 and 0 <= row["realistic"] <= 5
-    assert 0 < row["wheel_speed"] <= 1.02
+    assert 0 < row["wheel_speed"] <= 1.02 and 0 <= row["contact"] <= 1
+    # E5's critic rollouts (40,960 steps, 1,280 a robot) end episodes: the clone finishes its
+    # goals in fewer periods than that
+    assert isinstance(row["train_return"], float)
 
 
 def test_reward_terms_show_why_the_initial_policy_learns_to_crawl():
