@@ -95,6 +95,9 @@ class PPOConfig:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     ent_coef: float = 0.0
+    # SB3's early stop of an update's epochs once the approximate KL to the rollout's policy
+    # exceeds 1.5 x target_kl (None: every epoch runs)
+    target_kl: float | None = None
     net_arch: list[int] = field(default_factory=lambda: [64, 64])
     eval_freq: int = 100_000  # transitions between evaluations (and one before and at the end)
     eval_episodes: int = 10  # spread evenly over the evaluation envs (scenes x eval_presets)
@@ -469,6 +472,7 @@ def make_ppo(cfg: PPOConfig, venv: Any, seed: int) -> Any:
         gae_lambda=cfg.gae_lambda,
         clip_range=cfg.clip_range,
         ent_coef=cfg.ent_coef,
+        target_kl=cfg.target_kl,
         policy_kwargs={"net_arch": list(cfg.net_arch)},
         seed=seed,
         device="cpu",

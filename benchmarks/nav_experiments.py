@@ -24,7 +24,9 @@ episode buffer: the stochastic policy, the training envs' reward before normalis
 - E8: E7 trained on a reward weighted to goals and contacts (hit 50 instead of 10, contact
   -3 a period instead of -1; the evaluation's goals hit are the same measure);
 - E9: E7 with rollouts of 16,384 steps, minibatches of 4,096, 4 epochs, critic alone for 3
-  rollouts (8 times the data per update, 16 steps of Adam instead of 80).
+  rollouts (8 times the data per update, 16 steps of Adam instead of 80);
+- E10, E11: E7 and E9 with SB3's ``target_kl`` 0.01 (an update stops its epochs once the
+  approximate KL to the rollout's policy passes 0.015).
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -79,6 +81,7 @@ class Experiment:
     # the training envs' reward options (DiffDriveNav-v0's keywords); evaluation keeps the
     # env's own reward, and the goals hit are the same measure either way
     reward: tuple[tuple[str, float], ...] = ()
+    target_kl: float | None = None  # PPO's early stop of an update (SB3's target_kl)
 
 
 EXPERIMENTS = {
@@ -117,6 +120,9 @@ EXPERIMENTS["E8"] = replace(
 EXPERIMENTS["E9"] = replace(
     EXPERIMENTS["E7"], rollout=16_384, batch_size=4096, n_epochs=4, critic_rollouts=3
 )
+# A trust region for the narrow policy: with std 0.082 a small shift of the mean is a large KL
+EXPERIMENTS["E10"] = replace(EXPERIMENTS["E7"], target_kl=0.01)
+EXPERIMENTS["E11"] = replace(EXPERIMENTS["E9"], target_kl=0.01)
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -128,6 +134,7 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
         learning_rate=exp.learning_rate,
         n_epochs=exp.n_epochs,
         batch_size=exp.batch_size,
+        target_kl=exp.target_kl,
         num_envs=NUM_ENVS,
         n_steps=exp.rollout // NUM_ENVS,
     )
@@ -246,7 +253,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E9")
+    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E11")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
     parser.add_argument("--steps", type=positive_int, default=300_000, help="after the critic's")
     parser.add_argument("--eval-every", type=positive_int, default=150_000)
@@ -258,7 +265,7 @@ def main(argv: list[str] | None = None) -> None:
             for scene in ("clutter", "paper"):
                 print(json.dumps(reward_terms(policy, scene)), flush=True)
     elif not args.experiments:
-        parser.error("name experiments (E1-E9) or --reward-terms")
+        parser.error("name experiments (E1-E11) or --reward-terms")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
     if unknown:
         parser.error(f"unknown experiments {', '.join(unknown)}; allowed: {', '.join(EXPERIMENTS)}")

@@ -26,13 +26,15 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     # trainer's nav minibatch), whatever the roam default becomes
     from baselines.train import NAV_BATCH_SIZE, NAV_EPOCHS, PPOConfig
 
-    assert all(e[f"E{k}"].batch_size == NAV_BATCH_SIZE for k in range(1, 9))
+    assert all(e[f"E{k}"].batch_size == NAV_BATCH_SIZE for k in (1, 2, 3, 4, 5, 6, 7, 8, 10))
     assert e["E7"].n_epochs == NAV_EPOCHS and PPOConfig().batch_size != NAV_BATCH_SIZE
     # E8 and E9 change E7 in one respect each: the training reward, the update's data
     assert e["E8"] == replace(e["E7"], reward=e["E8"].reward) and e["E8"].reward
     assert e["E9"].reward == () and e["E9"].rollout == 8 * e["E7"].rollout
     e9_undone = replace(e["E9"], rollout=2048, batch_size=256, n_epochs=10, critic_rollouts=20)
     assert e9_undone == e["E7"]
+    assert e["E10"] == replace(e["E7"], target_kl=0.01) and e["E7"].target_kl is None
+    assert e["E11"] == replace(e["E9"], target_kl=0.01)
 
 
 def test_an_experiments_reward_options_reach_the_training_envs_only():
@@ -68,3 +70,10 @@ def test_reward_terms_show_why_the_initial_policy_learns_to_crawl():
     assert drive["goals_hit"] == 5 and drive["progress"][0] > 0.1
     assert jitter["goals_hit"] == 0 and abs(jitter["progress"][0]) < 0.01
     assert jitter["collision"][0] < drive["collision"][0] - 0.005
+
+
+def test_target_kl_reaches_ppo():
+    pytest.importorskip("stable_baselines3")
+    model, _ = ne.build(replace(ne.EXPERIMENTS["E1"], target_kl=0.01), 0)
+    assert model.target_kl == 0.01
+    assert ne.build(ne.EXPERIMENTS["E1"], 0)[0].target_kl is None
