@@ -138,6 +138,11 @@ class PPOConfig:
             raise ValueError(
                 f"normalize_reward must be True or False, got {self.normalize_reward!r}"
             )
+        kl = self.target_kl
+        if kl is not None and (
+            isinstance(kl, bool) or not isinstance(kl, (int, float)) or not 0 < kl < math.inf
+        ):
+            raise ValueError(f"target_kl must be None or a number > 0, got {kl!r}")
         threads = self.torch_threads
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"torch_threads must be a whole number >= 1, got {threads!r}")

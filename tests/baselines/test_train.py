@@ -321,7 +321,16 @@ def _run_the_printed_benchmark_command(printed: str, out: Path, track: str) -> N
 
 @pytest.mark.parametrize(
     "field, value",
-    [("normalize_reward", 1), ("critic_warmup_rollouts", -1), ("critic_warmup_rollouts", 2.0)],
+    [
+        ("normalize_reward", 1),
+        ("critic_warmup_rollouts", -1),
+        ("critic_warmup_rollouts", 2.0),
+        ("target_kl", 0.0),
+        ("target_kl", -0.01),
+        ("target_kl", float("nan")),
+        ("target_kl", True),
+        ("target_kl", "0.01"),
+    ],
 )
 def test_ppo_config_refuses_bad_training_side_settings(field, value):
     from dataclasses import replace
