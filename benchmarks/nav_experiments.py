@@ -12,7 +12,9 @@ and the fraction of their periods in contact,
 and first the same for the policy the RL stage starts from (step 0: the clone, or PPO's initial
 policy; the critic's rollouts leave the actor as it is). From the first evaluation after
 training on, ``train_return`` is the mean return of the last 100 training episodes (SB3's
-episode buffer: the stochastic policy, the training envs' reward before normalisation):
+episode buffer: the stochastic policy, the training envs' reward before normalisation).
+``steps`` sums the requested chunks of ``--eval-every``; PPO runs each in whole rollouts, so
+``rl_timesteps`` (the steps the RL stage ran) is a little more:
 
 - E1: plain PPO with the roam hyperparameters (no clone, exploration std 1);
 - E2: E1 with SB3's VecNormalize on observation and reward;
@@ -230,7 +232,7 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
         model.learn(exp.critic_rollouts * exp.rollout, reset_num_timesteps=False)
         for parameter in actor:
             parameter.requires_grad_(True)
-    start, done = time.perf_counter(), 0
+    start, done, first = time.perf_counter(), 0, model.num_timesteps
     row = {"experiment": name, "steps": 0, **goals_hit(model, venv, eval_seeds), "wall_s": 0}
     print(json.dumps(row), flush=True)
     history = [row]
@@ -239,6 +241,7 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
         model.learn(chunk, reset_num_timesteps=False)
         done += chunk
         row = {"experiment": name, "steps": done, **goals_hit(model, venv, eval_seeds)}
+        row["rl_timesteps"] = model.num_timesteps - first  # each chunk ran in whole rollouts
         returns = [e["r"] for e in model.ep_info_buffer]  # empty until an episode ends
         row["train_return"] = round(float(np.mean(returns)), 1) if returns else None
         row["wall_s"] = round(time.perf_counter() - start)

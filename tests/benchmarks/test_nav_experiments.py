@@ -54,7 +54,7 @@ def test_an_experiment_trains_and_reports_goals_per_robot_type(capsys):
     import json
 
     row = json.loads(rows[-1])
-    assert row["experiment"] == "E5" and row["steps"] == 2048
+    assert row["experiment"] == "E5" and row["steps"] == row["rl_timesteps"] == 2048
     assert 0 <= row["default"] <= 5 and 0 <= row["realistic"] <= 5
     assert 0 < row["wheel_speed"] <= 1.02 and 0 <= row["contact"] <= 1
     # E5's critic rollouts (40,960 steps, 1,280 a robot) end episodes: the clone finishes its
