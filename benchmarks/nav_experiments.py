@@ -13,10 +13,11 @@ and first the same for the policy the RL stage starts from (step 0: the clone, o
 policy; the critic's rollouts leave the actor as it is). From the first evaluation after
 training on, ``train_return`` is the mean return of the last 100 training episodes (SB3's
 episode buffer: the stochastic policy, the training envs' reward before normalisation).
-``steps`` sums the requested chunks of ``--eval-every``; PPO runs each in whole rollouts, so
-``rl_timesteps`` (the steps the RL stage ran) is a little more:
+``steps`` sums the requested chunks of ``--eval-every``; PPO rounds each chunk up to whole
+rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 
-- E1: plain PPO with the roam hyperparameters (no clone, exploration std 1);
+- E1: plain PPO with version 0.3's roam hyperparameters (minibatches of 256, 10 epochs; no
+  clone, exploration std 1);
 - E2: E1 with SB3's VecNormalize on observation and reward;
 - E3: the clone of GoToGoal fine-tuned at std 0.22, lr 5e-5 (version 0.3's recipe);
 - E4: the clone, std 0.22, lr 1e-4, reward normalised, critic alone for 10 rollouts;
@@ -69,7 +70,8 @@ FIRST_SEED = FINAL_SCORE_SEEDS.start  # 20,000,000: diffdrive-train's final-scor
 
 @dataclass(frozen=True)
 class Experiment:
-    """One experiment's changes to the roam hyperparameters."""
+    """One experiment's changes to version 0.3's roam hyperparameters (PPOConfig's, with
+    minibatches of 256 for 10 epochs)."""
 
     learning_rate: float = 3e-4
     log_std: float | None = None  # the exploration's log std (None: SB3's 0, std 1)

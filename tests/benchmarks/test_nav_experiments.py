@@ -24,12 +24,12 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     assert all(e[k].dagger_rounds == 0 for k in ("E3", "E4", "E5", "E6"))
     # every experiment of the guide's tables keeps the minibatch it was measured with (the
     # trainer's nav minibatch), whatever the roam default becomes
-    from baselines.train import NAV_BATCH_SIZE, NAV_EPOCHS, PPOConfig
+    from baselines.train import NAV_EPOCHS
 
-    assert all(e[f"E{k}"].batch_size == NAV_BATCH_SIZE for k in (1, 2, 3, 4, 5, 6, 7, 8, 10))
-    assert e["E7"].n_epochs == NAV_EPOCHS and PPOConfig().batch_size != NAV_BATCH_SIZE
+    assert all(e[f"E{k}"].batch_size == 256 for k in (1, 2, 3, 4, 5, 6, 7, 8, 10))
+    assert e["E7"].n_epochs == NAV_EPOCHS == 10
     # E8 and E9 change E7 in one respect each: the training reward, the update's data
-    assert e["E8"] == replace(e["E7"], reward=e["E8"].reward) and e["E8"].reward
+    assert e["E8"] == replace(e["E7"], reward=(("hit_reward", 50.0), ("collision_penalty", 3.0)))
     assert e["E9"].reward == () and e["E9"].rollout == 8 * e["E7"].rollout
     e9_undone = replace(e["E9"], rollout=2048, batch_size=256, n_epochs=10, critic_rollouts=20)
     assert e9_undone == e["E7"]
@@ -37,13 +37,21 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     assert e["E11"] == replace(e["E9"], target_kl=0.01)
 
 
-def test_an_experiments_reward_options_reach_the_training_envs_only():
+def test_an_experiments_reward_options_reach_the_training_envs():
     pytest.importorskip("stable_baselines3")
-    _, venv = ne.build(replace(ne.EXPERIMENTS["E1"], reward=(("hit_reward", 50.0),)), 0)
+    _, venv = ne.build(replace(ne.EXPERIMENTS["E1"], reward=ne.EXPERIMENTS["E8"].reward), 0)
     batched = venv.venv.vector_envs  # VecMonitor over the adapter of the batched nav envs
-    assert len(batched) == 4 and all(env.options.hit_reward == 50.0 for env in batched)
+    assert len(batched) == 4
+    for env in batched:  # a task option and a reward option
+        assert env.options.hit_reward == 50.0 and env.config.reward.collision_penalty == 3.0
     _, venv = ne.build(ne.EXPERIMENTS["E1"], 0)
-    assert all(env.options.hit_reward == 10.0 for env in venv.venv.vector_envs)
+    for env in venv.venv.vector_envs:
+        assert env.options.hit_reward == 10.0 and env.config.reward.collision_penalty == 1.0
+    # the DummyVecEnv of single envs takes them too
+    from baselines.train import PPOConfig, training_envs
+
+    dummy = training_envs(PPOConfig(), "nav", 4, "dummy", 0, {"collision_penalty": 3.0})
+    assert all(env.unwrapped.config.reward.collision_penalty == 3.0 for env in dummy.envs)
 
 
 @pytest.mark.slow
