@@ -61,6 +61,17 @@ class Hangs:
         time.sleep(100)
 
 
+class Slow:
+    """Drives straight, 5 ms a decision: a benchmark run with it lasts long enough to be
+    interrupted halfway, however fast the machine runs the other controllers."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        import time
+
+        time.sleep(0.005)
+        return np.array([0.5, 0.5], dtype=np.float32), state
+
+
 class ResetRaises:
     def reset(self, seed):
         raise RuntimeError("cannot home the wheels")

@@ -41,7 +41,9 @@ def test_an_interrupted_rerun_keeps_the_earlier_complete_leaderboard(complete_ru
     assert json.loads(before["run.json"])["status"] == "complete"
     partial = out.with_name(out.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)  # the other signal's partial results
-    run = _bench(out)  # all three builtins: long enough to be stopped halfway
+    # all three builtins and a controller slow enough that the run is still going when the
+    # signal comes (the builtins alone can finish between two polls of the log)
+    run = _bench(out, "--controller", "tests.baselines.faulty_controllers:Slow")
     log = partial / "episodes.jsonl"
     deadline = time.monotonic() + 300
     while not (log.exists() and log.read_text().count("\n") >= 2):
