@@ -16,6 +16,13 @@ ROOT = Path(__file__).parents[2]
 COMMAND = [sys.executable, "-m", "baselines.benchmark", "--protocol", "v0", "--quick"]
 
 
+def _default_sigint() -> None:
+    # A job started in the background by a non-interactive shell (as CI may start the suite)
+    # inherits SIGINT ignored, and so would the benchmark: give it the default, as a command
+    # run in a terminal has, so that Ctrl-C's signal reaches it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _bench(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
         [*COMMAND, "--no-progress", "--out", str(out), *extra],
@@ -23,6 +30,7 @@ def _bench(out: Path, *extra: str) -> subprocess.Popen:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_default_sigint,
     )
 
 
