@@ -69,6 +69,7 @@ from baselines.train_common import (  # noqa: F401  (re-exported: train's public
     training_seed,
 )
 from baselines.train_eval import MAX_EVAL_EPISODES
+from deduction.checks import real_number
 from diffdrive_env.cli_types import positive_int
 
 INSTALL = 'pip install -e ".[train]"'
@@ -138,11 +139,11 @@ class PPOConfig:
             raise ValueError(
                 f"normalize_reward must be True or False, got {self.normalize_reward!r}"
             )
-        kl = self.target_kl
-        if kl is not None and (
-            isinstance(kl, bool) or not isinstance(kl, (int, float)) or not 0 < kl < math.inf
-        ):
-            raise ValueError(f"target_kl must be None or a number > 0, got {kl!r}")
+        if self.target_kl is not None:
+            kl = real_number(self.target_kl, "target_kl")  # the project's one numeric check
+            if kl <= 0:
+                raise ValueError(f"target_kl must be None or a number > 0, got {kl!r}")
+            object.__setattr__(self, "target_kl", kl)
         threads = self.torch_threads
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"torch_threads must be a whole number >= 1, got {threads!r}")

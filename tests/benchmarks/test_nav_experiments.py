@@ -22,8 +22,8 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
 
     assert e["E7"] == replace(e["E5"], dagger_rounds=WARM_START_DAGGER_ROUNDS)
     assert all(e[k].dagger_rounds == 0 for k in ("E3", "E4", "E5", "E6"))
-    # every experiment of the guide's tables keeps the minibatch it was measured with (the
-    # trainer's nav minibatch), whatever the roam default becomes
+    # every experiment of the guide's tables keeps the minibatch it was measured with
+    # (version 0.3's 256), whatever PPOConfig's default becomes
     from baselines.train import NAV_EPOCHS
 
     assert all(e[f"E{k}"].batch_size == 256 for k in (1, 2, 3, 4, 5, 6, 7, 8, 10))
