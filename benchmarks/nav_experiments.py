@@ -12,7 +12,10 @@ and the fraction of their periods in contact,
 and first the same for the policy the RL stage starts from (step 0: the clone, or PPO's initial
 policy; the critic's rollouts leave the actor as it is). From the first evaluation after
 training on, ``train_return`` is the mean return of the last 100 training episodes (SB3's
-episode buffer: the stochastic policy, the training envs' reward before normalisation).
+episode buffer: the stochastic policy, the training envs' reward before normalisation); at step
+0 it is that of the critic's rollouts, if they finished an episode (the starting policy's).
+``gain`` is, per robot type, the mean change of goals hit per episode since step 0 on the same
+episodes, with its 95 % bootstrap interval; ``policy_std`` the exploration's std.
 ``steps`` sums the requested chunks of ``--eval-every``; PPO rounds each chunk up to whole
 rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 
@@ -29,7 +32,8 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 - E9: E7 with rollouts of 16,384 steps, minibatches of 4,096, 4 epochs, critic alone for 3
   rollouts (8 times the data per update, 16 steps of Adam instead of 80);
 - E10, E11: E7 and E9 with SB3's ``target_kl`` 0.01 (an update stops its epochs once the
-  approximate KL to the rollout's policy passes 0.015).
+  approximate KL to the rollout's policy passes 0.015);
+- E12, E13: E9 with learning rates 2e-5 and 1e-4 (E9's: 5e-5).
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -50,6 +54,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from baselines.benchmark.stats import bootstrap_ci
 from baselines.train import WARM_START_ENVS, PPOConfig, make_ppo, training_envs, warm_start
 from baselines.train_common import (
     FINAL_SCORE_SEEDS,
@@ -127,6 +132,9 @@ EXPERIMENTS["E9"] = replace(
 # A trust region for the narrow policy: with std 0.082 a small shift of the mean is a large KL
 EXPERIMENTS["E10"] = replace(EXPERIMENTS["E7"], target_kl=0.01)
 EXPERIMENTS["E11"] = replace(EXPERIMENTS["E9"], target_kl=0.01)
+# E9's batches with smaller and larger steps: how far each update moves the clone
+EXPERIMENTS["E12"] = replace(EXPERIMENTS["E9"], learning_rate=2e-5)
+EXPERIMENTS["E13"] = replace(EXPERIMENTS["E9"], learning_rate=1e-4)
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -159,12 +167,14 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
     return model, venv
 
 
-def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, float]:
+def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, Any]:
     """Mean goals hit per episode by the deterministic policy, per robot type (both scenes), and
     on default robots its mean wheel speed over the top speed and the fraction of control
-    periods it spends in contact."""
+    periods it spends in contact; ``hits`` holds each robot type's episodes (clutter's seeds,
+    then paper's), the same at every evaluation."""
     normalise = getattr(venv, "norm_obs", False)
-    out, speeds, contacts = {}, [], []
+    out: dict[str, Any] = {"hits": {}}
+    speeds, contacts = [], []
     for preset in ("default", "realistic"):
         hits = []
         for scene in ("clutter", "paper"):
@@ -182,8 +192,9 @@ def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, float]:
                     if preset == "default":
                         speeds.append(float(np.abs(info["wheel_speeds"]).mean()) / top)
                         contacts.append(bool(info["collision"]))
-                hits.append(info["goals_hit"])
+                hits.append(int(info["goals_hit"]))
         out[preset] = float(np.mean(hits))
+        out["hits"][preset] = hits  # per episode, for paired comparisons between rows
     out["wheel_speed"] = round(float(np.mean(speeds)), 3)
     out["contact"] = round(float(np.mean(contacts)), 4)
     return out
@@ -218,6 +229,31 @@ def reward_terms(policy: str, scene: str, seeds: range = range(900_000, 900_005)
     return {"policy": policy, "scene": scene, "goals_hit": float(np.mean(hits)), **out}
 
 
+def paired_gain(start: dict[str, list[int]], now: dict[str, list[int]]) -> dict[str, list]:
+    """Per robot type, the mean change of goals hit per episode from ``start``'s evaluation to
+    ``now``'s (the same episodes: paired) and its 95 % stratified bootstrap interval (strata: the
+    two scenes, each half of the episodes)."""
+    out = {}
+    for preset, hits in now.items():
+        diff = np.asarray(hits, float) - np.asarray(start[preset], float)
+        half = len(diff) // 2
+        low, high = bootstrap_ci(diff, strata=["clutter"] * half + ["paper"] * half)
+        out[preset] = [round(float(diff.mean()), 3), round(low, 3), round(high, 3)]
+    return out
+
+
+def _train_return(model: Any) -> float | None:
+    """The mean return of SB3's last 100 training episodes (None before one ends)."""
+    returns = [e["r"] for e in model.ep_info_buffer or ()]  # None before the first learn
+    return round(float(np.mean(returns)), 1) if returns else None
+
+
+def _policy_std(model: Any) -> list[float]:
+    """The exploration's standard deviation of each wheel command (SB3's state-independent
+    log std, learned by PPO)."""
+    return [round(float(v), 4) for v in model.policy.log_std.exp().tolist()]
+
+
 def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> list[dict]:
     """Train experiment ``name``; its goals hit after every ``eval_every`` steps."""
     exp = EXPERIMENTS[name]
@@ -236,6 +272,8 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
             parameter.requires_grad_(True)
     start, done, first = time.perf_counter(), 0, model.num_timesteps
     row = {"experiment": name, "steps": 0, **goals_hit(model, venv, eval_seeds), "wall_s": 0}
+    row["train_return"] = _train_return(model)  # the critic's rollouts: the starting policy's
+    row["policy_std"] = _policy_std(model)
     print(json.dumps(row), flush=True)
     history = [row]
     while done < steps:
@@ -244,8 +282,9 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
         done += chunk
         row = {"experiment": name, "steps": done, **goals_hit(model, venv, eval_seeds)}
         row["rl_timesteps"] = model.num_timesteps - first  # each chunk ran in whole rollouts
-        returns = [e["r"] for e in model.ep_info_buffer]  # empty until an episode ends
-        row["train_return"] = round(float(np.mean(returns)), 1) if returns else None
+        row["train_return"] = _train_return(model)
+        row["policy_std"] = _policy_std(model)
+        row["gain"] = paired_gain(history[0]["hits"], row["hits"])
         row["wall_s"] = round(time.perf_counter() - start)
         print(json.dumps(row), flush=True)
         history.append(row)
@@ -258,7 +297,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E11")
+    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E13")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
     parser.add_argument("--steps", type=positive_int, default=300_000, help="after the critic's")
     parser.add_argument("--eval-every", type=positive_int, default=150_000)
@@ -270,7 +309,7 @@ def main(argv: list[str] | None = None) -> None:
             for scene in ("clutter", "paper"):
                 print(json.dumps(reward_terms(policy, scene)), flush=True)
     elif not args.experiments:
-        parser.error("name experiments (E1-E11) or --reward-terms")
+        parser.error("name experiments (E1-E13) or --reward-terms")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
     if unknown:
         parser.error(f"unknown experiments {', '.join(unknown)}; allowed: {', '.join(EXPERIMENTS)}")

@@ -35,6 +35,21 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     assert e9_undone == e["E7"]
     assert e["E10"] == replace(e["E7"], target_kl=0.01) and e["E7"].target_kl is None
     assert e["E11"] == replace(e["E9"], target_kl=0.01)
+    # E12 and E13 bracket E9's step size
+    assert e["E12"] == replace(e["E9"], learning_rate=2e-5)
+    assert e["E13"] == replace(e["E9"], learning_rate=1e-4)
+
+
+def test_the_gain_is_paired_per_episode_with_a_bootstrap_interval():
+    start = {"default": [5, 5, 3, 2], "realistic": [1, 2, 3, 4]}
+    now = {"default": [5, 4, 5, 5], "realistic": [1, 2, 3, 4]}
+    gain = ne.paired_gain(start, now)
+    # episode by episode: 0, -1, +2, +3 (clutter's two, then paper's two)
+    assert gain["default"][0] == 1.0 and gain["default"][1] < 1.0 < gain["default"][2]
+    # a policy that changed nothing gains nothing, with no spread
+    assert gain["realistic"] == [0.0, 0.0, 0.0]
+    # the pairing matters: the same hits in another order are not the same policy
+    assert ne.paired_gain(start, {**now, "realistic": [4, 3, 2, 1]})["realistic"][1] < 0
 
 
 def test_an_experiments_reward_options_reach_the_training_envs():
@@ -68,6 +83,11 @@ def test_an_experiment_trains_and_reports_goals_per_robot_type(capsys):
     # E5's critic rollouts (40,960 steps, 1,280 a robot) end episodes: the clone finishes its
     # goals in fewer periods than that
     assert isinstance(row["train_return"], float)
+    start = json.loads(rows[0])
+    assert start["steps"] == 0 and isinstance(start["train_return"], float)
+    assert len(row["hits"]["default"]) == len(row["hits"]["realistic"]) == 2
+    assert row["gain"]["default"][0] == row["default"] - start["default"]
+    assert len(row["policy_std"]) == 2 and all(s > 0 for s in row["policy_std"])
 
 
 def test_reward_terms_show_why_the_initial_policy_learns_to_crawl():
