@@ -200,11 +200,15 @@ def top_speed_ratios(overrides: dict[str, Any], seconds: float = 3.0) -> tuple[f
 IMPACTS = ("head-on", "corner", "oblique")
 
 
-def impact(overrides: dict[str, Any], kind: str = "head-on", seconds: float = 5.0):
+def impact(
+    overrides: dict[str, Any], kind: str = "head-on", seconds: float = 5.0, back: float = 0.0
+):
     """Full throttle from standstill into a wall: "head-on" (the +x wall), "corner" (the
     (+x, +y) corner, at 45 degrees) or "oblique" (the +x wall at 45 degrees: a chassis corner
     first, as into an obstacle's face; walls and obstacles are the same static boxes), from 0.5 m
-    away, until 0.5 s after the first contact (or ``seconds``).
+    away (and ``back`` [m] further, along -x: a fraction of the travel per physics step moves
+    where in its last step the robot meets the wall), until 0.5 s after the first contact (or
+    ``seconds``).
 
     Returns (max overlap [m], max energy gain per physics step beyond the motors' work and the
     solver's precision [J], touched), from ``physics_probe.drive_substeps``.
@@ -212,11 +216,12 @@ def impact(overrides: dict[str, Any], kind: str = "head-on", seconds: float = 5.
     env = gym.make("DiffDrive-v0", scene="empty", **overrides)
     cfg = env.unwrapped.config
     reach = cfg.robot.bounding_radius
-    start = {
+    x, y, theta = {
         "head-on": (2.5 - cfg.robot.chassis_length / 2, 0.0, 0.0),
         "corner": ((2.5 - reach) / 1.0,) * 2 + (math.pi / 4,),
         "oblique": (2.5 - reach, -1.5, math.pi / 4),
     }[kind]
+    start = (x - back, y, theta)
     periods = int(round(seconds / cfg.sim.dt))
     rec = drive_substeps(env, [(1.0, 1.0)] * periods, start=start, settle=0.5)
     env.close()

@@ -86,6 +86,35 @@ def test_impacts_stay_out_and_add_no_energy_at_every_corner_pair(pair):
         check_impacts(ends)
 
 
+# The default robot, and the geometries that overlap the most at the default step (a chassis
+# 1 m wide swings its far corner into the wall; the top speed at the travel limit)
+PHASE_CASES = {
+    "default": {},
+    "wide": {"chassis_width": "high", "friction": "high"},
+    "fast": {"max_wheel_speed": "high", "motor_time_constant": "low"},
+}
+PHASES = 8  # start points a travel per physics step apart, over one step
+
+
+@pytest.mark.parametrize("case", PHASE_CASES)
+def test_the_worst_point_of_contact_in_a_physics_step_stays_under_the_bound(case):
+    """Where in its last physics step the robot meets the wall decides how deep that step takes
+    it: the single start of the corner sweeps is one point of that range, this sweeps it. The
+    bound holds at the worst of them, and the default robot stays under 1 cm (the README's
+    "about 1 cm at the default step")."""
+    overrides = cs.resolve(PHASE_CASES[case])
+    travel = _travel(overrides)
+    worst = 0.0
+    for kind in ("head-on", "oblique"):
+        for k in range(PHASES):
+            overlap, energy_gain, touched = cs.impact(overrides, kind, back=travel * k / PHASES)
+            assert touched and energy_gain <= 0.0, (case, kind, k, energy_gain)
+            worst = max(worst, overlap)
+    assert worst < OVERLAP_PER_TRAVEL * travel, (case, worst, travel)
+    if case == "default":
+        assert 0.9 * travel < worst < cs.OVERLAP_LIMIT  # the sweep finds the deep end of it
+
+
 def test_the_defaults_are_corners_of_nothing_refused():
     """The presets and the fleet's extremes stay accepted (the refusals leave them alone)."""
     for preset in ("default", "ideal", "realistic"):
