@@ -33,7 +33,10 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
   rollouts (8 times the data per update, 16 steps of Adam instead of 80);
 - E10, E11: E7 and E9 with SB3's ``target_kl`` 0.01 (an update stops its epochs once the
   approximate KL to the rollout's policy passes 0.015);
-- E12, E13: E9 with learning rates 2e-5 and 1e-4 (E9's: 5e-5).
+- E12, E13: E9 with learning rates 2e-5 and 1e-4 (E9's: 5e-5);
+- E14: E13 on E8's reward;
+- E15: plain PPO (E1) with rollouts of 8,192 steps, minibatches of 2,048, 5 epochs and the
+  reward normalised, for runs of millions of steps; E16: E15 with gamma 0.995.
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -91,6 +94,7 @@ class Experiment:
     # env's own reward, and the goals hit are the same measure either way
     reward: tuple[tuple[str, float], ...] = ()
     target_kl: float | None = None  # PPO's early stop of an update (SB3's target_kl)
+    gamma: float = 0.99  # PPO's discount
 
 
 EXPERIMENTS = {
@@ -135,6 +139,15 @@ EXPERIMENTS["E11"] = replace(EXPERIMENTS["E9"], target_kl=0.01)
 # E9's batches with smaller and larger steps: how far each update moves the clone
 EXPERIMENTS["E12"] = replace(EXPERIMENTS["E9"], learning_rate=2e-5)
 EXPERIMENTS["E13"] = replace(EXPERIMENTS["E9"], learning_rate=1e-4)
+# E13 on E8's reward: a miss costs five times as much, against the speed the RL stage gains
+EXPERIMENTS["E14"] = replace(EXPERIMENTS["E13"], reward=EXPERIMENTS["E8"].reward)
+# Plain PPO again (no clone, std 1), for millions of steps: E1 with E9's larger updates
+# (rollouts of 8,192, minibatches of 2,048, 5 epochs) and the reward normalised; E16 looks
+# further ahead (gamma 0.995: 200 periods, a leg between goals)
+EXPERIMENTS["E15"] = replace(
+    EXPERIMENTS["E1"], rollout=8192, batch_size=2048, n_epochs=5, normalize="reward"
+)
+EXPERIMENTS["E16"] = replace(EXPERIMENTS["E15"], gamma=0.995)
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -147,6 +160,7 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
         n_epochs=exp.n_epochs,
         batch_size=exp.batch_size,
         target_kl=exp.target_kl,
+        gamma=exp.gamma,
         num_envs=NUM_ENVS,
         n_steps=exp.rollout // NUM_ENVS,
     )
@@ -297,7 +311,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E13")
+    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E16")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
     parser.add_argument("--steps", type=positive_int, default=300_000, help="after the critic's")
     parser.add_argument("--eval-every", type=positive_int, default=150_000)
@@ -309,7 +323,7 @@ def main(argv: list[str] | None = None) -> None:
             for scene in ("clutter", "paper"):
                 print(json.dumps(reward_terms(policy, scene)), flush=True)
     elif not args.experiments:
-        parser.error("name experiments (E1-E13) or --reward-terms")
+        parser.error("name experiments (E1-E16) or --reward-terms")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
     if unknown:
         parser.error(f"unknown experiments {', '.join(unknown)}; allowed: {', '.join(EXPERIMENTS)}")

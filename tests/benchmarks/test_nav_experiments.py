@@ -38,6 +38,11 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     # E12 and E13 bracket E9's step size
     assert e["E12"] == replace(e["E9"], learning_rate=2e-5)
     assert e["E13"] == replace(e["E9"], learning_rate=1e-4)
+    assert e["E14"] == replace(e["E13"], reward=e["E8"].reward)
+    # E15 and E16: plain PPO (no clone, std 1) with larger updates, then a longer horizon
+    e15 = replace(e["E1"], rollout=8192, batch_size=2048, n_epochs=5, normalize="reward")
+    assert e["E15"] == e15 and not e15.clone and e15.log_std is None
+    assert e["E16"] == replace(e15, gamma=0.995) and e["E1"].gamma == 0.99
 
 
 def test_the_gain_is_paired_per_episode_with_a_bootstrap_interval():
@@ -98,6 +103,12 @@ def test_reward_terms_show_why_the_initial_policy_learns_to_crawl():
     assert drive["goals_hit"] == 5 and drive["progress"][0] > 0.1
     assert jitter["goals_hit"] == 0 and abs(jitter["progress"][0]) < 0.01
     assert jitter["collision"][0] < drive["collision"][0] - 0.005
+
+
+def test_gamma_reaches_ppo_and_the_reward_normaliser():
+    pytest.importorskip("stable_baselines3")
+    model, venv = ne.build(ne.EXPERIMENTS["E16"], 0)
+    assert model.gamma == venv.gamma == 0.995
 
 
 def test_target_kl_reaches_ppo():
