@@ -2,6 +2,7 @@
 
     python -m benchmarks.nav_experiments E1 [E2 ...] [--steps 300000] [--eval-seeds 6]
     python -m benchmarks.nav_experiments --reward-terms
+    python -m benchmarks.nav_experiments --pool ROWS.jsonl [ROWS.jsonl ...]
 
 Each experiment trains PPO on the batched ``DiffDriveNav-v0`` (32 robots, half default and half
 realistic, the trainer's envs and seeds) with one set of changes, and prints the goals hit per
@@ -15,7 +16,9 @@ training on, ``train_return`` is the mean return of the last 100 training episod
 episode buffer: the stochastic policy, the training envs' reward before normalisation); at step
 0 it is that of the critic's rollouts, if they finished an episode (the starting policy's).
 ``gain`` is, per robot type, the mean change of goals hit per episode since step 0 on the same
-episodes, with its 95 % bootstrap interval; ``policy_std`` the exploration's std.
+episodes, with its 95 % bootstrap interval; ``policy_std`` the exploration's std. ``--pool``
+reads saved rows (this command's output) and pools each experiment's gain at its last
+evaluation over the training seeds.
 ``steps`` sums the requested chunks of ``--eval-every``; PPO rounds each chunk up to whole
 rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 
@@ -256,6 +259,40 @@ def paired_gain(start: dict[str, list[int]], now: dict[str, list[int]]) -> dict[
     return out
 
 
+def pool(paths: list[str]) -> list[dict[str, Any]]:
+    """Per experiment, the paired gain of its last evaluation over its step 0 pooled over the
+    training seeds of the runs whose rows ``paths`` hold (this command's output, one file or
+    many): each seed's episodes against its own start, 95 % bootstrap interval stratified by
+    seed and scene."""
+    runs: dict[tuple[str, int], list[dict]] = {}
+    for path in paths:
+        with open(path) as f:
+            for line in f:
+                if line.startswith("{"):
+                    row = json.loads(line)
+                    runs.setdefault((row["experiment"], row["seed"]), []).append(row)
+    out = []
+    for name in sorted({e for e, _ in runs}, key=lambda e: int(e[1:])):
+        seeds = sorted(s for e, s in runs if e == name and len(runs[e, s]) > 1)
+        if not seeds:
+            continue
+        row: dict[str, Any] = {"experiment": name, "seeds": seeds}
+        row["steps"] = sorted({runs[name, s][-1]["steps"] for s in seeds})
+        for preset in ("default", "realistic"):
+            diffs, strata = [], []
+            for s in seeds:
+                start, last = runs[name, s][0], runs[name, s][-1]
+                diff = np.subtract(last["hits"][preset], start["hits"][preset]).tolist()
+                half = len(diff) // 2
+                diffs += diff
+                strata += [(s, "clutter")] * half + [(s, "paper")] * half
+            low, high = bootstrap_ci(np.asarray(diffs, float), strata=strata)
+            row[preset] = [round(float(np.mean(diffs)), 3), round(low, 3), round(high, 3)]
+        row["episodes"] = len(diffs)
+        out.append(row)
+    return out
+
+
 def _train_return(model: Any) -> float | None:
     """The mean return of SB3's last 100 training episodes (None before one ends)."""
     returns = [e["r"] for e in model.ep_info_buffer or ()]  # None before the first learn
@@ -285,7 +322,8 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
         for parameter in actor:
             parameter.requires_grad_(True)
     start, done, first = time.perf_counter(), 0, model.num_timesteps
-    row = {"experiment": name, "steps": 0, **goals_hit(model, venv, eval_seeds), "wall_s": 0}
+    row = {"experiment": name, "seed": seed, "steps": 0, **goals_hit(model, venv, eval_seeds)}
+    row["wall_s"] = 0
     row["train_return"] = _train_return(model)  # the critic's rollouts: the starting policy's
     row["policy_std"] = _policy_std(model)
     print(json.dumps(row), flush=True)
@@ -294,7 +332,8 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
         chunk = min(eval_every, steps - done)
         model.learn(chunk, reset_num_timesteps=False)
         done += chunk
-        row = {"experiment": name, "steps": done, **goals_hit(model, venv, eval_seeds)}
+        row = {"experiment": name, "seed": seed, "steps": done}
+        row.update(goals_hit(model, venv, eval_seeds))
         row["rl_timesteps"] = model.num_timesteps - first  # each chunk ran in whole rollouts
         row["train_return"] = _train_return(model)
         row["policy_std"] = _policy_std(model)
@@ -313,11 +352,18 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E16")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
+    parser.add_argument(
+        "--pool", nargs="+", metavar="ROWS", help="pool the gains of saved rows over the seeds"
+    )
     parser.add_argument("--steps", type=positive_int, default=300_000, help="after the critic's")
     parser.add_argument("--eval-every", type=positive_int, default=150_000)
     parser.add_argument("--eval-seeds", type=positive_int, default=6, help="episodes per scene")
     parser.add_argument("--seed", type=int, default=0, help="the training seed")
     args = parser.parse_args(argv)
+    if args.pool:
+        for row in pool(args.pool):
+            print(json.dumps(row), flush=True)
+        return
     if args.reward_terms:
         for policy in ("gotogoal", "initial"):
             for scene in ("clutter", "paper"):

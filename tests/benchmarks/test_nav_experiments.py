@@ -90,9 +90,32 @@ def test_an_experiment_trains_and_reports_goals_per_robot_type(capsys):
     assert isinstance(row["train_return"], float)
     start = json.loads(rows[0])
     assert start["steps"] == 0 and isinstance(start["train_return"], float)
+    assert start["seed"] == row["seed"] == 0
     assert len(row["hits"]["default"]) == len(row["hits"]["realistic"]) == 2
     assert row["gain"]["default"][0] == row["default"] - start["default"]
     assert len(row["policy_std"]) == 2 and all(s > 0 for s in row["policy_std"])
+
+
+def test_pooling_pairs_each_seed_with_its_own_start(tmp_path, capsys):
+    import json
+
+    def rows(seed, start, end):
+        base = {"experiment": "E9", "seed": seed}
+        return [
+            {**base, "steps": 0, "hits": {"default": start, "realistic": start}},
+            {**base, "steps": 300, "hits": {"default": [0, 0], "realistic": [0, 0]}},
+            {**base, "steps": 600, "hits": {"default": end, "realistic": start}},
+        ]
+
+    path = tmp_path / "E9.jsonl"
+    lines = [json.dumps(r) for r in rows(0, [5, 3], [5, 5]) + rows(1, [1, 1], [2, 3])]
+    path.write_text("not a row\n" + "\n".join(lines) + "\n")
+    ne.main(["--pool", str(path)])
+    (out,) = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    # the last evaluation against each seed's own step 0: +0, +2 (seed 0), +1, +2 (seed 1)
+    assert out["seeds"] == [0, 1] and out["steps"] == [600] and out["episodes"] == 4
+    assert out["default"][0] == 1.25 and out["default"][1] <= 1.25 <= out["default"][2]
+    assert out["realistic"] == [0.0, 0.0, 0.0]
 
 
 def test_reward_terms_show_why_the_initial_policy_learns_to_crawl():
