@@ -267,10 +267,16 @@ def pool(paths: list[str]) -> list[dict[str, Any]]:
     runs: dict[tuple[str, int], list[dict]] = {}
     for path in paths:
         with open(path) as f:
-            for line in f:
+            for number, line in enumerate(f, 1):
                 if line.startswith("{"):
-                    row = json.loads(line)
-                    runs.setdefault((row["experiment"], row["seed"]), []).append(row)
+                    try:
+                        row = json.loads(line)
+                        key = (row["experiment"], row["seed"])
+                    except (json.JSONDecodeError, KeyError, TypeError) as e:
+                        raise ValueError(
+                            f"{path}, line {number}: not a row of an experiment ({e!r})"
+                        ) from None
+                    runs.setdefault(key, []).append(row)
     out = []
     for name in sorted({e for e, _ in runs}, key=lambda e: int(e[1:])):
         seeds = sorted(s for e, s in runs if e == name and len(runs[e, s]) > 1)
@@ -361,7 +367,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0, help="the training seed")
     args = parser.parse_args(argv)
     if args.pool:
-        for row in pool(args.pool):
+        try:
+            pooled = pool(args.pool)
+        except (OSError, ValueError) as e:
+            parser.error(str(e))
+        for row in pooled:
             print(json.dumps(row), flush=True)
         return
     if args.reward_terms:

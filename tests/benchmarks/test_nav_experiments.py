@@ -118,6 +118,19 @@ def test_pooling_pairs_each_seed_with_its_own_start(tmp_path, capsys):
     assert out["realistic"] == [0.0, 0.0, 0.0]
 
 
+def test_pooling_refuses_what_is_not_a_row(tmp_path, capsys):
+    broken = tmp_path / "broken.jsonl"
+    broken.write_text('{"experiment": "E9", "seed": 0, "steps": 0, "hits": {"def\n')
+    older = tmp_path / "older.jsonl"
+    older.write_text('{"experiment": "E9", "steps": 0}\n')  # before rows carried a seed
+    for path, line in ((broken, 1), (older, 1), (tmp_path / "missing.jsonl", None)):
+        with pytest.raises(SystemExit) as exit_:
+            ne.main(["--pool", str(path)])
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and (line is None or f"line {line}" in err)
+
+
 def test_reward_terms_show_why_the_initial_policy_learns_to_crawl():
     """GoToGoal earns its progress and hits; PPO's initial Gaussian policy makes no progress
     and pays for contacts: the guide's table, from the command."""
