@@ -276,9 +276,14 @@ def pool(paths: list[str]) -> list[dict[str, Any]]:
                         raise ValueError(
                             f"{path}, line {number}: not a row of an experiment ({e!r})"
                         ) from None
+                    if row.get("steps") == 0 and key in runs:
+                        raise ValueError(
+                            f"{path}, line {number}: a second run of {key[0]} with seed "
+                            f"{key[1]} (pool each run once)"
+                        )
                     runs.setdefault(key, []).append(row)
     out = []
-    for name in sorted({e for e, _ in runs}, key=lambda e: int(e[1:])):
+    for name in sorted({e for e, _ in runs}, key=lambda e: (len(e), e)):  # E9 before E12
         seeds = sorted(s for e, s in runs if e == name and len(runs[e, s]) > 1)
         if not seeds:
             continue
@@ -367,6 +372,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0, help="the training seed")
     args = parser.parse_args(argv)
     if args.pool:
+        if args.experiments or args.reward_terms:
+            parser.error("--pool reads saved rows: name no experiments and no --reward-terms")
         try:
             pooled = pool(args.pool)
         except (OSError, ValueError) as e:

@@ -123,7 +123,10 @@ def test_pooling_refuses_what_is_not_a_row(tmp_path, capsys):
     broken.write_text('{"experiment": "E9", "seed": 0, "steps": 0, "hits": {"def\n')
     older = tmp_path / "older.jsonl"
     older.write_text('{"experiment": "E9", "steps": 0}\n')  # before rows carried a seed
-    for path, line in ((broken, 1), (older, 1), (tmp_path / "missing.jsonl", None)):
+    twice = tmp_path / "twice.jsonl"
+    twice.write_text('{"experiment": "E9", "seed": 0, "steps": 0}\n' * 2)  # a rerun appended
+    cases = ((broken, 1), (older, 1), (twice, 2), (tmp_path / "missing.jsonl", None))
+    for path, line in cases:
         with pytest.raises(SystemExit) as exit_:
             ne.main(["--pool", str(path)])
         assert exit_.value.code == 2
