@@ -28,7 +28,7 @@ import pytest
 from diffdrive_env.config import MAX_SUBSTEP_TRAVEL, make_config
 from tests.sim import corner_sweep as cs
 
-OVERLAP_PER_TRAVEL = 2.0  # [-] measured worst: 1.44 (a 5 cm chassis of 200 kg, head-on)
+OVERLAP_PER_TRAVEL = 2.0  # [-] measured worst: 1.55 (a chassis 1 m wide at 45 degrees, PHASES)
 # Off the corners (random points inside the ranges) the solver's residual can exceed its
 # relative precision by a little in a contact: measured up to 1.1e-5 J beyond it in one step
 # (wheels of 0.97 x the mass at the tyre, into a corner of the arena).
