@@ -76,6 +76,7 @@ from diffdrive_env.cli_types import positive_int
 # so that paper ran on realistic robots only; E7 clones on both scenes on both robot types.
 FIRST_CLONE_ENVS = tuple(zip(PPOConfig().scenes, NAV_PRESETS))
 NUM_ENVS = 32
+PRESETS = ("default", "realistic")  # the robot types every evaluation drives
 FIRST_SEED = FINAL_SCORE_SEEDS.start  # 20,000,000: diffdrive-train's final-score seeds on
 
 
@@ -192,7 +193,7 @@ def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, Any]:
     normalise = getattr(venv, "norm_obs", False)
     out: dict[str, Any] = {"hits": {}}
     speeds, contacts = [], []
-    for preset in ("default", "realistic"):
+    for preset in PRESETS:
         hits = []
         for scene in ("clutter", "paper"):
             env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset)
@@ -259,48 +260,67 @@ def paired_gain(start: dict[str, list[int]], now: dict[str, list[int]]) -> dict[
     return out
 
 
-def pool(paths: list[str]) -> list[dict[str, Any]]:
-    """Per experiment, the paired gain of its last evaluation over its step 0 pooled over the
-    training seeds of the runs whose rows ``paths`` hold (this command's output, one file or
-    many): each seed's episodes against its own start, 95 % bootstrap interval stratified by
-    seed and scene."""
+def _read_rows(paths: list[str]) -> dict[tuple[str, int], list[dict]]:
+    """The rows of ``paths`` (this command's output) by run: (experiment, seed)."""
     runs: dict[tuple[str, int], list[dict]] = {}
     for path in paths:
         with open(path) as f:
             for number, line in enumerate(f, 1):
-                if line.startswith("{"):
-                    try:
-                        row = json.loads(line)
-                        key = (row["experiment"], row["seed"])
-                    except (json.JSONDecodeError, KeyError, TypeError) as e:
-                        raise ValueError(
-                            f"{path}, line {number}: not a row of an experiment ({e!r})"
-                        ) from None
-                    if row.get("steps") == 0 and key in runs:
-                        raise ValueError(
-                            f"{path}, line {number}: a second run of {key[0]} with seed "
-                            f"{key[1]} (pool each run once)"
-                        )
-                    runs.setdefault(key, []).append(row)
+                if not line.startswith("{"):
+                    continue
+                where = f"{path}, line {number}"
+                try:
+                    row = json.loads(line)
+                    key = (row["experiment"], row["seed"])
+                    steps, hits = row["steps"], row["hits"]
+                    counts = {len(hits[preset]) for preset in PRESETS}
+                except (json.JSONDecodeError, KeyError, TypeError) as e:
+                    raise ValueError(f"{where}: not a row of an experiment ({e!r})") from None
+                if len(counts) != 1 or counts.pop() % 2:
+                    raise ValueError(
+                        f"{where}: each robot type needs the same, even number of episodes "
+                        "(clutter's seeds, then paper's)"
+                    )
+                if (steps == 0) == (key in runs):
+                    problem = "a second run" if steps == 0 else "a run without its step 0"
+                    raise ValueError(f"{where}: {problem} of {key[0]} with seed {key[1]}")
+                runs.setdefault(key, []).append(row)
+    return runs
+
+
+def pool(paths: list[str]) -> list[dict[str, Any]]:
+    """Per experiment, the paired gain of its runs' last evaluation over their step 0, pooled
+    over the training seeds of the runs whose rows ``paths`` hold (this command's output, one
+    file or many): each seed's episodes against its own start. The 95 % bootstrap interval is
+    stratified by seed and scene, so it is over these runs' episodes, given their clones.
+
+    Raises:
+        ValueError: a line that is not a row, a run without its step 0 or given twice, or an
+            experiment whose runs end at different steps or have no evaluation after step 0.
+    """
+    runs = _read_rows(paths)
     out = []
     for name in sorted({e for e, _ in runs}, key=lambda e: (len(e), e)):  # E9 before E12
-        seeds = sorted(s for e, s in runs if e == name and len(runs[e, s]) > 1)
-        if not seeds:
-            continue
-        row: dict[str, Any] = {"experiment": name, "seeds": seeds}
-        row["steps"] = sorted({runs[name, s][-1]["steps"] for s in seeds})
-        for preset in ("default", "realistic"):
+        seeds = sorted(s for e, s in runs if e == name)
+        ends = sorted({runs[name, s][-1]["steps"] for s in seeds})
+        if ends[0] == 0 or len(ends) > 1:
+            raise ValueError(
+                f"the runs of {name} (seeds {seeds}) end at steps {ends}: pool runs that "
+                "finished the same steps"
+            )
+        pooled: dict[str, Any] = {"experiment": name, "seeds": seeds, "steps": ends[0]}
+        for preset in PRESETS:
             diffs, strata = [], []
             for s in seeds:
                 start, last = runs[name, s][0], runs[name, s][-1]
                 diff = np.subtract(last["hits"][preset], start["hits"][preset]).tolist()
-                half = len(diff) // 2
+                half = len(diff) // 2  # clutter's seeds, then paper's (goals_hit)
                 diffs += diff
                 strata += [(s, "clutter")] * half + [(s, "paper")] * half
             low, high = bootstrap_ci(np.asarray(diffs, float), strata=strata)
-            row[preset] = [round(float(np.mean(diffs)), 3), round(low, 3), round(high, 3)]
-        row["episodes"] = len(diffs)
-        out.append(row)
+            pooled[preset] = [round(float(np.mean(diffs)), 3), round(low, 3), round(high, 3)]
+        pooled["episodes"] = len(diffs)
+        out.append(pooled)
     return out
 
 

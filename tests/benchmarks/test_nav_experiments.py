@@ -53,8 +53,12 @@ def test_the_gain_is_paired_per_episode_with_a_bootstrap_interval():
     assert gain["default"][0] == 1.0 and gain["default"][1] < 1.0 < gain["default"][2]
     # a policy that changed nothing gains nothing, with no spread
     assert gain["realistic"] == [0.0, 0.0, 0.0]
-    # the pairing matters: the same hits in another order are not the same policy
-    assert ne.paired_gain(start, {**now, "realistic": [4, 3, 2, 1]})["realistic"][1] < 0
+    # paired: one more goal on every episode is +1 exactly, with no spread (unpaired, the
+    # episodes' own spread would widen the interval)
+    assert ne.paired_gain(start, {**now, "realistic": [2, 3, 4, 5]})["realistic"] == [1.0] * 3
+    # stratified by scene: resamples keep two clutter and two paper episodes, so a gain on
+    # clutter only is +0.5 in every resample
+    assert ne.paired_gain(start, {**now, "realistic": [2, 3, 3, 4]})["realistic"] == [0.5] * 3
 
 
 def test_an_experiments_reward_options_reach_the_training_envs():
@@ -88,50 +92,96 @@ def test_an_experiment_trains_and_reports_goals_per_robot_type(capsys):
     # E5's critic rollouts (40,960 steps, 1,280 a robot) end episodes: the clone finishes its
     # goals in fewer periods than that
     assert isinstance(row["train_return"], float)
-    start = json.loads(rows[0])
+    start = json.loads(rows[0])  # the clone's training return: its critic's rollouts
     assert start["steps"] == 0 and isinstance(start["train_return"], float)
-    assert start["seed"] == row["seed"] == 0
-    assert len(row["hits"]["default"]) == len(row["hits"]["realistic"]) == 2
-    assert row["gain"]["default"][0] == row["default"] - start["default"]
-    assert len(row["policy_std"]) == 2 and all(s > 0 for s in row["policy_std"])
+
+
+def _run_rows(experiment, seed, start, end, steps=600):
+    base = {"experiment": experiment, "seed": seed}
+    return [
+        {**base, "steps": 0, "hits": {"default": start, "realistic": start}},
+        {**base, "steps": steps // 2, "hits": {"default": [0, 0], "realistic": [0, 0]}},
+        {**base, "steps": steps, "hits": {"default": end, "realistic": start}},
+    ]
+
+
+def _write(path, rows, prefix=""):
+    import json
+
+    path.write_text(prefix + "".join(json.dumps(r) + "\n" for r in rows))
+    return str(path)
 
 
 def test_pooling_pairs_each_seed_with_its_own_start(tmp_path, capsys):
     import json
 
-    def rows(seed, start, end):
-        base = {"experiment": "E9", "seed": seed}
-        return [
-            {**base, "steps": 0, "hits": {"default": start, "realistic": start}},
-            {**base, "steps": 300, "hits": {"default": [0, 0], "realistic": [0, 0]}},
-            {**base, "steps": 600, "hits": {"default": end, "realistic": start}},
-        ]
-
-    path = tmp_path / "E9.jsonl"
-    lines = [json.dumps(r) for r in rows(0, [5, 3], [5, 5]) + rows(1, [1, 1], [2, 3])]
-    path.write_text("not a row\n" + "\n".join(lines) + "\n")
-    ne.main(["--pool", str(path)])
-    (out,) = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    e9 = _run_rows("E9", 0, [5, 3], [5, 5]) + _run_rows("E9", 1, [1, 1], [2, 3])
+    e12 = _run_rows("E12", 0, [1, 1], [1, 1])
+    ne.main(["--pool", _write(tmp_path / "a.jsonl", e12 + e9, "not a row\n")])
+    out = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert [r["experiment"] for r in out] == ["E9", "E12"]  # by number, not as text
     # the last evaluation against each seed's own step 0: +0, +2 (seed 0), +1, +2 (seed 1)
-    assert out["seeds"] == [0, 1] and out["steps"] == [600] and out["episodes"] == 4
-    assert out["default"][0] == 1.25 and out["default"][1] <= 1.25 <= out["default"][2]
-    assert out["realistic"] == [0.0, 0.0, 0.0]
+    assert out[0]["seeds"] == [0, 1] and out[0]["steps"] == 600 and out[0]["episodes"] == 4
+    assert out[0]["default"][0] == 1.25 and out[0]["default"][1] <= 1.25 <= out[0]["default"][2]
+    assert out[0]["realistic"] == [0.0, 0.0, 0.0]
+    # strata are seed and scene: seed 0's clutter episode never gains, seed 1's always do
+    mixed = _run_rows("E9", 0, [0, 0], [0, 2]) + _run_rows("E9", 1, [0, 0], [2, 2])
+    ne.main(["--pool", _write(tmp_path / "b.jsonl", mixed)])
+    (row,) = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert row["default"] == [1.5, 1.5, 1.5]
 
 
 def test_pooling_refuses_what_is_not_a_row(tmp_path, capsys):
-    broken = tmp_path / "broken.jsonl"
-    broken.write_text('{"experiment": "E9", "seed": 0, "steps": 0, "hits": {"def\n')
-    older = tmp_path / "older.jsonl"
-    older.write_text('{"experiment": "E9", "steps": 0}\n')  # before rows carried a seed
-    twice = tmp_path / "twice.jsonl"
-    twice.write_text('{"experiment": "E9", "seed": 0, "steps": 0}\n' * 2)  # a rerun appended
-    cases = ((broken, 1), (older, 1), (twice, 2), (tmp_path / "missing.jsonl", None))
-    for path, line in cases:
+    step0 = '{"experiment": "E9", "seed": 0, "steps": 0, "hits": {"default": [1, 2], '
+    step0 += '"realistic": [1, 2]}}\n'
+    cases = {
+        "broken": ('{"experiment": "E9", "seed": 0, "steps": 0, "hits": {"def\n', "line 1"),
+        "older": ('{"experiment": "E9", "steps": 0, "hits": {}}\n', "line 1"),  # no seed
+        "twice": (step0 * 2, "a second run of E9 with seed 0"),  # a rerun appended
+        "odd": (step0.replace("[1, 2]}", "[1, 2, 3]}"), "same, even number"),
+        "headless": (step0.replace('"steps": 0', '"steps": 300'), "without its step 0"),
+        "unfinished": (step0, "end at steps [0]"),
+    }
+    paths = {}
+    for name, (text, _) in cases.items():
+        paths[name] = tmp_path / f"{name}.jsonl"
+        paths[name].write_text(text)
+    # runs of one experiment that end at different steps (one still running)
+    mixed = _run_rows("E9", 0, [1, 1], [1, 1]) + _run_rows("E9", 1, [1, 1], [1, 1], steps=1200)
+    paths["mixed"] = _write(tmp_path / "mixed.jsonl", mixed)
+    cases["mixed"] = ("", "end at steps [600, 1200]")
+    paths["missing"], cases["missing"] = tmp_path / "missing.jsonl", ("", "No such file")
+    for name, (_, says) in cases.items():
         with pytest.raises(SystemExit) as exit_:
-            ne.main(["--pool", str(path)])
+            ne.main(["--pool", str(paths[name])])
         assert exit_.value.code == 2
         err = capsys.readouterr().err
-        assert str(path) in err and (line is None or f"line {line}" in err)
+        assert says in err, (name, err)
+    with pytest.raises(SystemExit):  # pooling reads rows: it trains nothing
+        ne.main(["E9", "--pool", str(paths["mixed"])])
+    assert "name no experiments" in capsys.readouterr().err
+
+
+def test_a_run_reports_its_seed_its_gain_and_its_std(capsys):
+    """The rows the guide's tables come from: a tiny run (no clone, one rollout)."""
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    exp = replace(ne.EXPERIMENTS["E1"], rollout=1024, batch_size=512, n_epochs=1)
+    ne.EXPERIMENTS["T1"] = exp
+    try:
+        history = ne.run("T1", 1024, 1024, 1, 3)
+    finally:
+        del ne.EXPERIMENTS["T1"]
+    rows = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.startswith("{")]
+    assert rows == [json.loads(json.dumps(r)) for r in history]
+    start, last = rows
+    assert start["seed"] == last["seed"] == 3 and (start["steps"], last["steps"]) == (0, 1024)
+    assert start["train_return"] is None  # no critic rollouts, no episode before training
+    assert start["policy_std"] == [1.0, 1.0] and len(last["policy_std"]) == 2
+    assert len(last["hits"]["default"]) == len(last["hits"]["realistic"]) == 2
+    assert last["gain"] == ne.paired_gain(start["hits"], last["hits"])
+    assert last["gain"]["default"][0] == last["default"] - start["default"]
 
 
 def test_reward_terms_show_why_the_initial_policy_learns_to_crawl():
