@@ -206,9 +206,9 @@ def impact(
     """Full throttle from standstill into a wall: "head-on" (the +x wall), "corner" (the
     (+x, +y) corner, at 45 degrees) or "oblique" (the +x wall at 45 degrees: a chassis corner
     first, as into an obstacle's face; walls and obstacles are the same static boxes), from 0.5 m
-    away (and ``back`` [m] further, along -x: a fraction of the travel per physics step moves
-    where in its last step the robot meets the wall), until 0.5 s after the first contact (or
-    ``seconds``).
+    away (and ``back`` [m] further back along its heading: a fraction of the travel per physics
+    step moves where in its last step the robot meets the wall), until 0.5 s after the first
+    contact (or ``seconds``).
 
     Returns (max overlap [m], max energy gain per physics step beyond the motors' work and the
     solver's precision [J], touched), from ``physics_probe.drive_substeps``.
@@ -221,7 +221,7 @@ def impact(
         "corner": ((2.5 - reach) / 1.0,) * 2 + (math.pi / 4,),
         "oblique": (2.5 - reach, -1.5, math.pi / 4),
     }[kind]
-    start = (x - back, y, theta)
+    start = (x - back * math.cos(theta), y - back * math.sin(theta), theta)
     periods = int(round(seconds / cfg.sim.dt))
     rec = drive_substeps(env, [(1.0, 1.0)] * periods, start=start, settle=0.5)
     env.close()

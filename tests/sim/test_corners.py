@@ -28,7 +28,7 @@ import pytest
 from diffdrive_env.config import MAX_SUBSTEP_TRAVEL, make_config
 from tests.sim import corner_sweep as cs
 
-OVERLAP_PER_TRAVEL = 2.0  # [-] measured worst: 1.55 (a chassis 1 m wide at 45 degrees, PHASES)
+OVERLAP_PER_TRAVEL = 2.0  # [-] measured worst: 1.66 (a chassis 1 m wide at 45 degrees, PHASES)
 # Off the corners (random points inside the ranges) the solver's residual can exceed its
 # relative precision by a little in a contact: measured up to 1.1e-5 J beyond it in one step
 # (wheels of 0.97 x the mass at the tyre, into a corner of the arena).
@@ -86,14 +86,18 @@ def test_impacts_stay_out_and_add_no_energy_at_every_corner_pair(pair):
         check_impacts(ends)
 
 
-# The default robot, and the geometries that overlap the most at the default step (a chassis
-# 1 m wide swings its far corner into the wall; the top speed at the travel limit)
+# The default robot; the two corner pairs that overlap the most for their travel at the
+# default step (a chassis 1 m wide swings its far corner into the wall, the more so with all of
+# the weight on the wheels); the deepest at the travel limit (top speed, fastest motor). Each
+# with the band its worst overlap over the points of contact falls in, as multiples of its
+# travel per physics step (measured: 0.99, 1.56, 1.66 and 0.91; OVERLAP_PER_TRAVEL above all).
 PHASE_CASES = {
-    "default": {},
-    "wide": {"chassis_width": "high", "friction": "high"},
-    "fast": {"max_wheel_speed": "high", "motor_time_constant": "low"},
+    "default": ({}, 0.9),
+    "wide": ({"chassis_width": "high", "friction": "high"}, 1.4),
+    "wide-loaded": ({"chassis_width": "high", "drive_load_fraction": "high"}, 1.4),
+    "fast": ({"max_wheel_speed": "high", "motor_time_constant": "low"}, 0.8),
 }
-PHASES = 8  # start points a travel per physics step apart, over one step
+PHASES = 8  # starts travel / 8 apart along the heading: one physics step's travel in all
 
 
 @pytest.mark.parametrize("case", PHASE_CASES)
@@ -102,17 +106,20 @@ def test_the_worst_point_of_contact_in_a_physics_step_stays_under_the_bound(case
     it: the single start of the corner sweeps is one point of that range, this sweeps it. The
     bound holds at the worst of them, and the default robot stays under 1 cm (the README's
     "about 1 cm at the default step")."""
-    overrides = cs.resolve(PHASE_CASES[case])
+    ends, low = PHASE_CASES[case]
+    overrides = cs.resolve(ends)
     travel = _travel(overrides)
     worst = 0.0
-    for kind in ("head-on", "oblique"):
+    for kind in cs.IMPACTS:
         for k in range(PHASES):
             overlap, energy_gain, touched = cs.impact(overrides, kind, back=travel * k / PHASES)
             assert touched and energy_gain <= 0.0, (case, kind, k, energy_gain)
             worst = max(worst, overlap)
-    assert worst < OVERLAP_PER_TRAVEL * travel, (case, worst, travel)
+    print(f"{case}: worst overlap {100 * worst:.3f} cm = {worst / travel:.2f} x its travel")
+    # the sweep finds the deep end of the range, and the bound holds there
+    assert low * travel < worst < OVERLAP_PER_TRAVEL * travel, (case, worst / travel)
     if case == "default":
-        assert 0.9 * travel < worst < cs.OVERLAP_LIMIT  # the sweep finds the deep end of it
+        assert worst < cs.OVERLAP_LIMIT
 
 
 def test_the_defaults_are_corners_of_nothing_refused():
