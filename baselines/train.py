@@ -286,7 +286,11 @@ def _fit_actor(policy: Any, observations, labels, seed: int) -> float:
 
 
 def warm_start(
-    model, seed: int, rounds: int = WARM_START_DAGGER_ROUNDS, envs=WARM_START_ENVS
+    model,
+    seed: int,
+    rounds: int = WARM_START_DAGGER_ROUNDS,
+    envs=WARM_START_ENVS,
+    keep_samples: bool = False,
 ) -> dict[str, Any]:
     """Behaviour cloning for the navigation task: PPO's actor starts as a copy of the scripted
     GoToGoal, so that PPO fine-tunes a policy that already reaches goals instead of
@@ -295,7 +299,9 @@ def warm_start(
     then refitted ``rounds`` times on those plus the states the clone itself
     visits, labelled by GoToGoal (DAgger, Ross, Gordon & Bagnell 2011: a clone of the
     expert's states alone drifts into states the expert never showed it). ``envs`` are
-    (scene, preset) pairs; round r's env i is seeded ``seed + len(envs) r + i``."""
+    (scene, preset) pairs; round r's env i is seeded ``seed + len(envs) r + i``. With
+    ``keep_samples`` the record also holds every round's samples, ``observations`` and
+    ``labels`` (float32 arrays, not JSON: for a caller that keeps training on them)."""
     import torch
 
     rng = np.random.default_rng(seed)
@@ -314,7 +320,7 @@ def warm_start(
         rms = _fit_actor(policy, observations, labels, seed + r)
     with torch.no_grad():
         policy.log_std.fill_(WARM_START_LOG_STD)
-    return {
+    record = {
         "samples": len(observations),
         "envs": [list(pair) for pair in envs],
         "steps": WARM_START_STEPS,
@@ -326,6 +332,10 @@ def warm_start(
         "rms_error": round(rms, 4),  # over every round's samples
         "log_std": WARM_START_LOG_STD,
     }
+    if keep_samples:
+        record["observations"] = np.array(observations, dtype=np.float32)
+        record["labels"] = np.array(labels, dtype=np.float32)
+    return record
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):

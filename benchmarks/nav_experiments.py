@@ -39,7 +39,9 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 - E12, E13: E9 with learning rates 2e-5 and 1e-4 (E9's: 5e-5);
 - E14: E13 on E8's reward;
 - E15: plain PPO (E1) with rollouts of 8,192 steps, minibatches of 2,048, 5 epochs and the
-  reward normalised, for runs of millions of steps; E16: E15 with gamma 0.995.
+  reward normalised, for runs of millions of steps; E16: E15 with gamma 0.995;
+- E17, E18: E13 with DAPG's demonstration term (``add_bc_term``) of weight 1 and 10, decaying
+  0.95 a rollout.
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -77,6 +79,7 @@ from diffdrive_env.cli_types import positive_int
 FIRST_CLONE_ENVS = tuple(zip(PPOConfig().scenes, NAV_PRESETS))
 NUM_ENVS = 32
 PRESETS = ("default", "realistic")  # the robot types every evaluation drives
+BC_BATCH = 1024  # the clone's samples in each step's demonstration term (add_bc_term)
 FIRST_SEED = FINAL_SCORE_SEEDS.start  # 20,000,000: diffdrive-train's final-score seeds on
 
 
@@ -99,6 +102,9 @@ class Experiment:
     reward: tuple[tuple[str, float], ...] = ()
     target_kl: float | None = None  # PPO's early stop of an update (SB3's target_kl)
     gamma: float = 0.99  # PPO's discount
+    # DAPG's demonstration term (add_bc_term): its weight, and its decay a rollout
+    bc_weight: float = 0.0
+    bc_decay: float = 1.0
 
 
 EXPERIMENTS = {
@@ -152,6 +158,10 @@ EXPERIMENTS["E15"] = replace(
     EXPERIMENTS["E1"], rollout=8192, batch_size=2048, n_epochs=5, normalize="reward"
 )
 EXPERIMENTS["E16"] = replace(EXPERIMENTS["E15"], gamma=0.995)
+# E13 held near the clone's demonstrations by DAPG's term, weights 1 and 10, decaying 0.95 a
+# rollout (0.15 of the start after 600,000 steps)
+EXPERIMENTS["E17"] = replace(EXPERIMENTS["E13"], bc_weight=1.0, bc_decay=0.95)
+EXPERIMENTS["E18"] = replace(EXPERIMENTS["E17"], bc_weight=10.0)
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -178,11 +188,45 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
     if exp.clone:
         clone_seed = training_seed(seed, WARM_START_OFFSET)
         envs = FIRST_CLONE_ENVS if exp.dagger_rounds == 0 else WARM_START_ENVS
-        warm_start(model, clone_seed, exp.dagger_rounds, envs)
+        keep = exp.bc_weight > 0
+        warm = warm_start(model, clone_seed, exp.dagger_rounds, envs, keep_samples=keep)
+        if keep:
+            samples = warm["observations"], warm["labels"]
+            add_bc_term(model, *samples, exp.bc_weight, exp.bc_decay, clone_seed)
     if exp.log_std is not None:
         with torch.no_grad():
             model.policy.log_std.fill_(exp.log_std)
     return model, venv
+
+
+def add_bc_term(
+    model: Any, observations: np.ndarray, labels: np.ndarray, weight: float, decay: float, seed: int
+) -> None:
+    """DAPG's demonstration term (Rajeswaran et al. 2018, "Learning Complex Dexterous
+    Manipulation with Deep RL and Demonstrations") in PPO's updates: before each of Adam's
+    steps, the gradient of ``weight`` x the mean squared error of the actor's mean action against
+    the labels of ``BC_BATCH`` of the clone's samples (drawn with ``seed``'s generator) joins
+    PPO's own, after its clipping. The weight shrinks by ``decay`` each rollout (n_epochs x
+    rollout / batch_size steps); while the actor is frozen (the critic's rollouts) nothing is
+    added."""
+    import torch
+
+    x, y = torch.as_tensor(observations), torch.as_tensor(labels)
+    generator = torch.Generator().manual_seed(seed)
+    policy = model.policy
+    steps_per_rollout = model.n_epochs * max(1, model.n_steps * model.n_envs // model.batch_size)
+    state = {"steps": 0}
+
+    def add(optimizer: Any, args: Any, kwargs: Any) -> None:
+        if not policy.action_net.weight.requires_grad:
+            return
+        w = weight * decay ** (state["steps"] // steps_per_rollout)
+        state["steps"] += 1
+        batch = torch.randint(len(x), (BC_BATCH,), generator=generator)
+        mean = policy.get_distribution(x[batch]).distribution.mean
+        (w * ((mean - y[batch]) ** 2).mean()).backward()
+
+    policy.optimizer.register_step_pre_hook(add)
 
 
 def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, Any]:
@@ -381,7 +425,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E16")
+    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E18")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
     parser.add_argument(
         "--pool", nargs="+", metavar="ROWS", help="pool the gains of saved rows over the seeds"
@@ -406,7 +450,7 @@ def main(argv: list[str] | None = None) -> None:
             for scene in ("clutter", "paper"):
                 print(json.dumps(reward_terms(policy, scene)), flush=True)
     elif not args.experiments:
-        parser.error("name experiments (E1-E16) or --reward-terms")
+        parser.error("name experiments (E1-E18) or --reward-terms")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
     if unknown:
         parser.error(f"unknown experiments {', '.join(unknown)}; allowed: {', '.join(EXPERIMENTS)}")

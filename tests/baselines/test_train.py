@@ -269,6 +269,23 @@ def test_training_smoke(tmp_path, capsys):
     assert {p.name: _digest(p) for p in MODELS.iterdir() if p.is_file()} == shipped
 
 
+def test_a_warm_start_keeps_its_samples_only_when_asked(monkeypatch):
+    pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    from benchmarks import nav_experiments as ne
+
+    monkeypatch.setattr(train, "WARM_START_STEPS", 200)
+    monkeypatch.setattr(train, "WARM_START_DAGGER_STEPS", 100)
+    monkeypatch.setattr(train, "WARM_START_EPOCHS", 2)
+    model, _ = ne.build(ne.EXPERIMENTS["E1"], 0)
+    envs = (("clutter", "default"),)
+    kept = train.warm_start(model, 5, rounds=1, envs=envs, keep_samples=True)
+    assert kept["samples"] == 300 == len(kept["observations"]) == len(kept["labels"])
+    assert kept["observations"].shape[1] == model.observation_space.shape[0]
+    assert kept["labels"].shape == (300, 2) and np.abs(kept["labels"]).max() <= 1.0
+    plain = train.warm_start(model, 5, rounds=1, envs=envs)
+    assert "observations" not in plain and json.dumps(plain)  # the record stays JSON
+
+
 @pytest.mark.slow
 def test_navigation_training_smoke_starts_from_the_cloned_navigator(tmp_path, capsys):
     pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)

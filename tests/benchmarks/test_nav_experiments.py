@@ -43,6 +43,9 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     e15 = replace(e["E1"], rollout=8192, batch_size=2048, n_epochs=5, normalize="reward")
     assert e["E15"] == e15 and not e15.clone and e15.log_std is None
     assert e["E16"] == replace(e15, gamma=0.995) and e["E1"].gamma == 0.99
+    # E17 and E18: E13 with DAPG's demonstration term
+    assert e["E17"] == replace(e["E13"], bc_weight=1.0, bc_decay=0.95)
+    assert e["E18"] == replace(e["E17"], bc_weight=10.0) and e["E13"].bc_weight == 0.0
 
 
 def test_the_gain_is_paired_per_episode_with_a_bootstrap_interval():
@@ -198,6 +201,41 @@ def test_gamma_reaches_ppo_and_the_reward_normaliser():
     pytest.importorskip("stable_baselines3")
     model, venv = ne.build(ne.EXPERIMENTS["E16"], 0)
     assert model.gamma == venv.gamma == 0.995
+
+
+def test_the_demonstration_term_pulls_the_actor_to_the_labels_and_decays():
+    pytest.importorskip("stable_baselines3")
+    import numpy as np
+    import torch
+
+    model, _ = ne.build(ne.EXPERIMENTS["E1"], 0)
+    policy = model.policy
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (2048, policy.observation_space.shape[0])).astype(np.float32)
+    y = np.full((2048, 2), 0.5, np.float32)  # far from the untrained actor's means (about 0)
+
+    def error():
+        with torch.no_grad():
+            mean = policy.get_distribution(torch.as_tensor(x)).distribution.mean
+        return float(((mean - torch.as_tensor(y)) ** 2).mean())
+
+    ne.add_bc_term(model, x, y, weight=1.0, decay=0.5, seed=0)
+    steps = model.n_epochs * model.n_steps * model.n_envs // model.batch_size  # a rollout's
+    before, grads = error(), []
+    for _ in range(2 * steps):  # PPO's own gradients left out: the term's alone
+        policy.optimizer.zero_grad()
+        policy.optimizer.step()
+        grads.append(float(policy.action_net.bias.grad.norm()))
+    assert error() < 0.5 * before
+    # the second rollout's weight is half the first's: so, at the same error, its gradient
+    assert grads[steps] < 0.75 * grads[steps - 1]
+    # a frozen actor (the critic's rollouts) gets nothing
+    for p in policy.action_net.parameters():
+        p.requires_grad_(False)
+    policy.optimizer.zero_grad()
+    frozen = error()
+    policy.optimizer.step()
+    assert error() == frozen
 
 
 def test_target_kl_reaches_ppo():
