@@ -168,6 +168,8 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
     """The PPO model and its training VecEnv (normalised as ``exp`` says)."""
     import torch
 
+    if exp.bc_weight and not exp.clone:
+        raise ValueError("a demonstration term (bc_weight > 0) needs the clone's samples: clone")
     cfg = replace(
         PPOConfig(),
         learning_rate=exp.learning_rate,
@@ -214,7 +216,8 @@ def add_bc_term(
     x, y = torch.as_tensor(observations), torch.as_tensor(labels)
     generator = torch.Generator().manual_seed(seed)
     policy = model.policy
-    steps_per_rollout = model.n_epochs * max(1, model.n_steps * model.n_envs // model.batch_size)
+    # SB3 splits a rollout into ceil(rollout / batch_size) minibatches, each epoch
+    steps_per_rollout = model.n_epochs * -(-model.n_steps * model.n_envs // model.batch_size)
     state = {"steps": 0}
 
     def add(optimizer: Any, args: Any, kwargs: Any) -> None:
@@ -291,17 +294,25 @@ def reward_terms(policy: str, scene: str, seeds: range = range(900_000, 900_005)
     return {"policy": policy, "scene": scene, "goals_hit": float(np.mean(hits)), **out}
 
 
+def _gain(runs: list[tuple[int, list[int], list[int]]]) -> list[float]:
+    """The mean change of goals hit per episode over ``runs`` (seed, goals at the start, goals
+    now: the same episodes, clutter's seeds then paper's) and its 95 % bootstrap interval,
+    stratified by seed and scene."""
+    diffs, strata = [], []
+    for seed, start, now in runs:
+        diff = np.subtract(now, start).tolist()
+        half = len(diff) // 2
+        diffs += diff
+        strata += [(seed, "clutter")] * half + [(seed, "paper")] * half
+    low, high = bootstrap_ci(np.asarray(diffs, float), strata=strata)
+    return [round(float(np.mean(diffs)), 3), round(low, 3), round(high, 3)]
+
+
 def paired_gain(start: dict[str, list[int]], now: dict[str, list[int]]) -> dict[str, list]:
     """Per robot type, the mean change of goals hit per episode from ``start``'s evaluation to
-    ``now``'s (the same episodes: paired) and its 95 % stratified bootstrap interval (strata: the
-    two scenes, each half of the episodes)."""
-    out = {}
-    for preset, hits in now.items():
-        diff = np.asarray(hits, float) - np.asarray(start[preset], float)
-        half = len(diff) // 2
-        low, high = bootstrap_ci(diff, strata=["clutter"] * half + ["paper"] * half)
-        out[preset] = [round(float(diff.mean()), 3), round(low, 3), round(high, 3)]
-    return out
+    ``now``'s (the same episodes: paired) and its 95 % bootstrap interval, stratified by
+    scene."""
+    return {preset: _gain([(0, start[preset], hits)]) for preset, hits in now.items()}
 
 
 def _read_rows(paths: list[str]) -> dict[tuple[str, int], list[dict]]:
@@ -354,16 +365,13 @@ def pool(paths: list[str]) -> list[dict[str, Any]]:
             )
         pooled: dict[str, Any] = {"experiment": name, "seeds": seeds, "steps": ends[0]}
         for preset in PRESETS:
-            diffs, strata = [], []
-            for s in seeds:
-                start, last = runs[name, s][0], runs[name, s][-1]
-                diff = np.subtract(last["hits"][preset], start["hits"][preset]).tolist()
-                half = len(diff) // 2  # clutter's seeds, then paper's (goals_hit)
-                diffs += diff
-                strata += [(s, "clutter")] * half + [(s, "paper")] * half
-            low, high = bootstrap_ci(np.asarray(diffs, float), strata=strata)
-            pooled[preset] = [round(float(np.mean(diffs)), 3), round(low, 3), round(high, 3)]
-        pooled["episodes"] = len(diffs)
+            pooled[preset] = _gain(
+                [
+                    (s, runs[name, s][0]["hits"][preset], runs[name, s][-1]["hits"][preset])
+                    for s in seeds
+                ]
+            )
+        pooled["episodes"] = sum(len(runs[name, s][0]["hits"][PRESETS[0]]) for s in seeds)
         out.append(pooled)
     return out
 

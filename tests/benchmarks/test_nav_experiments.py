@@ -238,6 +238,11 @@ def test_the_demonstration_term_pulls_the_actor_to_the_labels_and_decays():
     assert error() == frozen
 
 
+def test_a_demonstration_term_without_a_clone_is_refused():
+    with pytest.raises(ValueError, match="needs the clone's samples"):
+        ne.build(replace(ne.EXPERIMENTS["E1"], bc_weight=1.0), 0)
+
+
 def test_target_kl_reaches_ppo():
     pytest.importorskip("stable_baselines3")
     model, _ = ne.build(replace(ne.EXPERIMENTS["E1"], target_kl=0.01), 0)

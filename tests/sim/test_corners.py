@@ -104,8 +104,8 @@ PHASES = 8  # starts travel / 8 apart along the heading: one physics step's trav
 def test_the_worst_point_of_contact_in_a_physics_step_stays_under_the_bound(case):
     """Where in its last physics step the robot meets the wall decides how deep that step takes
     it: the single start of the corner sweeps is one point of that range, this sweeps it. The
-    bound holds at the worst of them, and the default robot stays under 1 cm (the README's
-    "about 1 cm at the default step")."""
+    bound holds at the worst of them, and the default robot stays under 1 cm (docs/environments/
+    diffdrive.md: "about 1 cm at the default step")."""
     ends, low = PHASE_CASES[case]
     overrides = cs.resolve(ends)
     travel = _travel(overrides)
