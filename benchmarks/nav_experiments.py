@@ -41,7 +41,9 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 - E15: plain PPO (E1) with rollouts of 8,192 steps, minibatches of 2,048, 5 epochs and the
   reward normalised, for runs of millions of steps; E16: E15 with gamma 0.995;
 - E17, E18: E13 with DAPG's demonstration term (``add_bc_term``) of weight 1 and 10, decaying
-  0.95 a rollout.
+  0.95 a rollout;
+- E19: E13 trained with the progress term along the shortest path to the goal
+  (``progress_distance="geodesic"``).
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -99,7 +101,7 @@ class Experiment:
     batch_size: int = 256  # PPO's minibatch (version 0.3's, which E1 to E7 were measured with)
     # the training envs' reward options (DiffDriveNav-v0's keywords); evaluation keeps the
     # env's own reward, and the goals hit are the same measure either way
-    reward: tuple[tuple[str, float], ...] = ()
+    reward: tuple[tuple[str, Any], ...] = ()
     target_kl: float | None = None  # PPO's early stop of an update (SB3's target_kl)
     gamma: float = 0.99  # PPO's discount
     # DAPG's demonstration term (add_bc_term): its weight, and its decay a rollout
@@ -162,6 +164,10 @@ EXPERIMENTS["E16"] = replace(EXPERIMENTS["E15"], gamma=0.995)
 # rollout (0.15 of the start after 600,000 steps)
 EXPERIMENTS["E17"] = replace(EXPERIMENTS["E13"], bc_weight=1.0, bc_decay=0.95)
 EXPERIMENTS["E18"] = replace(EXPERIMENTS["E17"], bc_weight=10.0)
+# E13 with the progress term measured along the shortest path around the obstacles: the
+# clone's failures on default robots are episodes stuck against an obstacle between it and the
+# goal, where straight-line progress rewards pushing on
+EXPERIMENTS["E19"] = replace(EXPERIMENTS["E13"], reward=(("progress_distance", "geodesic"),))
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -433,7 +439,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E18")
+    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E19")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
     parser.add_argument(
         "--pool", nargs="+", metavar="ROWS", help="pool the gains of saved rows over the seeds"
@@ -458,7 +464,7 @@ def main(argv: list[str] | None = None) -> None:
             for scene in ("clutter", "paper"):
                 print(json.dumps(reward_terms(policy, scene)), flush=True)
     elif not args.experiments:
-        parser.error("name experiments (E1-E18) or --reward-terms")
+        parser.error("name experiments (E1-E19) or --reward-terms")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
     if unknown:
         parser.error(f"unknown experiments {', '.join(unknown)}; allowed: {', '.join(EXPERIMENTS)}")

@@ -64,7 +64,8 @@ class DiffDriveNavEnv(DiffDriveEnv):
 
     Computed from the **true** pose, so that a policy cannot profit from fooling its own
     odometry (wheels spinning against a wall move the deduced pose, not the true one):
-    ``progress`` (10 x metres of true distance gained on the current goal), ``hit``
+    ``progress`` (10 x metres of true distance gained on the current goal: straight-line, or
+    along the shortest path around the obstacles with ``progress_distance="geodesic"``), ``hit``
     (``+10`` when an arrival is a true hit), ``collision`` (``-collision_penalty`` per period in
     contact) and ``time`` (``-0.01`` per period). Terms are in ``info["rewards"]``.
 
@@ -96,6 +97,7 @@ class DiffDriveNavEnv(DiffDriveEnv):
     | ``success_radius``    | ``0.3``        | [m] true distance at arrival that is a hit      |
     | ``odometry_method``   | ``"midpoint"`` | integrator: paper, euler, midpoint or exact     |
     | ``odometry_error_model`` | ``None``    | error model: info adds the odometry's covariance |
+    | ``progress_distance`` | ``"euclidean"`` | the progress term's distance: or ``"geodesic"`` |
     | ``preset``, ``robot``, overrides | | as ``DiffDrive-v0`` (``preset="realistic"``...) |
 
     ## Info
@@ -130,6 +132,7 @@ class DiffDriveNavEnv(DiffDriveEnv):
         odometry_method: str = "midpoint",
         hit_reward: float = 10.0,
         time_penalty: float = 0.01,
+        progress_distance: str = "euclidean",
         odometry_error_model: Any = None,
         **overrides: Any,
     ):
@@ -141,6 +144,7 @@ class DiffDriveNavEnv(DiffDriveEnv):
             odometry_method=odometry_method,
             hit_reward=hit_reward,
             time_penalty=time_penalty,
+            progress_distance=progress_distance,
             odometry_error_model=odometry_error_model,
         )
         task_args = {

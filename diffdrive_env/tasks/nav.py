@@ -14,10 +14,12 @@ from deduction.covariance_kernel import step_covariance
 from deduction.integrator import pose_step
 from deduction.kinematics import METHODS
 from diffdrive_env.config import EnvConfig
+from diffdrive_env.sim.distance_field import DistanceField
 from diffdrive_env.sim.scenes import free_space_grid, reachable
 from diffdrive_env.tasks.base import EpisodeStart, GoalsView, StepInput, Task
 
 GOAL_FRAMES = ("odometry", "true")
+PROGRESS_DISTANCES = ("euclidean", "geodesic")  # what the progress term measures to the goal
 GOAL_SCALE = 6.0  # [m] goal coordinates in the observation are divided by this (the arena side)
 GOAL_OBS_LIMIT = 2.0  # the scaled goal coordinates are clipped to [-2, 2]
 MIN_GOAL_SEPARATION = 1.0  # [m] between consecutive goals (and from the start)
@@ -36,6 +38,9 @@ class NavOptions:
     odometry_method: str = "midpoint"  # the robot's integrator: paper, euler, midpoint, exact
     hit_reward: float = 10.0  # [-] per arrival that is a hit
     time_penalty: float = 0.01  # [-] per control period
+    # the progress term's distance to the goal: "euclidean" (straight) or "geodesic" (the
+    # shortest path around the obstacles, diffdrive_env.sim.distance_field)
+    progress_distance: str = "euclidean"
     # deduction.covariance.WheelErrorModel (or a name in ERROR_MODELS): info adds the
     # odometry's covariance; None (the default) computes none
     odometry_error_model: Any = None
@@ -51,6 +56,11 @@ class NavOptions:
         if self.goal_frame not in GOAL_FRAMES:
             raise ValueError(
                 f"unknown goal_frame {self.goal_frame!r}; allowed: {list(GOAL_FRAMES)}"
+            )
+        if self.progress_distance not in PROGRESS_DISTANCES:
+            raise ValueError(
+                f"unknown progress_distance {self.progress_distance!r}; allowed: "
+                f"{list(PROGRESS_DISTANCES)}"
             )
         if self.odometry_method not in METHODS:
             raise ValueError(
@@ -84,7 +94,9 @@ class NavTask(Task):
     ## Rewards
 
     From the **true** pose, so that a policy cannot profit from fooling its own odometry:
-    ``progress`` (``progress_weight`` x metres of true distance gained on the current goal),
+    ``progress`` (``progress_weight`` x metres of true distance gained on the current goal:
+    straight-line, or with ``progress_distance="geodesic"`` along the shortest path around the
+    obstacles, ``DistanceField``'s, for a robot of half the chassis width),
     ``hit`` (``hit_reward`` for an arrival that is a hit), ``collision``
     (``-collision_penalty`` per period in contact), ``time`` (``-time_penalty`` per period).
 
@@ -115,7 +127,11 @@ class NavTask(Task):
         self._odo_args: list[tuple[float, float, float, int]] = [(1.0, 1.0, 1.0, 0)] * N
         self._goal_xy: list[tuple[float, float]] = [(0.0, 0.0)] * N  # the current goal
         self._relative: list[tuple[float, float]] = [(0.0, 0.0)] * N  # goal_relative, cached
-        self._true_distance = [0.0] * N
+        # the progress term's distance to the current goal at the last step, and with
+        # progress_distance="geodesic" each env's free space and the current goal's field
+        self._goal_distance = [0.0] * N
+        self._free_space: list[DistanceField | None] = [None] * N
+        self._field: list[np.ndarray | None] = [None] * N
         self._arrived = np.zeros(N, dtype=bool)
         model = options.odometry_error_model
         self._params = None if model is None else model.as_array()
@@ -138,7 +154,12 @@ class NavTask(Task):
         self.hits[i] = 0
         self.arrivals[i] = []
         self._arrived[i] = False
-        self._true_distance[i] = self._distance(i, start.pose)
+        if self.options.progress_distance == "geodesic":
+            cfg = start.config.robot
+            half_width = min(cfg.chassis_width, cfg.chassis_length) / 2
+            self._free_space[i] = DistanceField.of(start.scene.obstacles, half_width)
+            self._field[i] = self._free_space[i].to(self._goal_xy[i], self.clearance)
+        self._goal_distance[i] = self._progress_distance(i, start.pose)
         self._relative[i] = self._goal_relative(i)
 
     def _draw_goals(self, start: EpisodeStart) -> np.ndarray:
@@ -173,6 +194,14 @@ class NavTask(Task):
     def _distance(self, i: int, pose: tuple[float, float, float]) -> float:
         gx, gy = self._goal_xy[i]
         return math.hypot(gx - pose[0], gy - pose[1])  # CPython's hypot: the published bits
+
+    def _progress_distance(self, i: int, pose: tuple[float, float, float]) -> float:
+        """The progress term's distance from ``pose`` to env ``i``'s current goal [m]: the last
+        one where the geodesic field has none (a pocket the goal cannot reach)."""
+        if self._field[i] is None:
+            return self._distance(i, pose)
+        d = self._free_space[i].at(self._field[i], pose[0], pose[1])
+        return self._goal_distance[i] if math.isnan(d) else d
 
     def goal_relative(self, i: int) -> tuple[float, float]:
         """Env ``i``'s current goal [forward, left] in metres from the pose the observation uses."""
@@ -219,7 +248,8 @@ class NavTask(Task):
         terminated = collision and rcfg.terminate_on_collision
         if self.goal_index[i] < opts.num_goals:
             true_now = self._distance(i, pose)
-            rewards["progress"] = rcfg.progress_weight * (self._true_distance[i] - true_now)
+            now = true_now if self._field[i] is None else self._progress_distance(i, pose)
+            rewards["progress"] = rcfg.progress_weight * (self._goal_distance[i] - now)
             if self._distance(i, self._observed_pose(i)) < opts.arrival_tolerance:
                 hit = true_now < opts.success_radius
                 self.hits[i] += hit
@@ -240,8 +270,10 @@ class NavTask(Task):
                     terminated = True
                 else:
                     self._goal_xy[i] = tuple(self.goals[i, self.goal_index[i]].tolist())
-                    true_now = self._distance(i, pose)
-            self._true_distance[i] = true_now
+                    if self._field[i] is not None:
+                        self._field[i] = self._free_space[i].to(self._goal_xy[i], self.clearance)
+                    now = self._progress_distance(i, pose)
+            self._goal_distance[i] = now
         return rewards, terminated
 
     def _propagate(self, i: int, measured: tuple[float, float]) -> None:

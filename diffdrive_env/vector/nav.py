@@ -34,7 +34,8 @@ class DiffDriveNavVectorEnv(DiffDriveVectorEnv):
     ``random_start``, ``scene`` (default ``"clutter"``), ``preset``, config overrides) and the
     navigation options of ``DiffDriveNav-v0``: ``goal_frame``, ``num_goals``,
     ``arrival_tolerance``, ``success_radius``, ``odometry_method``, ``hit_reward``,
-    ``time_penalty``, ``odometry_error_model`` (info adds ``odometry_covariance``, (N, 3, 3)).
+    ``time_penalty``, ``progress_distance``, ``odometry_error_model`` (info adds
+    ``odometry_covariance``, (N, 3, 3)).
     """
 
     reward_terms = NavTask.reward_terms
@@ -56,6 +57,7 @@ class DiffDriveNavVectorEnv(DiffDriveVectorEnv):
         odometry_method: str = "midpoint",
         hit_reward: float = 10.0,
         time_penalty: float = 0.01,
+        progress_distance: str = "euclidean",
         odometry_error_model: Any = None,
         **overrides: Any,
     ):
@@ -67,6 +69,7 @@ class DiffDriveNavVectorEnv(DiffDriveVectorEnv):
             odometry_method=odometry_method,
             hit_reward=hit_reward,
             time_penalty=time_penalty,
+            progress_distance=progress_distance,
             odometry_error_model=odometry_error_model,
         )
         super().__init__(

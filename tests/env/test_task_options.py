@@ -69,6 +69,7 @@ NAV_OPTIONS = {
     "odometry_method": "paper",
     "hit_reward": 3.0,
     "time_penalty": 0.5,
+    "progress_distance": "geodesic",
 }
 NOT_READ = {"DiffDriveNav-v0": {"spin_penalty", "jerk_penalty"}}
 # Fields read only on top of another setting: compared with a rollout of that setting alone.
