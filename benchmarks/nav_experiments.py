@@ -43,7 +43,9 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 - E17, E18: E13 with DAPG's demonstration term (``add_bc_term``) of weight 1 and 10, decaying
   0.95 a rollout;
 - E19: E13 trained with the progress term along the shortest path to the goal
-  (``progress_distance="geodesic"``).
+  (``progress_distance="geodesic"``);
+- E20: E13 trained with a drift term (``drift_penalty=20``: -20 per metre the odometry's
+  position error grows).
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -168,6 +170,9 @@ EXPERIMENTS["E18"] = replace(EXPERIMENTS["E17"], bc_weight=10.0)
 # clone's failures on default robots are episodes stuck against an obstacle between it and the
 # goal, where straight-line progress rewards pushing on
 EXPERIMENTS["E19"] = replace(EXPERIMENTS["E13"], reward=(("progress_distance", "geodesic"),))
+# E13 charged for the odometry's drift (20 a metre its position error grows): the RL stage
+# drives faster than the clone, and faster driving slips more, so that realistic robots miss
+EXPERIMENTS["E20"] = replace(EXPERIMENTS["E13"], reward=(("drift_penalty", 20.0),))
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -439,7 +444,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E19")
+    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E20")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
     parser.add_argument(
         "--pool", nargs="+", metavar="ROWS", help="pool the gains of saved rows over the seeds"
@@ -464,7 +469,7 @@ def main(argv: list[str] | None = None) -> None:
             for scene in ("clutter", "paper"):
                 print(json.dumps(reward_terms(policy, scene)), flush=True)
     elif not args.experiments:
-        parser.error("name experiments (E1-E19) or --reward-terms")
+        parser.error("name experiments (E1-E20) or --reward-terms")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
     if unknown:
         parser.error(f"unknown experiments {', '.join(unknown)}; allowed: {', '.join(EXPERIMENTS)}")

@@ -67,7 +67,8 @@ class DiffDriveNavEnv(DiffDriveEnv):
     ``progress`` (10 x metres of true distance gained on the current goal: straight-line, or
     along the shortest path around the obstacles with ``progress_distance="geodesic"``), ``hit``
     (``+10`` when an arrival is a true hit), ``collision`` (``-collision_penalty`` per period in
-    contact) and ``time`` (``-0.01`` per period). Terms are in ``info["rewards"]``.
+    contact), ``time`` (``-0.01`` per period) and ``drift`` (``-drift_penalty`` x metres the
+    odometry's position error grew; 0 by default). Terms are in ``info["rewards"]``.
 
     ## Starting State
 
@@ -98,6 +99,7 @@ class DiffDriveNavEnv(DiffDriveEnv):
     | ``odometry_method``   | ``"midpoint"`` | integrator: paper, euler, midpoint or exact     |
     | ``odometry_error_model`` | ``None``    | error model: info adds the odometry's covariance |
     | ``progress_distance`` | ``"euclidean"`` | the progress term's distance: or ``"geodesic"`` |
+    | ``drift_penalty``     | ``0.0``        | per metre the odometry's position error grows   |
     | ``preset``, ``robot``, overrides | | as ``DiffDrive-v0`` (``preset="realistic"``...) |
 
     ## Info
@@ -133,6 +135,7 @@ class DiffDriveNavEnv(DiffDriveEnv):
         hit_reward: float = 10.0,
         time_penalty: float = 0.01,
         progress_distance: str = "euclidean",
+        drift_penalty: float = 0.0,
         odometry_error_model: Any = None,
         **overrides: Any,
     ):
@@ -145,6 +148,7 @@ class DiffDriveNavEnv(DiffDriveEnv):
             hit_reward=hit_reward,
             time_penalty=time_penalty,
             progress_distance=progress_distance,
+            drift_penalty=drift_penalty,
             odometry_error_model=odometry_error_model,
         )
         task_args = {

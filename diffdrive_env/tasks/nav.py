@@ -41,6 +41,8 @@ class NavOptions:
     # the progress term's distance to the goal: "euclidean" (straight) or "geodesic" (the
     # shortest path around the obstacles, diffdrive_env.sim.distance_field)
     progress_distance: str = "euclidean"
+    # [-] per metre the odometry's position error grows (from the true pose; 0: no such term)
+    drift_penalty: float = 0.0
     # deduction.covariance.WheelErrorModel (or a name in ERROR_MODELS): info adds the
     # odometry's covariance; None (the default) computes none
     odometry_error_model: Any = None
@@ -72,7 +74,7 @@ class NavOptions:
             if not 0 < real_number(value, name, unit="m") <= 2:
                 raise ValueError(f"{name} must be in (0, 2] m, got {value!r}")
             object.__setattr__(self, name, float(value))
-        for name in ("hit_reward", "time_penalty"):
+        for name in ("hit_reward", "time_penalty", "drift_penalty"):
             value = real_number(getattr(self, name), name)
             if value < 0:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
@@ -98,7 +100,8 @@ class NavTask(Task):
     straight-line, or with ``progress_distance="geodesic"`` along the shortest path around the
     obstacles, ``DistanceField``'s, for a robot of half the chassis width),
     ``hit`` (``hit_reward`` for an arrival that is a hit), ``collision``
-    (``-collision_penalty`` per period in contact), ``time`` (``-time_penalty`` per period).
+    (``-collision_penalty`` per period in contact), ``time`` (``-time_penalty`` per period),
+    ``drift`` (``-drift_penalty`` x metres the odometry's position error grew: 0 by default).
 
     ## Episode End
 
@@ -107,7 +110,7 @@ class NavTask(Task):
     """
 
     name = "nav"
-    reward_terms = ("progress", "hit", "collision", "time")
+    reward_terms = ("progress", "hit", "collision", "time", "drift")
     reward_fields = ("progress_weight", "collision_penalty", "terminate_on_collision")
 
     def __init__(self, num_envs: int, config: EnvConfig, options: NavOptions):
@@ -137,6 +140,7 @@ class NavTask(Task):
         self._params = None if model is None else model.as_array()
         self._cov = np.zeros((N, 5, 5))  # odometry error state (deduction.covariance)
         self._travel: list[tuple[float, float]] = [(0.0, 0.0)] * N  # last step's travels [m]
+        self._drift = [0.0] * N  # [m] the odometry's position error after the last step
 
     # -- reset ---------------------------------------------------------------------------------
     def reset(self, i: int, start: EpisodeStart) -> None:
@@ -148,6 +152,7 @@ class NavTask(Task):
         self._odo_args[i] = (k, k, 1.0 / robot.track_width, method)
         self._cov[i] = 0.0
         self._travel[i] = (0.0, 0.0)
+        self._drift[i] = 0.0
         self.goals[i] = self._draw_goals(start)
         self.goal_index[i] = 0
         self._goal_xy[i] = tuple(self.goals[i, 0].tolist())
@@ -229,8 +234,9 @@ class NavTask(Task):
             self._relative[i] = self._goal_relative(i)
             for term, value in values.items():
                 terms[term][i] = value
-            # summed as the terms come: progress, hit, time, collision
+            # summed as the terms come: progress, hit, time, collision, drift
             reward[i] = values["progress"] + values["hit"] + values["time"] + values["collision"]
+            reward[i] += values["drift"]
             terminated[i] = done
         return terms, reward, terminated
 
@@ -245,6 +251,12 @@ class NavTask(Task):
         collision = bool(step.collision[i])
         rewards = {"progress": 0.0, "hit": 0.0, "time": -opts.time_penalty}
         rewards["collision"] = -rcfg.collision_penalty if collision else 0.0
+        rewards["drift"] = 0.0
+        if opts.drift_penalty:
+            ox, oy, _ = self._odometry[i]
+            drift = math.hypot(ox - pose[0], oy - pose[1])
+            rewards["drift"] = -opts.drift_penalty * (drift - self._drift[i])
+            self._drift[i] = drift
         terminated = collision and rcfg.terminate_on_collision
         if self.goal_index[i] < opts.num_goals:
             true_now = self._distance(i, pose)

@@ -34,7 +34,7 @@ class DiffDriveNavVectorEnv(DiffDriveVectorEnv):
     ``random_start``, ``scene`` (default ``"clutter"``), ``preset``, config overrides) and the
     navigation options of ``DiffDriveNav-v0``: ``goal_frame``, ``num_goals``,
     ``arrival_tolerance``, ``success_radius``, ``odometry_method``, ``hit_reward``,
-    ``time_penalty``, ``progress_distance``, ``odometry_error_model`` (info adds
+    ``time_penalty``, ``progress_distance``, ``drift_penalty``, ``odometry_error_model`` (info adds
     ``odometry_covariance``, (N, 3, 3)).
     """
 
@@ -58,6 +58,7 @@ class DiffDriveNavVectorEnv(DiffDriveVectorEnv):
         hit_reward: float = 10.0,
         time_penalty: float = 0.01,
         progress_distance: str = "euclidean",
+        drift_penalty: float = 0.0,
         odometry_error_model: Any = None,
         **overrides: Any,
     ):
@@ -70,6 +71,7 @@ class DiffDriveNavVectorEnv(DiffDriveVectorEnv):
             hit_reward=hit_reward,
             time_penalty=time_penalty,
             progress_distance=progress_distance,
+            drift_penalty=drift_penalty,
             odometry_error_model=odometry_error_model,
         )
         super().__init__(

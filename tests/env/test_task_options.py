@@ -70,6 +70,7 @@ NAV_OPTIONS = {
     "hit_reward": 3.0,
     "time_penalty": 0.5,
     "progress_distance": "geodesic",
+    "drift_penalty": 5.0,
 }
 NOT_READ = {"DiffDriveNav-v0": {"spin_penalty", "jerk_penalty"}}
 # Fields read only on top of another setting: compared with a rollout of that setting alone.
