@@ -36,6 +36,9 @@ DRIVE_LOAD_FRACTION_RANGE = (0.05, 1.0)  # [-]
 SUBSTEPS_RANGE = (1, 1000)  # [-] physics steps per control period
 MAX_STALL_FORCE_PER_WEIGHT = 10.0  # [-] both motors' stall force 2 T / r over m g
 MAX_SUBSTEP_TRAVEL = 0.015  # [m] top speed x physics step: bounds the overlap of a contact
+# [m] the fastest point of the chassis (a corner, spinning in place at top speed) per physics
+# step: bounds the overlap of a corner that swings into a wall
+MAX_CORNER_TRAVEL = 0.03
 # [control periods] the longest command latency accepted: 1 s at the default 0.05 s period, ten
 # times the slowest real base controller we found (see diffdrive_env.sim.fleet); longer, a
 # closed loop over the observations has little left to control.
@@ -417,6 +420,25 @@ class EnvConfig:
                 f"least {math.ceil(top_speed * sim.dt / MAX_SUBSTEP_TRAVEL)} or lower "
                 "max_wheel_speed"
             )
+        corner = top_speed * corner_speed_factor(robot)  # [m/s] the fastest chassis point
+        if corner * sim.dt / sim.substeps > MAX_CORNER_TRAVEL:
+            raise ValueError(
+                f"spinning in place at top speed ({top_speed:.3g} m/s), the chassis corners "
+                f"{robot.bounding_radius:.3g} m from the axle midpoint move "
+                f"{corner * sim.dt / sim.substeps:.4g} m in one physics step (top speed x 2 x "
+                "bounding radius / actual track width x dt / substeps); keep it <= "
+                f"{MAX_CORNER_TRAVEL} m (a corner swinging into a wall overlaps it by up to "
+                "about half of that): raise substeps to at least "
+                f"{math.ceil(corner * sim.dt / MAX_CORNER_TRAVEL)}, lower max_wheel_speed, "
+                "widen track_width or shrink the chassis"
+            )
+
+
+def corner_speed_factor(robot: RobotConfig) -> float:
+    """The fastest point of the chassis over the top wheel surface speed, at any wheel
+    commands: 1 driving straight, 2 x bounding radius / actual track width spinning in place
+    (the larger of the two bounds every command in between)."""
+    return max(1.0, 2 * robot.bounding_radius / robot.actual_track_width)
 
 
 _GROUP_CLASSES = {

@@ -24,6 +24,7 @@ from diffdrive_env.config import (
     FRICTION_RANGE,
     GRAVITY,
     MASS_RANGE,
+    MAX_CORNER_TRAVEL,
     MAX_STALL_FORCE_PER_WEIGHT,
     MAX_SUBSTEP_TRAVEL,
     MAX_TOP_SPEED,
@@ -37,10 +38,16 @@ from diffdrive_env.config import (
     RobotConfig,
     SimConfig,
 )
-from tests.sim.physics_probe import drive_substeps
+from diffdrive_env.sim.scenes import ARENA_BOUNDS
+from tests.sim.physics_probe import drive_substeps, overlap, translate_robot
 
 SPEED_LIMIT = 1.02  # [-] of the commanded top speed, chassis and wheel surface
 OVERLAP_LIMIT = 0.01  # [m]
+# Overlap bounds (tests/sim/test_corners.py): driven into a wall, as multiples of the travel per
+# physics step at top speed (measured worst: 1.12, the shortest chassis at 45 degrees);
+# spinning beside one, of its corners' travel (measured worst: 0.56, a 1 m wide chassis).
+OVERLAP_PER_TRAVEL = 1.5
+SPIN_OVERLAP_PER_TRAVEL = 0.75
 
 _ROBOT = RobotConfig()
 _SIM = SimConfig()
@@ -126,9 +133,15 @@ def resolve(ends: dict[str, str | float]) -> dict[str, Any]:
     sub_low = max(SUBSTEPS_RANGE[0], math.ceil(dt / 0.02))
     end = ends.get("substeps")
     substeps = _SIM.substeps if end is None else round(_between(sub_low, SUBSTEPS_RANGE[1], end))
-    # The top wheel speed: its range, and at most MAX_SUBSTEP_TRAVEL per physics step.
+    # The top wheel speed: its range, at most MAX_SUBSTEP_TRAVEL per physics step, and the
+    # chassis corners at most MAX_CORNER_TRAVEL spinning in place.
     travel_high = MAX_SUBSTEP_TRAVEL / (dt / substeps) / v["wheel_radius"] * _EDGE
-    speed_high = min(MAX_WHEEL_SPEED_RANGE[1], travel_high, MAX_TOP_SPEED / v["wheel_radius"])
+    reach = math.hypot(v["chassis_length"] / 2, v["chassis_width"] / 2)
+    spin = max(1.0, 2 * reach / v["track_width"])
+    corner_high = MAX_CORNER_TRAVEL / (dt / substeps) / v["wheel_radius"] / spin * _EDGE
+    speed_high = min(
+        MAX_WHEEL_SPEED_RANGE[1], travel_high, corner_high, MAX_TOP_SPEED / v["wheel_radius"]
+    )
     end = ends.get("max_wheel_speed")
     speed = min(_ROBOT.max_wheel_speed, speed_high)
     speed = speed if end is None else _between(MAX_WHEEL_SPEED_RANGE[0], speed_high, end)
@@ -198,6 +211,7 @@ def top_speed_ratios(overrides: dict[str, Any], seconds: float = 3.0) -> tuple[f
 
 
 IMPACTS = ("head-on", "corner", "oblique")
+SPIN_UP = 1.0  # [s] of spinning in place at full command before the robot is set by a wall
 
 
 def impact(
@@ -224,5 +238,30 @@ def impact(
     start = (x - back * math.cos(theta), y - back * math.sin(theta), theta)
     periods = int(round(seconds / cfg.sim.dt))
     rec = drive_substeps(env, [(1.0, 1.0)] * periods, start=start, settle=0.5)
+    env.close()
+    return max(rec.overlap), max(rec.energy_gain), any(rec.in_contact)
+
+
+def spin_impact(overrides: dict[str, Any], reach: float, heading: float, seconds: float = 0.5):
+    """Spinning in place at full command into a wall: spun up for ``SPIN_UP`` seconds in the
+    open from ``heading`` [rad] (which decides the heading it is set down with), then set down
+    with its axle midpoint ``reach`` x its bounding radius from the +x wall (its velocities
+    kept), spinning on until ``seconds`` after the first contact.
+
+    Returns (max overlap [m], max energy gain per physics step beyond the motors' work and the
+    solver's precision [J], touched), from ``physics_probe.drive_substeps``; touched is False
+    where the robot set down there would already overlap the wall (nothing measured).
+    """
+    env = gym.make("DiffDrive-v0", scene="empty", **overrides)
+    dt = env.unwrapped.config.sim.dt
+    spin = [(-1.0, 1.0)]
+    drive_substeps(env, spin * round(SPIN_UP / dt), start=(0.0, 0.0, heading))
+    world = env.unwrapped.world
+    radius = env.unwrapped.config.robot.bounding_radius
+    translate_robot(world, ARENA_BOUNDS[2] - reach * radius - world.robot.pose[0], 0.0)
+    if overlap(world) > 0:
+        env.close()
+        return 0.0, 0.0, False
+    rec = drive_substeps(env, spin * round(seconds / dt) * 4, settle=seconds, reset=False)
     env.close()
     return max(rec.overlap), max(rec.energy_gain), any(rec.in_contact)

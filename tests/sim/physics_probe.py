@@ -58,13 +58,29 @@ class Record:
     pose: list[tuple[float, float, float]] = field(default_factory=list)
 
 
+def translate_robot(world, dx: float, dy: float) -> None:
+    """Move the robot's bodies by (dx, dy) [m], their velocities kept: a robot spun up in the
+    open, set down beside a wall."""
+    robot = world.robot
+    for body in (robot.chassis, *robot.wheels, *robot.grounds):
+        body.position = (body.position.x + dx, body.position.y + dy)
+    world.space.reindex_shapes_for_body(robot.chassis)
+
+
 def drive_substeps(
-    env: gym.Env, commands, seed: int = 0, start=None, settle: float | None = None
+    env: gym.Env,
+    commands,
+    seed: int = 0,
+    start=None,
+    settle: float | None = None,
+    reset: bool = True,
 ) -> Record:
-    """Reset, then run each (left, right) command in [-1, 1] for one control period, substep by
-    substep, recording energy balance, contact and overlap after every substep; with ``settle``,
-    stop ``settle`` seconds after the first contact."""
-    env.reset(seed=seed, options=None if start is None else {"start_pose": list(start)})
+    """Reset (unless ``reset`` is False: go on from where the robot is), then run each (left,
+    right) command in [-1, 1] for one control period, substep by substep, recording energy
+    balance, contact and overlap after every substep; with ``settle``, stop ``settle`` seconds
+    after the first contact."""
+    if reset:
+        env.reset(seed=seed, options=None if start is None else {"start_pose": list(start)})
     world = env.unwrapped.world
     robot = world.robot
     h, n = world.substep_dt, world.cfg.sim.substeps

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from deduction import deduce
-from diffdrive_env.config import FIELD_GROUP, GRAVITY, MAX_SUBSTEP_TRAVEL, make_config
+from diffdrive_env.config import (
+    FIELD_GROUP,
+    GRAVITY,
+    MAX_CORNER_TRAVEL,
+    MAX_SUBSTEP_TRAVEL,
+    corner_speed_factor,
+    make_config,
+)
 from diffdrive_env.robots import CATALOGUE, ROBOT_NAMES, robot_sources
 from tests.helpers import path_length, rollout
 from tests.sim import corner_sweep as cs
@@ -219,12 +226,16 @@ def test_impacts_stay_out_and_add_no_energy(name, friction):
     overrides = {"robot": name, "friction": friction}
     cfg = make_config(**overrides)
     travel = cfg.robot.max_wheel_speed * cfg.robot.wheel_radius * cfg.sim.dt / cfg.sim.substeps
-    assert travel < MAX_SUBSTEP_TRAVEL
+    corner = travel * corner_speed_factor(cfg.robot)
+    assert travel < MAX_SUBSTEP_TRAVEL and corner < MAX_CORNER_TRAVEL
     for kind in cs.IMPACTS:
         overlap, energy_gain, touched = cs.impact(overrides, kind)
         assert touched, kind
-        assert overlap < 2 * travel, (kind, overlap, travel)  # test_corners' bound
+        assert overlap < cs.OVERLAP_PER_TRAVEL * travel, (kind, overlap, travel)
         assert energy_gain <= 0, (kind, energy_gain)
+    overlap, energy_gain, touched = cs.spin_impact(overrides, 0.9, 0.0)
+    assert touched and overlap < cs.SPIN_OVERLAP_PER_TRAVEL * corner, (overlap, corner)
+    assert energy_gain <= 0, ("spin", energy_gain)
 
 
 @pytest.mark.parametrize("friction", [0.6, math.inf], ids=["mu=0.6", "mu=inf"])

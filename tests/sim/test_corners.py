@@ -13,8 +13,11 @@ Claims, for a full-throttle drive from standstill:
   the commanded top speed;
 - driven into a wall, head-on, at 45 degrees (a chassis corner first, as into an obstacle's
   face) or into a corner of the arena, the chassis overlaps it by less than
-  ``OVERLAP_PER_TRAVEL`` (2) times the distance the robot moves in one physics step at top speed
-  (at most ``MAX_SUBSTEP_TRAVEL``, 1.5 cm: so under 3 cm everywhere);
+  ``OVERLAP_PER_TRAVEL`` (1.5) times the distance the robot moves in one physics step at top
+  speed (at most ``MAX_SUBSTEP_TRAVEL``, 1.5 cm: so under 2.25 cm everywhere);
+- spinning in place at full command beside a wall, it overlaps it by less than
+  ``SPIN_OVERLAP_PER_TRAVEL`` (0.75) times the distance its corners move in one physics step
+  (at most ``MAX_CORNER_TRAVEL``, 3 cm: under 2.25 cm too);
 - in every physics step the kinetic energy of chassis and wheels grows by no more than the
   motors' work (to ``physics_probe.SOLVER_PRECISION`` of the kinetic energy).
 """
@@ -22,13 +25,21 @@ Claims, for a full-throttle drive from standstill:
 from __future__ import annotations
 
 import itertools
+import math
 
+import numpy as np
 import pytest
 
-from diffdrive_env.config import MAX_SUBSTEP_TRAVEL, make_config
+from diffdrive_env.config import (
+    MAX_CORNER_TRAVEL,
+    MAX_SUBSTEP_TRAVEL,
+    corner_speed_factor,
+    make_config,
+)
 from tests.sim import corner_sweep as cs
 
-OVERLAP_PER_TRAVEL = 2.0  # [-] measured worst: 1.66 (a chassis 1 m wide at 45 degrees, PHASES)
+OVERLAP_PER_TRAVEL = cs.OVERLAP_PER_TRAVEL
+SPIN_OVERLAP_PER_TRAVEL = cs.SPIN_OVERLAP_PER_TRAVEL
 # Off the corners (random points inside the ranges) the solver's residual can exceed its
 # relative precision by a little in a contact: measured up to 1.1e-5 J beyond it in one step
 # (wheels of 0.97 x the mass at the tyre, into a corner of the arena).
@@ -61,9 +72,10 @@ def check_speed(ends) -> None:
     assert chassis <= cs.SPEED_LIMIT and wheel <= cs.SPEED_LIMIT, (cs.name(ends), chassis, wheel)
 
 
-def check_impacts(ends, kinds=cs.IMPACTS, residual: bool = False) -> None:
-    """Overlap and energy of the impacts; ``residual``: the solver's residual off the corners
-    allowed beyond its relative precision."""
+def check_impacts(ends, kinds=cs.IMPACTS, residual: bool = False, spin: bool = False) -> None:
+    """Overlap and energy of the impacts (and with ``spin`` of one spinning corner);
+    ``residual``: the solver's residual off the corners allowed beyond its relative
+    precision."""
     overrides = cs.resolve(ends)
     limit = OVERLAP_PER_TRAVEL * _travel(overrides)
     assert limit <= OVERLAP_PER_TRAVEL * MAX_SUBSTEP_TRAVEL
@@ -72,6 +84,11 @@ def check_impacts(ends, kinds=cs.IMPACTS, residual: bool = False) -> None:
         overlap, energy_gain, _ = cs.impact(overrides, kind)
         assert overlap < limit, (cs.name(ends), kind, overlap, limit)
         assert energy_gain <= allowed, (cs.name(ends), kind, energy_gain, allowed)
+    if spin:
+        overlap, energy_gain, _ = cs.spin_impact(overrides, 0.9, 0.0)
+        bound = SPIN_OVERLAP_PER_TRAVEL * _corner_travel(overrides)
+        assert overlap < bound, (cs.name(ends), "spin", overlap, bound)
+        assert energy_gain <= allowed, (cs.name(ends), "spin", energy_gain, allowed)
 
 
 @pytest.mark.parametrize("pair", PAIRS, ids=["-".join(p) for p in PAIRS])
@@ -86,15 +103,15 @@ def test_impacts_stay_out_and_add_no_energy_at_every_corner_pair(pair):
         check_impacts(ends)
 
 
-# The default robot; the two corner pairs that overlap the most for their travel at the
-# default step (a chassis 1 m wide swings its far corner into the wall, the more so with all of
-# the weight on the wheels); the deepest at the travel limit (top speed, fastest motor). Each
-# with the band its worst overlap over the points of contact falls in, as multiples of its
-# travel per physics step (measured: 0.99, 1.56, 1.66 and 0.91; OVERLAP_PER_TRAVEL above all).
+# The default robot; the two corner pairs that overlap the most for their travel (the shortest
+# chassis at 45 degrees, with all of the weight on the wheels or with the lightest wheels: its
+# far corner swings into the wall); the deepest at the travel limit (top speed, fastest motor).
+# Each with the band its worst overlap over the points of contact falls in, as multiples of its
+# travel per physics step (measured: 0.99, 1.09, 1.12 and 0.91; OVERLAP_PER_TRAVEL above all).
 PHASE_CASES = {
     "default": ({}, 0.9),
-    "wide": ({"chassis_width": "high", "friction": "high"}, 1.4),
-    "wide-loaded": ({"chassis_width": "high", "drive_load_fraction": "high"}, 1.4),
+    "short-loaded": ({"chassis_length": "low", "drive_load_fraction": "high"}, 1.0),
+    "short-light": ({"chassis_length": "low", "wheel_mass_ratio": "low"}, 1.0),
     "fast": ({"max_wheel_speed": "high", "motor_time_constant": "low"}, 0.8),
 }
 PHASES = 8  # starts travel / 8 apart along the heading: one physics step's travel in all
@@ -122,11 +139,60 @@ def test_the_worst_point_of_contact_in_a_physics_step_stays_under_the_bound(case
         assert worst < cs.OVERLAP_LIMIT
 
 
+def _corner_travel(overrides) -> float:
+    """[m] the fastest chassis point's travel in one physics step (spinning at top speed)."""
+    cfg = make_config(**overrides)
+    return _travel(overrides) * corner_speed_factor(cfg.robot)
+
+
+# Spinning in place at full command beside a wall, each with the band its worst overlap falls
+# in, as multiples of its corners' travel per physics step (the test's 6 x 6 set-downs find
+# 0.35, 0.56 (1.68 cm: a 1 m wide chassis at the corner limit) and 0.37; a finer 10 x 12 finds
+# the default robot's 0.52, 1.01 cm, and the wide one's 0.56; SPIN_OVERLAP_PER_TRAVEL above
+# all).
+SPIN_CASES = {
+    "default": ({}, 0.3),
+    "wide": ({"chassis_width": "high", "friction": "high"}, 0.4),
+    "fast": ({"max_wheel_speed": "high", "motor_time_constant": "low"}, 0.25),
+}
+
+
+@pytest.mark.parametrize("case", SPIN_CASES)
+def test_a_corner_spun_into_a_wall_stays_under_the_bound(case):
+    """A robot spinning in place swings its corners faster than it drives (2 x bounding radius
+    / track width: 1.98 x at the defaults), so its overlap is bounded by its corners' travel,
+    which ``MAX_CORNER_TRAVEL`` limits. Swept: where the spinning robot is set down (six
+    distances from the wall) and at what heading (six), which decide how deep the corner's
+    last physics step takes it; the energy claim holds in the same runs."""
+    ends, low = SPIN_CASES[case]
+    overrides = cs.resolve(ends)
+    corner = _corner_travel(overrides)
+    assert corner <= MAX_CORNER_TRAVEL
+    worst, touched = 0.0, 0
+    for reach in np.linspace(0.6, 0.99, 6):
+        for heading in np.linspace(0.0, math.pi, 6, endpoint=False):
+            overlap, energy_gain, hit = cs.spin_impact(overrides, reach, heading)
+            assert energy_gain <= 0.0, (case, reach, heading, energy_gain)
+            worst, touched = max(worst, overlap), touched + hit
+    ratio = worst / corner
+    print(f"{case}: worst overlap {100 * worst:.3f} cm = {ratio:.2f} x its corners' travel")
+    assert touched >= 6  # set down nearer, some headings would start inside the wall
+    assert low * corner < worst < SPIN_OVERLAP_PER_TRAVEL * corner, (case, worst / corner)
+
+
 def test_the_defaults_are_corners_of_nothing_refused():
     """The presets and the fleet's extremes stay accepted (the refusals leave them alone)."""
     for preset in ("default", "ideal", "realistic"):
         make_config(preset)  # the realistic one validates its fleet's extreme robots too
     assert _travel({}) < MAX_SUBSTEP_TRAVEL
+    assert _corner_travel({}) < MAX_CORNER_TRAVEL
+
+
+def test_a_robot_whose_corners_outrun_the_physics_step_is_refused():
+    # a 1 m wide chassis on the default track spins its corners at 5.2 x the top speed
+    with pytest.raises(ValueError, match=r"chassis corners.*raise substeps to at least 7"):
+        make_config(chassis_width=1.0)
+    make_config(chassis_width=1.0, substeps=7)
 
 
 @pytest.mark.slow
@@ -144,4 +210,4 @@ def test_random_corners_and_random_points_inside_the_ranges(seed):
     # (about 1.5 minutes a seed on two cores).
     for ends in cs.random_corners(10, seed) + cs.random_configs(10, 100 + seed):
         check_speed(ends)
-        check_impacts(ends, residual=True)
+        check_impacts(ends, residual=True, spin=True)

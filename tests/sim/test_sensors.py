@@ -93,7 +93,9 @@ def test_a_full_circle_of_rays_has_no_duplicate():
 
 @pytest.mark.parametrize("scene", ["paper", "clutter", "empty"])
 def test_the_largest_accepted_robot_fits_every_scene(scene):
-    env = gym.make("DiffDrive-v0", scene=scene, chassis_length=1.0, chassis_width=1.0)
+    # (on a track of 0.9 m: on the default 0.2 m its corners would outrun the physics step)
+    big = dict(chassis_length=1.0, chassis_width=1.0, track_width=0.9)
+    env = gym.make("DiffDrive-v0", scene=scene, **big)
     for seed in range(3):
         env.reset(seed=seed)
         env.step(np.array([1.0, 1.0]))
