@@ -2,6 +2,7 @@
 
     python -m benchmarks.nav_experiments E1 [E2 ...] [--steps 300000] [--eval-seeds 6]
     python -m benchmarks.nav_experiments --reward-terms
+    python -m benchmarks.nav_experiments --speed-drift
     python -m benchmarks.nav_experiments --pool ROWS.jsonl [ROWS.jsonl ...]
 
 Each experiment trains PPO on the batched ``DiffDriveNav-v0`` (32 robots, half default and half
@@ -45,14 +46,18 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 - E19: E13 trained with the progress term along the shortest path to the goal
   (``progress_distance="geodesic"``);
 - E20: E13 trained with a drift term (``drift_penalty=20``: -20 per metre the odometry's
-  position error grows).
+  position error grows);
+- E21: E13 with gamma 0.999.
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
 The critic's rollouts come before ``--steps`` (as extra steps). ``--reward-terms`` prints, per
 control period, the mean of each reward term (and its sd) for ``GoToGoal`` and for PPO's initial
 policy (Gaussian actions of mean 0 and sd 1, clipped), on default robots, 5 episodes per scene
-(seeds 900,000-900,004). Needs the train extra (not for ``--reward-terms``).
+(seeds 900,000-900,004). ``--speed-drift`` drives ``GoToGoal`` with its commands scaled by 0.7,
+1 and 1.4, 12 episodes per scene and robot type (seeds 20,000,000 on), and prints its goals hit,
+arrivals and the odometry's mean position error at an arrival. Needs the train extra (not for
+``--reward-terms`` and ``--speed-drift``).
 """
 
 from __future__ import annotations
@@ -173,6 +178,10 @@ EXPERIMENTS["E19"] = replace(EXPERIMENTS["E13"], reward=(("progress_distance", "
 # E13 charged for the odometry's drift (20 a metre its position error grows): the RL stage
 # drives faster than the clone, and faster driving slips more, so that realistic robots miss
 EXPERIMENTS["E20"] = replace(EXPERIMENTS["E13"], reward=(("drift_penalty", 20.0),))
+# E13 looking a whole episode ahead (gamma 0.999: 1,000 periods; E13's 0.99 is 100): progress
+# sums to the same distance at any speed, so the discount is what pays for speed, and speed
+# costs realistic robots their hits
+EXPERIMENTS["E21"] = replace(EXPERIMENTS["E13"], gamma=0.999)
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -303,6 +312,39 @@ def reward_terms(policy: str, scene: str, seeds: range = range(900_000, 900_005)
         hits.append(info["goals_hit"])
     out = {k: (round(float(np.mean(v)), 4), round(float(np.std(v)), 4)) for k, v in terms.items()}
     return {"policy": policy, "scene": scene, "goals_hit": float(np.mean(hits)), **out}
+
+
+SPEED_SCALES = (0.7, 1.0, 1.4)  # GoToGoal's commands times these, clipped (--speed-drift)
+
+
+def speed_drift(scale: float, seeds: range = range(FIRST_SEED, FIRST_SEED + 12)) -> dict:
+    """``GoToGoal`` with its commands times ``scale`` (clipped to [-1, 1]), per robot type over
+    both scenes: goals hit and arrivals per episode, and the odometry's mean position error at
+    an arrival [m] (the faster the robot, the more its wheels slip)."""
+    from baselines.scripted import GoToGoal
+
+    out: dict[str, Any] = {"scale": scale}
+    for preset in PRESETS:
+        hits, arrivals, drift = [], [], []
+        for scene in ("clutter", "paper"):
+            env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset)
+            for seed in seeds:
+                obs, _ = env.reset(seed=seed)
+                controller, done = GoToGoal(), False
+                while not done:
+                    action, _ = controller.predict(obs)
+                    obs, _, terminated, truncated, info = env.step(np.clip(action * scale, -1, 1))
+                    done = terminated or truncated
+                    if "arrival" in info:
+                        drift.append(info["arrival"]["drift_m"])
+                hits.append(info["goals_hit"])
+                arrivals.append(info["goal_index"])
+        out[preset] = {
+            "goals_hit": round(float(np.mean(hits)), 3),
+            "arrivals": round(float(np.mean(arrivals)), 3),
+            "drift_m": round(float(np.mean(drift)), 4),
+        }
+    return out
 
 
 def _gain(runs: list[tuple[int, list[int], list[int]]]) -> list[float]:
@@ -444,8 +486,13 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E20")
+    parser.add_argument("experiments", nargs="*", metavar="EXPERIMENT", help="E1 to E21")
     parser.add_argument("--reward-terms", action="store_true", help="the reward terms' table")
+    parser.add_argument(
+        "--speed-drift",
+        action="store_true",
+        help="GoToGoal driven faster and slower: goals hit and the odometry's error at arrivals",
+    )
     parser.add_argument(
         "--pool", nargs="+", metavar="ROWS", help="pool the gains of saved rows over the seeds"
     )
@@ -455,8 +502,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0, help="the training seed")
     args = parser.parse_args(argv)
     if args.pool:
-        if args.experiments or args.reward_terms:
-            parser.error("--pool reads saved rows: name no experiments and no --reward-terms")
+        if args.experiments or args.reward_terms or args.speed_drift:
+            parser.error(
+                "--pool reads saved rows: name no experiments, no --reward-terms, no --speed-drift"
+            )
         try:
             pooled = pool(args.pool)
         except (OSError, ValueError) as e:
@@ -468,8 +517,11 @@ def main(argv: list[str] | None = None) -> None:
         for policy in ("gotogoal", "initial"):
             for scene in ("clutter", "paper"):
                 print(json.dumps(reward_terms(policy, scene)), flush=True)
-    elif not args.experiments:
-        parser.error("name experiments (E1-E20) or --reward-terms")
+    if args.speed_drift:
+        for scale in SPEED_SCALES:
+            print(json.dumps(speed_drift(scale)), flush=True)
+    elif not args.reward_terms and not args.experiments:
+        parser.error("name experiments (E1-E21), --reward-terms or --speed-drift")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
     if unknown:
         parser.error(f"unknown experiments {', '.join(unknown)}; allowed: {', '.join(EXPERIMENTS)}")

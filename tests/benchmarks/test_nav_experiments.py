@@ -46,6 +46,10 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     # E17 and E18: E13 with DAPG's demonstration term
     assert e["E17"] == replace(e["E13"], bc_weight=1.0, bc_decay=0.95)
     assert e["E18"] == replace(e["E17"], bc_weight=10.0) and e["E13"].bc_weight == 0.0
+    # E19 to E21: E13 on a geodesic progress term, with a drift term, looking further ahead
+    assert e["E19"] == replace(e["E13"], reward=(("progress_distance", "geodesic"),))
+    assert e["E20"] == replace(e["E13"], reward=(("drift_penalty", 20.0),))
+    assert e["E21"] == replace(e["E13"], gamma=0.999)
 
 
 def test_the_gain_is_paired_per_episode_with_a_bootstrap_interval():
@@ -195,6 +199,14 @@ def test_reward_terms_show_why_the_initial_policy_learns_to_crawl():
     assert drive["goals_hit"] == 5 and drive["progress"][0] > 0.1
     assert jitter["goals_hit"] == 0 and abs(jitter["progress"][0]) < 0.01
     assert jitter["collision"][0] < drive["collision"][0] - 0.005
+
+
+def test_faster_driving_drifts_more():
+    rows = {k: ne.speed_drift(k, seeds=range(20_000_000, 20_000_002)) for k in (0.7, 1.4)}
+    for preset in ne.PRESETS:
+        slow, fast = rows[0.7][preset], rows[1.4][preset]
+        assert fast["drift_m"] > slow["drift_m"]
+        assert 0 <= fast["goals_hit"] <= fast["arrivals"] <= 5
 
 
 def test_gamma_reaches_ppo_and_the_reward_normaliser():
