@@ -415,22 +415,27 @@ class EnvConfig:
             raise ValueError(
                 f"at top speed (max_wheel_speed x wheel radius = {top_speed:.3g} m/s) the robot "
                 f"moves {travel:.4g} m in one physics step (dt / substeps); keep it <= "
-                f"{MAX_SUBSTEP_TRAVEL} m (a contact overlaps by up to about twice that): raise "
+                f"{MAX_SUBSTEP_TRAVEL} m (a contact overlaps by up to about 1.5 times that): raise "
                 "substeps to at "
                 f"least {math.ceil(top_speed * sim.dt / MAX_SUBSTEP_TRAVEL)} or lower "
                 "max_wheel_speed"
             )
         corner = top_speed * corner_speed_factor(robot)  # [m/s] the fastest chassis point
         if corner * sim.dt / sim.substeps > MAX_CORNER_TRAVEL:
+            needed = math.ceil(corner * sim.dt / MAX_CORNER_TRAVEL)
+            more = (
+                f"raise substeps to at least {needed}, "
+                if needed <= SUBSTEPS_RANGE[1]
+                else f"({needed} substeps would be needed, more than {SUBSTEPS_RANGE[1]}) "
+            )
             raise ValueError(
                 f"spinning in place at top speed ({top_speed:.3g} m/s), the chassis corners "
                 f"{robot.bounding_radius:.3g} m from the axle midpoint move "
                 f"{corner * sim.dt / sim.substeps:.4g} m in one physics step (top speed x 2 x "
                 "bounding radius / actual track width x dt / substeps); keep it <= "
                 f"{MAX_CORNER_TRAVEL} m (a corner swinging into a wall overlaps it by up to "
-                "about half of that): raise substeps to at least "
-                f"{math.ceil(corner * sim.dt / MAX_CORNER_TRAVEL)}, lower max_wheel_speed, "
-                "widen track_width or shrink the chassis"
+                f"about half of that): {more}lower max_wheel_speed, widen track_width or "
+                "shrink the chassis"
             )
 
 

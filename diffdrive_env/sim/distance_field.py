@@ -7,10 +7,11 @@ between the walls and the obstacles. Dijkstra's algorithm from the goal over 16 
 distance of every free cell along free cells; a 16-neighbour grid path is at most about 2.7 %
 longer than the straight line, and is the straight line along its 16 directions.
 
-Cells outside the free space (the robot's centre reaches them: a box is narrower than its
-bounding disc, and contacts push) get the distance of the free cell they are entered from plus
-the step, and paths never leave them back into free space: the field rises into the obstacles
-and cannot cut through them. Cells the goal cannot reach stay ``inf``.
+Cells outside the free space (the robot's centre reaches them: contacts push) get the distance
+of the free cell beside them (up, down, left or right) plus a cell, and paths never go on from
+them: the field rises one cell into the obstacles' margins and cannot cut through them. Deeper
+cells, and cells the goal cannot reach, stay ``inf``. ``at`` interpolates between the free
+cells around a point, and between the finite blocked ones only where no free one is finite.
 
 This is a reward's potential, not the benchmark's path length: SPL's shortest path is
 ``baselines.geodesic``'s exact one.
@@ -70,21 +71,21 @@ def _dijkstra_kernel(free, seeds, seed_values, moves, passes, lengths, out):  # 
         i, j = cell // w, cell % w
         if d > out[i, j]:
             continue
-        inside = free[i, j]
+        if not free[i, j]:  # a blocked cell ends its path: none goes on through an obstacle
+            continue
         for m in range(len(moves)):
             ni, nj = i + moves[m, 0], j + moves[m, 1]
             if ni < 0 or ni >= h or nj < 0 or nj >= w:
                 continue
-            if inside:  # out of free space only into a blocked cell or past free ones
-                if free[ni, nj]:
-                    ok = True
-                    for p in range(2):
-                        pi, pj = i + passes[m, p, 0], j + passes[m, p, 1]
-                        if not free[pi, pj]:
-                            ok = False
-                    if not ok:
-                        continue
-            elif free[ni, nj]:  # never from a blocked cell back into free space
+            if free[ni, nj]:  # into free space only past a free cell of the two it sweeps
+                ok = False
+                for p in range(2):
+                    pi, pj = i + passes[m, p, 0], j + passes[m, p, 1]
+                    if free[pi, pj]:
+                        ok = True
+                if not ok:
+                    continue
+            elif m >= 4:  # into a blocked cell only from a free one beside it (no corner cut)
                 continue
             nd = d + lengths[m]
             if nd < out[ni, nj]:
@@ -97,23 +98,26 @@ _dijkstra = (
 )
 
 
-def _at_kernel(field, ox, oy, resolution, x, y):  # pragma: no cover - compiled
+def _at_kernel(field, free, ox, oy, resolution, x, y):  # pragma: no cover - compiled
     """DistanceField.at's interpolation (the arena's cells start at ``(ox, oy)``)."""
     h, w = field.shape
     fy = min(max((y - oy) / resolution, 0.0), h - 1.0)
     fx = min(max((x - ox) / resolution, 0.0), w - 1.0)
     i, j = min(int(fy), h - 2), min(int(fx), w - 2)
     fy, fx = fy - i, fx - j
-    total = weight = 0.0
-    for di in range(2):
-        wy = fy if di else 1.0 - fy
-        for dj in range(2):
-            wx = fx if dj else 1.0 - fx
-            value = field[i + di, j + dj]
-            if value < math.inf and wx * wy > 0.0:
-                total += wx * wy * value
-                weight += wx * wy
-    return total / weight if weight > 0.0 else math.nan
+    for cells_free in (True, False):  # the free cells first; blocked ones where none is finite
+        total = weight = 0.0
+        for di in range(2):
+            wy = fy if di else 1.0 - fy
+            for dj in range(2):
+                wx = fx if dj else 1.0 - fx
+                value = field[i + di, j + dj]
+                if free[i + di, j + dj] == cells_free and value < math.inf and wx * wy > 0.0:
+                    total += wx * wy * value
+                    weight += wx * wy
+        if weight > 0.0:
+            return total / weight
+    return math.nan
 
 
 _at = _at_kernel if numba is None else numba.njit(cache=True, nogil=True)(_at_kernel)
@@ -177,7 +181,7 @@ class DistanceField:
         """``field`` at (x, y), interpolated bilinearly between the four cell centres around it
         (those that are finite, reweighted); ``nan`` where none is."""
         ox, oy = self.origin
-        return _at(field, ox, oy, self.resolution, float(x), float(y))
+        return _at(field, self.free, ox, oy, self.resolution, float(x), float(y))
 
 
 @functools.lru_cache(maxsize=16)

@@ -98,7 +98,7 @@ class NavTask(Task):
     From the **true** pose, so that a policy cannot profit from fooling its own odometry:
     ``progress`` (``progress_weight`` x metres of true distance gained on the current goal:
     straight-line, or with ``progress_distance="geodesic"`` along the shortest path around the
-    obstacles, ``DistanceField``'s, for a robot of half the chassis width),
+    obstacles, ``DistanceField``'s, for a disc of half the chassis' smaller side),
     ``hit`` (``hit_reward`` for an arrival that is a hit), ``collision``
     (``-collision_penalty`` per period in contact), ``time`` (``-time_penalty`` per period),
     ``drift`` (``-drift_penalty`` x metres the odometry's position error grew: 0 by default).
@@ -164,7 +164,7 @@ class NavTask(Task):
             half_width = min(cfg.chassis_width, cfg.chassis_length) / 2
             self._free_space[i] = DistanceField.of(start.scene.obstacles, half_width)
             self._field[i] = self._free_space[i].to(self._goal_xy[i], self.clearance)
-        self._goal_distance[i] = self._progress_distance(i, start.pose)
+        self._goal_distance[i] = self._progress_distance(i, start.pose, fresh=True)
         self._relative[i] = self._goal_relative(i)
 
     def _draw_goals(self, start: EpisodeStart) -> np.ndarray:
@@ -200,13 +200,18 @@ class NavTask(Task):
         gx, gy = self._goal_xy[i]
         return math.hypot(gx - pose[0], gy - pose[1])  # CPython's hypot: the published bits
 
-    def _progress_distance(self, i: int, pose: tuple[float, float, float]) -> float:
-        """The progress term's distance from ``pose`` to env ``i``'s current goal [m]: the last
-        one where the geodesic field has none (a pocket the goal cannot reach)."""
+    def _progress_distance(
+        self, i: int, pose: tuple[float, float, float], fresh: bool = False
+    ) -> float:
+        """The progress term's distance from ``pose`` to env ``i``'s current goal [m]. Where the
+        geodesic field has none (a pocket the goal cannot reach), the last step's, so that the
+        step earns nothing; for a goal just made current (``fresh``), the straight line."""
         if self._field[i] is None:
             return self._distance(i, pose)
         d = self._free_space[i].at(self._field[i], pose[0], pose[1])
-        return self._goal_distance[i] if math.isnan(d) else d
+        if math.isnan(d):
+            return self._distance(i, pose) if fresh else self._goal_distance[i]
+        return d
 
     def goal_relative(self, i: int) -> tuple[float, float]:
         """Env ``i``'s current goal [forward, left] in metres from the pose the observation uses."""
@@ -284,7 +289,7 @@ class NavTask(Task):
                     self._goal_xy[i] = tuple(self.goals[i, self.goal_index[i]].tolist())
                     if self._field[i] is not None:
                         self._field[i] = self._free_space[i].to(self._goal_xy[i], self.clearance)
-                    now = self._progress_distance(i, pose)
+                    now = self._progress_distance(i, pose, fresh=True)
             self._goal_distance[i] = now
         return rewards, terminated
 

@@ -170,3 +170,33 @@ def test_nav_reward_weights_are_read():
         assert tb["progress"] == pytest.approx(ta["progress"] / 10.0 * 2.0, rel=1e-12, abs=1e-15)
         assert tb["hit"] == ta["hit"] / 10.0 * 4.0
         assert (ta["time"], tb["time"]) == (-0.01, -0.02)
+
+
+def test_the_drift_term_charges_the_growth_of_the_odometrys_error():
+    """0 by default; with drift_penalty it sums over an episode to -drift_penalty x the
+    odometry's position error at its end (it charges each period's growth), and the driving and
+    every other term are unchanged."""
+    runs = {}
+    for penalty in (0.0, 5.0):
+        env = gym.make("DiffDriveNav-v0", preset="realistic", drift_penalty=penalty)
+        pilot = GoToGoal()
+        obs, _ = env.reset(seed=3)
+        terms = []
+        for _ in range(400):
+            obs, reward, term, trunc, info = env.step(pilot.predict(obs)[0])
+            terms.append(dict(info["rewards"]))
+            assert reward == pytest.approx(sum(info["rewards"].values()), abs=1e-12)
+            if term or trunc:
+                break
+        error = math.dist(info["odometry_pose"][:2], info["pose"][:2])
+        runs[penalty] = terms, error
+    (plain, error), (charged, error_c) = runs[0.0], runs[5.0]
+    assert error == error_c > 0.01  # the same drive, which drifted
+    assert all(t["drift"] == 0.0 for t in plain)
+    assert sum(t["drift"] for t in charged) == pytest.approx(-5.0 * error, rel=1e-9)
+    for a, b in zip(plain, charged):
+        assert {k: v for k, v in a.items() if k != "drift"} == {
+            k: v for k, v in b.items() if k != "drift"
+        }
+    with pytest.raises(ValueError, match="drift_penalty must be >= 0"):
+        gym.make("DiffDriveNav-v0", drift_penalty=-1.0)

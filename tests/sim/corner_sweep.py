@@ -133,11 +133,15 @@ def resolve(ends: dict[str, str | float]) -> dict[str, Any]:
     sub_low = max(SUBSTEPS_RANGE[0], math.ceil(dt / 0.02))
     end = ends.get("substeps")
     substeps = _SIM.substeps if end is None else round(_between(sub_low, SUBSTEPS_RANGE[1], end))
+    # ... and what keeps the chassis corners within MAX_CORNER_TRAVEL at the lowest top wheel
+    # speed (a chassis far wider than its track on large wheels needs more than the default).
+    reach = math.hypot(v["chassis_length"] / 2, v["chassis_width"] / 2)
+    spin = max(1.0, 2 * reach / v["track_width"])
+    slowest_corner = MAX_WHEEL_SPEED_RANGE[0] * v["wheel_radius"] * spin * dt
+    substeps = max(substeps, math.ceil(slowest_corner / (MAX_CORNER_TRAVEL * _EDGE)))
     # The top wheel speed: its range, at most MAX_SUBSTEP_TRAVEL per physics step, and the
     # chassis corners at most MAX_CORNER_TRAVEL spinning in place.
     travel_high = MAX_SUBSTEP_TRAVEL / (dt / substeps) / v["wheel_radius"] * _EDGE
-    reach = math.hypot(v["chassis_length"] / 2, v["chassis_width"] / 2)
-    spin = max(1.0, 2 * reach / v["track_width"])
     corner_high = MAX_CORNER_TRAVEL / (dt / substeps) / v["wheel_radius"] / spin * _EDGE
     speed_high = min(
         MAX_WHEEL_SPEED_RANGE[1], travel_high, corner_high, MAX_TOP_SPEED / v["wheel_radius"]

@@ -121,8 +121,8 @@ PHASES = 8  # starts travel / 8 apart along the heading: one physics step's trav
 def test_the_worst_point_of_contact_in_a_physics_step_stays_under_the_bound(case):
     """Where in its last physics step the robot meets the wall decides how deep that step takes
     it: the single start of the corner sweeps is one point of that range, this sweeps it. The
-    bound holds at the worst of them, and the default robot stays under 1 cm (docs/environments/
-    diffdrive.md: "about 1 cm at the default step")."""
+    bound holds at the worst of them, and the default robot stays under 1 cm driven into a wall
+    (docs/environments/diffdrive.md: "0.972 cm at the worst of them")."""
     ends, low = PHASE_CASES[case]
     overrides = cs.resolve(ends)
     travel = _travel(overrides)
@@ -147,8 +147,8 @@ def _corner_travel(overrides) -> float:
 
 # Spinning in place at full command beside a wall, each with the band its worst overlap falls
 # in, as multiples of its corners' travel per physics step (the test's 6 x 6 set-downs find
-# 0.35, 0.56 (1.68 cm: a 1 m wide chassis at the corner limit) and 0.37; a finer 10 x 12 finds
-# the default robot's 0.52, 1.01 cm, and the wide one's 0.56; SPIN_OVERLAP_PER_TRAVEL above
+# 0.35, 0.56 (1.68 cm: a 1 m wide chassis at the corner limit) and 0.37; finer set-downs find
+# up to 0.52 for the default robot and 0.56 for the wide one; SPIN_OVERLAP_PER_TRAVEL above
 # all).
 SPIN_CASES = {
     "default": ({}, 0.3),
