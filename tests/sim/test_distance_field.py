@@ -136,8 +136,7 @@ def test_geodesic_progress_of_a_leg_round_an_obstacle_is_its_shortest_path(seed)
 def test_moving_a_little_changes_the_field_by_about_as_much():
     """No shortcut through an obstacle's margin: over 4 cm moves anywhere in the free space of
     clutter rooms (the robot's centre at least the clearance from every obstacle), the field
-    changes by at most about the move (measured over 12 rooms: 1.17 x at the 99.9th
-    percentile, 1.97 x at the worst, in a gap about as wide as the robot)."""
+    changes by at most about the move (the worst in gaps about as wide as the robot)."""
     ratios = []
     for seed in range(4):
         scene = clutter_scene(np.random.default_rng(seed), 0.198)
