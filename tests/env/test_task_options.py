@@ -148,21 +148,27 @@ def test_nav_terminates_on_a_collision_when_asked():
         assert info["rewards"]["collision"] == -1.0
 
 
+def _navigator_terms(steps: int, seed: int, **kwargs) -> tuple[list[dict], dict]:
+    """GoToGoal on DiffDriveNav-v0 made with ``kwargs``: each step's reward terms (checked to
+    sum to the reward) and the last info."""
+    env = gym.make("DiffDriveNav-v0", **kwargs)
+    pilot = GoToGoal()
+    obs, _ = env.reset(seed=seed)
+    terms = []
+    for _ in range(steps):
+        obs, reward, term, trunc, info = env.step(pilot.predict(obs)[0])
+        terms.append(dict(info["rewards"]))
+        assert reward == pytest.approx(sum(info["rewards"].values()), abs=1e-12)
+        if term or trunc:
+            break
+    return terms, info
+
+
 def test_nav_reward_weights_are_read():
     """progress, hit and time terms scale with their options; the sum is their sum."""
     runs = {}
     for weights in ({}, {"progress_weight": 2.0, "hit_reward": 4.0, "time_penalty": 0.02}):
-        env = gym.make("DiffDriveNav-v0", scene="empty", num_goals=2, **weights)
-        pilot = GoToGoal()
-        obs, _ = env.reset(seed=1)
-        terms = []
-        for _ in range(800):
-            obs, reward, term, trunc, info = env.step(pilot.predict(obs)[0])
-            terms.append(dict(info["rewards"]))
-            assert reward == pytest.approx(sum(info["rewards"].values()), abs=1e-12)
-            if term or trunc:
-                break
-        runs[bool(weights)] = terms
+        runs[bool(weights)], _ = _navigator_terms(800, 1, scene="empty", num_goals=2, **weights)
     a, b = runs[False], runs[True]
     assert len(a) == len(b)  # the weights change rewards, not the driving
     assert sum(t["hit"] > 0 for t in a) >= 1
@@ -178,18 +184,8 @@ def test_the_drift_term_charges_the_growth_of_the_odometrys_error():
     every other term are unchanged."""
     runs = {}
     for penalty in (0.0, 5.0):
-        env = gym.make("DiffDriveNav-v0", preset="realistic", drift_penalty=penalty)
-        pilot = GoToGoal()
-        obs, _ = env.reset(seed=3)
-        terms = []
-        for _ in range(400):
-            obs, reward, term, trunc, info = env.step(pilot.predict(obs)[0])
-            terms.append(dict(info["rewards"]))
-            assert reward == pytest.approx(sum(info["rewards"].values()), abs=1e-12)
-            if term or trunc:
-                break
-        error = math.dist(info["odometry_pose"][:2], info["pose"][:2])
-        runs[penalty] = terms, error
+        terms, info = _navigator_terms(400, 3, preset="realistic", drift_penalty=penalty)
+        runs[penalty] = terms, math.dist(info["odometry_pose"][:2], info["pose"][:2])
     (plain, error), (charged, error_c) = runs[0.0], runs[5.0]
     assert error == error_c > 0.01  # the same drive, which drifted
     assert all(t["drift"] == 0.0 for t in plain)
