@@ -18,6 +18,11 @@ from diffdrive_env.config import MAX_COMMAND_DELAY, EnvConfig, RangeSensorConfig
 from diffdrive_env.sim.fleet import FloorPatch
 from diffdrive_env.tasks.base import Task
 
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency; the kernel runs uncompiled
+    numba = None
+
 
 class CommandDelay:
     """The motors' command latency of N envs (``command_delay``, in control periods).
@@ -41,6 +46,11 @@ class CommandDelay:
         self._head[i] = 0
         self._queue[i] = 0.0
         self._rows = np.flatnonzero(self._delay)
+
+    @property
+    def active(self) -> bool:
+        """Whether any env has a delay (``apply`` returns its input unchanged otherwise)."""
+        return len(self._rows) > 0
 
     def apply(self, cmd: np.ndarray) -> np.ndarray:
         """The commands (N, 2) the motors get this step, given this step's ``cmd`` (N, 2)."""
@@ -68,6 +78,25 @@ def observation_bounds(num_rays: int, task: Task) -> tuple[np.ndarray, np.ndarra
     return low, high
 
 
+def _observation_kernel(obs, rows, ranges, max_range, measured, speed):  # pragma: no cover
+    """Rows ``rows`` of ``obs`` (float32): ranges over max_range, then the wheel speeds over
+    max_wheel_speed clipped to [-1, 1]; in float64, stored in float32 (numpy's arithmetic)."""
+    n = ranges.shape[1]
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        for r in range(n):
+            obs[i, r] = ranges[j, r] / max_range
+        for w in range(2):
+            obs[i, n + w] = min(max(measured[j, w] / speed, -1.0), 1.0)
+
+
+_write = (
+    _observation_kernel
+    if numba is None
+    else numba.njit(cache=True, nogil=True)(_observation_kernel)
+)
+
+
 def write_observations(
     obs: np.ndarray,
     rows: np.ndarray,
@@ -83,19 +112,19 @@ def write_observations(
     task's entries."""
     n = ranges.shape[1]
     speed = config.robot.max_wheel_speed
-    # every env in order (the single env; a batched step without resets): plain slices
-    target = obs if len(rows) == len(obs) else obs[rows]
-    target[:, :n] = ranges / config.sensor.max_range
-    if ages is not None:
+    if ages is None:  # the range fan: one compiled pass
+        _write(obs, rows, ranges, config.sensor.max_range, measured, speed)
+    else:
+        target = obs[rows]
+        target[:, :n] = ranges / config.sensor.max_range
         target[:, n : 2 * n] = ages
+        target[:, 2 * n : 2 * n + 2] = np.minimum(np.maximum(measured / speed, -1.0), 1.0)
+        obs[rows] = target
         n *= 2
-    target[:, n : n + 2] = np.minimum(np.maximum(measured / speed, -1.0), 1.0)
     if task.obs_size:
         extra = np.zeros((len(rows), task.obs_size))
         task.observe(rows, extra)
-        target[:, n + 2 :] = extra
-    if target is not obs:
-        obs[rows] = target
+        obs[rows, n + 2 :] = extra
 
 
 def step_info(
@@ -109,29 +138,10 @@ def step_info(
     t: np.ndarray,
     dt: float,
     at_reset: np.ndarray,
-    row: int | None = None,
 ) -> dict[str, Any]:
     """The ``info`` of every env (Gymnasium's vector format, masks for the partial entries):
     true pose, measured and commanded wheel speeds [rad/s], cumulative encoder ticks, contact,
-    the named reward terms, time and control period, then the task's entries.
-
-    With ``row``, that env's ``info`` alone, as the single env reports it (``env_info`` of the
-    batched one: plain Python scalars and arrays), built without the batch."""
-    if row is not None:
-        info = {
-            "pose": pose[row].copy(),
-            "wheel_speeds": measured[row].copy(),
-            "wheel_speeds_cmd": commanded[row].copy(),
-            "encoder_ticks": ticks[row].copy(),
-            "collision": bool(collision[row]),
-            "rewards": {term: float(rewards[term][row]) for term in task.reward_terms},
-            "t": float(t[row]),
-            "dt": dt,
-        }
-        extra = task.info(at_reset)
-        if extra:
-            info.update(env_info(extra, row))
-        return info
+    the named reward terms, time and control period, then the task's entries."""
     info = {
         "pose": pose.copy(),
         "wheel_speeds": measured.copy(),
@@ -143,6 +153,39 @@ def step_info(
         "dt": np.full(len(t), dt),
     }
     info.update(task.info(at_reset))
+    return info
+
+
+def row_info(
+    task: Task,
+    pose: tuple[float, float, float],
+    measured: np.ndarray,
+    commanded: tuple[float, float],
+    ticks: np.ndarray,
+    collision: bool,
+    rewards: dict[str, Any],
+    t: float,
+    dt: float,
+    at_reset: np.ndarray,
+) -> dict[str, Any]:
+    """Env 0's ``info`` as the single env reports it, from its own values (``measured`` and
+    ``ticks`` (2,) arrays, ``rewards`` (N,) arrays): ``step_info``'s keys, as ``env_info``
+    takes them out of a batched one (plain Python scalars, numpy arrays), without the batch."""
+    info = {
+        "pose": np.array(pose),
+        "wheel_speeds": measured.copy(),
+        "wheel_speeds_cmd": np.array(commanded),
+        "encoder_ticks": ticks.copy(),
+        "collision": collision,
+        "rewards": {term: float(rewards[term][0]) for term in task.reward_terms},
+        "t": t,
+        "dt": dt,
+    }
+    extra = task.info_of(0, bool(at_reset[0]))
+    if extra is None:
+        extra = task.info(at_reset)
+        extra = env_info(extra, 0) if extra else extra
+    info.update(extra)
     return info
 
 

@@ -18,8 +18,8 @@ from diffdrive_env.envs.core import (
     CommandDelay,
     observation_bounds,
     robot_info,
+    row_info,
     sensor_obs_size,
-    step_info,
     write_observations,
 )
 from diffdrive_env.sim.fleet import FloorPatch, draw_command_delay, draw_floor, draw_robot
@@ -245,12 +245,20 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         self._command_delay.reset(0, cfg.robot.command_delay)
         self._steps = 0
         self._pose = self._world.robot.pose
+        self._step_input = StepInput(
+            prev_pose=np.zeros((1, 3)),
+            pose=np.zeros((1, 3)),
+            action=np.zeros((1, 2)),
+            collision=np.zeros(1, dtype=bool),
+            measured=np.zeros((1, 2)),
+            t=np.zeros(1),
+        )
         self.trails = {}
         self._trail = [self._pose[:2]]
         self.task.reset(0, EpisodeStart(self._pose, scene, cfg, self.np_random))
         zero = np.zeros((1, 2))
         obs = self._observe(zero)
-        info = self._info(zero, zero, False, dict.fromkeys(self.reward_terms, (0.0,)), _FRESH)
+        info = self._info(zero, (0.0, 0.0), False, dict.fromkeys(self.reward_terms, (0.0,)), _FRESH)
         info["robot"] = self._robot_info()
         if self.render_mode == "human":
             self.render()
@@ -275,29 +283,25 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         self._replay["actions"].append((a_l, a_r))
         a_l, a_r = min(max(a_l, -1.0), 1.0), min(max(a_r, -1.0), 1.0)
         motor_l, motor_r = a_l * self._max_speed, a_r * self._max_speed
-        cmd = np.array(((motor_l, motor_r),))
-        delayed = self._command_delay.apply(cmd)  # cmd itself without a delay
-        if delayed is not cmd:
-            motor_l, motor_r = delayed[0].tolist()
+        cmd = motor_l, motor_r
+        if self._command_delay.active:
+            motor_l, motor_r = self._command_delay.apply(np.array((cmd,)))[0].tolist()
 
         world = self._world
-        prev = self._pose
+        step = self._step_input  # one row, rewritten in place: the task reads it now only
+        step.prev_pose[0] = self._pose
         collision = world.step(motor_l, motor_r)
         self._steps += 1
         robot = world.robot
         pose = robot.pose
         self._pose = pose
         self._trail.append(pose[:2])
-        angles = np.array(((robot.angle_l, robot.angle_r),))
-        measured = self._encoders.measure_many(angles, self._dt, [self.np_random], _ONE)
-        step = StepInput(
-            prev_pose=np.array((prev,)),
-            pose=np.array((pose,)),
-            action=np.array(((a_l, a_r),)),
-            collision=np.array((collision,)),
-            measured=measured,
-            t=np.array((self._steps * self._dt,)),
-        )
+        measured = self._encoders.measure_many(robot.wheel_angles, self._dt, [self.np_random], _ONE)
+        step.pose[0] = pose
+        step.action[0] = a_l, a_r
+        step.collision[0] = collision
+        step.t[0] = self._steps * self._dt
+        step.measured[0] = measured[0]
         rewards, reward, terminated = self.task.step(_ROW, step)
         obs = self._observe(measured)
         info = self._info(measured, cmd, collision, rewards, _STEPPED)
@@ -323,23 +327,22 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     def _info(
         self,
         measured: np.ndarray,
-        commanded: np.ndarray,
+        commanded: tuple[float, float],
         collision: bool,
         rewards: dict,
         at_reset: np.ndarray,
     ) -> dict[str, Any]:
-        return step_info(
+        return row_info(
             self.task,
-            np.array((self._pose,)),
-            measured,
+            self._pose,
+            measured[0],
             commanded,
-            self._encoders.counts,
-            (collision,),
+            self._encoders.counts[0],
+            collision,
             rewards,
-            (self._steps * self._dt,),
+            self._steps * self._dt,
             self._dt,
             at_reset,
-            row=0,
         )
 
     # -- rendering ----------------------------------------------------------------------------

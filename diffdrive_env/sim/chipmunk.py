@@ -6,6 +6,9 @@ only through Python property layers too slow for the substep loop, goes through 
 - **C handles** (``space_handle``, ``body_handle``, ``constraint_handle``) and the Chipmunk
   functions the hot paths call with them (``body_get_position`` ... ``space_step``), straight
   through pymunk's cffi library. ``Robot.drive`` and ``BatchWorld.step`` call these per substep.
+- **C addresses** (``function_address``, ``handle_address``): the same functions and handles as
+  plain integers, for the compiled substep loops (``diffdrive_env.sim.native``) that call
+  Chipmunk without going through Python at all.
 - **Constraint order** (``readd_constraints``): Chipmunk solves constraints in the order they
   sit in its array, and removing one moves the last into its slot; re-adding a set in C
   restores a canonical order without touching pymunk's own records.
@@ -55,6 +58,17 @@ def body_handle(body: pymunk.Body):
 def constraint_handle(constraint: pymunk.Constraint):
     """The Chipmunk ``cpConstraint*`` of a pymunk constraint (valid while it lives)."""
     return constraint._constraint
+
+
+def function_address(name: str) -> int:
+    """The address of the Chipmunk function ``name`` (``"cpSpaceStep"``, ...) in pymunk."""
+    return int(_ffi.cast("uintptr_t", _ffi.addressof(_lib, name)))
+
+
+def handle_address(handle) -> int:
+    """A C handle (``space_handle``, ``body_handle``, ``constraint_handle``) as an integer. It is
+    valid as long as the handle's object lives: keep the object (or the handle) with it."""
+    return int(_ffi.cast("uintptr_t", handle))
 
 
 def readd_constraints(space: pymunk.Space, constraints: Iterable[pymunk.Constraint]) -> None:

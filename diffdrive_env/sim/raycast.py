@@ -134,6 +134,29 @@ def _kernel(ex, ey, u0, u1, kk, lx, ly, px, py, c, s, inv_max, min_range, out): 
 _compiled = None if numba is None else numba.njit(cache=True, nogil=True)(_kernel)
 
 
+def kernel_arrays(table: EdgeTable, rays: tuple[np.ndarray, np.ndarray]) -> tuple | None:
+    """The compiled cast's leading arguments for ``table`` and ``rays``, for a caller that
+    casts the same table many times (``cast_with``); None where numba is missing."""
+    if _compiled is None:
+        return None
+    return (table.ex, table.ey, table.u0, table.u1, table.k, rays[0], rays[1])
+
+
+def cast_with(
+    arrays: tuple,
+    px: np.ndarray,
+    py: np.ndarray,
+    c: np.ndarray,
+    s: np.ndarray,
+    inv_max: float,
+    min_range: float,
+    out: np.ndarray,
+) -> None:
+    """``cast_many`` compiled, into ``out`` (B, n), with ``kernel_arrays``'s arrays and
+    contiguous (B,) sensor states: no checks, no copies (the single env's hot path)."""
+    _compiled(*arrays, px, py, c, s, inv_max, min_range, out)
+
+
 def cast_many(
     table: EdgeTable,
     rays: tuple[np.ndarray, np.ndarray],

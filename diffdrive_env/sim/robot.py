@@ -35,10 +35,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pymunk
 
 from diffdrive_env.config import GRAVITY, RobotConfig
 from diffdrive_env.sim import chipmunk as cp
+from diffdrive_env.sim import native
 from diffdrive_env.sim.fleet import FloorPatch, friction_at
 
 ROBOT_COLLISION_TYPE = 1
@@ -88,12 +90,17 @@ class Robot:
         self._traction_ptrs = tuple(cp.constraint_handle(j) for j in self.traction)
         self._motor_ptrs = tuple(cp.constraint_handle(j) for j in self.motors)
         # What drive() unpacks on every call, in one tuple: the handles and the actual geometry.
+        # (The cffi handles also keep a copied Robot from reusing these C objects' addresses:
+        # cffi refuses to copy them.)
         self._drive_args = (
             self._chassis_ptr, self._space_ptr, *self._wheel_ptrs, *self._ground_ptrs,
             *self._traction_ptrs, *self._motor_ptrs,
             self.radius_l, self.radius_r, self.actual_track / 2,
         )  # fmt: skip
-        self._motor_force = [0.0, 0.0]  # [N] the motors' force limits as Chipmunk holds them
+        self._native = native.available()
+        # The same handles as C addresses, for the compiled loops (chassis, space, wheels,
+        # grounds, traction, motors), or None where they do not run.
+        self.addresses = native.handles(self._drive_args[:10]) if self._native else None
 
         m = cfg.mass
         r = (self.radius_l + self.radius_r) / 2
@@ -101,11 +108,41 @@ class Robot:
         self._gain = self._load / cfg.motor_time_constant  # [N m s/rad]
         self._max_torque = cfg.motor_max_torque
         self._step = math.nan  # [s] the physics step self._motors is for
+        self._geometry = np.empty(7)  # radii, half track, then gain and torque limit per motor
+        # What the substeps carry over, in and out of drive(): actual wheel speeds [rad/s],
+        # wheel angles [rad] (what the encoders count), the direction the wheels rolled in at
+        # the last solve [rad], the chassis spin before it [rad/s], and the motors' force
+        # limits as Chipmunk holds them [N].
+        self._state = np.zeros(8)
+        self._state[4] = pose[2]
+        self._angles = self._state[None, 2:4]
+        self._angles.flags.writeable = False
 
-        self.omega_l = self.omega_r = 0.0  # [rad/s] actual wheel speeds
-        self.angle_l = self.angle_r = 0.0  # [rad] wheel angles, what the encoders count
-        self._rolling_angle = pose[2]  # [rad] direction the wheels rolled in at the last solve
-        self._last_spin = 0.0  # [rad/s] chassis spin before the last solve
+    @property
+    def omega_l(self) -> float:
+        """Actual speed of the left wheel [rad/s]."""
+        return float(self._state[0])
+
+    @property
+    def omega_r(self) -> float:
+        """Actual speed of the right wheel [rad/s]."""
+        return float(self._state[1])
+
+    @property
+    def angle_l(self) -> float:
+        """Angle the left wheel has turned since the start [rad] (what its encoder counts)."""
+        return float(self._state[2])
+
+    @property
+    def angle_r(self) -> float:
+        """Angle the right wheel has turned since the start [rad]."""
+        return float(self._state[3])
+
+    @property
+    def wheel_angles(self) -> np.ndarray:
+        """(1, 2) the (left, right) wheel angles [rad], as the encoders take them: a read-only
+        view that follows the robot as it drives (copy it to keep a value)."""
+        return self._angles
 
     def _add_chassis(self, space: pymunk.Space, pose: tuple[float, float, float]) -> None:
         """The chassis body and its collision box, at ``pose``."""
@@ -177,21 +214,34 @@ class Robot:
         Per substep: advance the wheel angles with the speeds the chassis is moving with, set the
         motors' force limits from the speed loop, aim the rolling direction, let Chipmunk solve
         chassis, wheels, traction and contacts together, and read the wheel speeds back. This is
-        the hot path of the environment: it talks to Chipmunk through pymunk's cffi handles to
-        skip the Python property layers (a documented choice, see the README's Performance
-        section).
+        the hot path of the environment: the loop is compiled (``native.drive_one``, calling
+        Chipmunk at its C addresses) where ``native.available()``, and otherwise talks to
+        Chipmunk through pymunk's cffi handles, skipping the Python property layers; both give
+        the same bits (a documented choice, see the README's Performance section).
         """
+        if h != self._step:
+            self._motors, self._step = self.motor_loops(h), h
+            (gain_l, tmax_l), (gain_r, tmax_r) = self._motors
+            rl, rr, half_track = self._drive_args[10:]
+            self._geometry[:] = (rl, rr, half_track, gain_l, tmax_l, gain_r, tmax_r)
+        if self.floor:
+            self.update_traction()
+        if self._native:
+            native.drive_one(
+                native.functions(), self.addresses, self._geometry, self._state,
+                cmd_l, cmd_r, h, substeps,
+            )  # fmt: skip
+        else:
+            self._drive_in_python(cmd_l, cmd_r, h, substeps)
+
+    def _drive_in_python(self, cmd_l: float, cmd_r: float, h: float, substeps: int) -> None:
+        """``drive``'s substeps through cffi from Python: what ``native.drive_one`` compiles."""
         (
             chassis, space, wheel_l, wheel_r, ground_l, ground_r,
             traction_l, traction_r, motor_l, motor_r, rl, rr, half_track,
         ) = self._drive_args  # fmt: skip
-        if h != self._step:
-            self._motors, self._step = self.motor_loops(h), h
         (gain_l, tmax_l), (gain_r, tmax_r) = self._motors
-        wl, wr = self.omega_l, self.omega_r
-        al, ar = self.angle_l, self.angle_r
-        rolling, last_spin = self._rolling_angle, self._last_spin
-        force_l, force_r = self._motor_force
+        wl, wr, al, ar, rolling, last_spin, force_l, force_r = self._state.tolist()
         cos, sin = math.cos, math.sin
         get_angle, get_spin = cp.body_get_angle, cp.body_get_angular_velocity
         get_velocity, set_velocity = cp.body_get_velocity, cp.body_set_velocity
@@ -205,8 +255,6 @@ class Robot:
         set_position(wheel_r, centre)
         set_position(ground_l, centre)
         set_position(ground_r, centre)
-        if self.floor:
-            self._update_traction(centre.x, centre.y, get_angle(chassis), half_track)
         vl, vr = cmd_l * rl, cmd_r * rr  # [m/s] commanded surface speeds
         for _ in range(substeps):
             # Chipmunk first moves the bodies with the velocities solved last substep, which the
@@ -245,14 +293,16 @@ class Robot:
             wl = (vel.x * c + vel.y * s) / rl
             vel = get_velocity(wheel_r)
             wr = (vel.x * c + vel.y * s) / rr
-        self.omega_l, self.omega_r = wl, wr
-        self.angle_l, self.angle_r = al, ar
-        self._rolling_angle, self._last_spin = rolling, last_spin
-        self._motor_force[0], self._motor_force[1] = force_l, force_r
+        self._state[:] = (wl, wr, al, ar, rolling, last_spin, force_l, force_r)
 
-    def _update_traction(self, x: float, y: float, angle: float, half_track: float) -> None:
+    def update_traction(self, offset: tuple[float, float] = (0.0, 0.0)) -> None:
         """Each wheel's friction limit from the floor patch under its contact point (once a
-        control period: patches are tens of centimetres, a period moves the robot 4 cm)."""
+        control period: patches are tens of centimetres, a period moves the robot 4 cm).
+        ``offset``: where the robot's room sits in its space (patches are in the room's frame)."""
+        centre = cp.body_get_position(self._chassis_ptr)
+        x, y = centre.x - offset[0], centre.y - offset[1]
+        angle = cp.body_get_angle(self._chassis_ptr)
+        half_track = self._drive_args[12]
         c, s = math.cos(angle), math.sin(angle)
         for joint, side in zip(self._traction_ptrs, (1.0, -1.0)):
             mu = friction_at(

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from diffdrive_env.config import EncoderConfig, RangeSensorConfig
-from diffdrive_env.sim.raycast import EdgeTable, cast_many
+from diffdrive_env.sim.raycast import EdgeTable, cast_many, cast_with, kernel_arrays
 
 try:
     import numba
@@ -45,35 +45,64 @@ def fan_angles(cfg: RangeSensorConfig) -> np.ndarray:
     return np.linspace(-fov / 2, fov / 2, n)
 
 
+_NO_DRAWS = np.zeros((1, 0))
+
+
+def draw_range_noise(
+    cfg: RangeSensorConfig, rngs: list[np.random.Generator], n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The draws of one reading of B sensors with n rays: normals (B, n) of the range noise,
+    then uniforms (B, n) of the dropout, sensor b's from ``rngs[b]`` in that order; an
+    array with no columns for a noise or dropout that is off (nothing drawn for it)."""
+    std, dropout = cfg.range_noise_std, cfg.dropout
+    if len(rngs) == 1:  # one sensor (the single env): the same draws, without the stacking
+        rng = rngs[0]
+        normals = rng.normal(0.0, std, (1, n)) if std > 0 else _NO_DRAWS
+        return normals, rng.random((1, n)) if dropout > 0 else _NO_DRAWS
+    empty = np.zeros((len(rngs), 0))
+    if std > 0 and dropout > 0:
+        draws = [(rng.normal(0.0, std, n), rng.random(n)) for rng in rngs]
+        return np.array([d[0] for d in draws]), np.array([d[1] for d in draws])
+    if std > 0:
+        return np.array([rng.normal(0.0, std, n) for rng in rngs]), empty
+    if dropout > 0:
+        return empty, np.array([rng.random(n) for rng in rngs])
+    return empty, empty
+
+
+def _noise_kernel(dist, normals, uniforms, min_range, max_range, dropout):  # pragma: no cover
+    """The measured distances, in place: plus the normals (if any), clipped to the sensor's
+    range, then max_range where a uniform is under the dropout (if any)."""
+    for b in range(dist.shape[0]):
+        for r in range(dist.shape[1]):
+            d = dist[b, r]
+            if normals.shape[1]:
+                d = min(max(d + normals[b, r], min_range), max_range)
+            if uniforms.shape[1] and uniforms[b, r] < dropout:
+                d = max_range
+            dist[b, r] = d
+
+
+_apply_noise = (
+    _noise_kernel if numba is None else numba.njit(cache=True, nogil=True)(_noise_kernel)
+)
+
+
+def apply_range_noise(
+    dist: np.ndarray, draws: tuple[np.ndarray, np.ndarray], cfg: RangeSensorConfig
+) -> np.ndarray:
+    """Measured distances [m] of B sensors, in place: the casts ``dist`` (B, n) with
+    ``draw_range_noise``'s draws applied."""
+    _apply_noise(dist, *draws, cfg.min_range, cfg.max_range, cfg.dropout)
+    return dist
+
+
 def add_noise_many(
     dist: np.ndarray, cfg: RangeSensorConfig, rngs: list[np.random.Generator]
 ) -> np.ndarray:
     """Measured distances [m] of B sensors, in place: the casts ``dist`` (B, n) plus noise and
-    dropout, sensor b's drawn from ``rngs[b]`` (normals, then uniforms, n of each); the
-    arithmetic on the draws is batched (clipping and dropout commute)."""
-    n = dist.shape[1]
-    std, dropout = cfg.range_noise_std, cfg.dropout
-    if len(rngs) == 1:  # one sensor (the single env): the same draws, without the stacking
-        rng, row = rngs[0], dist[0]
-        if std > 0:
-            row += rng.normal(0.0, std, n)
-            np.minimum(np.maximum(row, cfg.min_range, out=row), cfg.max_range, out=row)
-        if dropout > 0:
-            row[rng.random(n) < dropout] = cfg.max_range
-        return dist
-    if std > 0:
-        if dropout > 0:
-            draws = [(rng.normal(0.0, std, n), rng.random(n)) for rng in rngs]
-            dist += np.array([d[0] for d in draws])
-            dropped = np.array([d[1] for d in draws]) < dropout
-        else:
-            dist += np.array([rng.normal(0.0, std, n) for rng in rngs])
-        np.minimum(np.maximum(dist, cfg.min_range, out=dist), cfg.max_range, out=dist)
-    elif dropout > 0:
-        dropped = np.array([rng.random(n) for rng in rngs]) < dropout
-    if dropout > 0:
-        dist[dropped] = cfg.max_range
-    return dist
+    dropout, sensor b's drawn from ``rngs[b]`` (normals, then uniforms, n of each)."""
+    return apply_range_noise(dist, draw_range_noise(cfg, rngs, dist.shape[1]), cfg)
 
 
 def add_reading_noise(
@@ -103,6 +132,7 @@ class RangeSensor:
         # The sensor's (px, py, cos, sin) as the batch of one the cast takes, written in place.
         self._state = np.zeros(4)
         self._views = tuple(self._state[i : i + 1] for i in range(4))
+        self._kernel = kernel_arrays(self._table, self._rays)  # None: the numpy cast
 
     def origin(self, x: float, y: float, theta: float) -> tuple[float, float]:
         """World position of the sensor for the robot pose (x, y, theta)."""
@@ -113,7 +143,12 @@ class RangeSensor:
         c, s = math.cos(theta), math.sin(theta)
         state = self._state
         state[0], state[1], state[2], state[3] = x + self.offset * c, y + self.offset * s, c, s
-        dist = cast_many(self._table, self._rays, *self._views, self._inv_max, self.cfg.min_range)
+        if self._kernel is None:
+            args = (*self._views, self._inv_max, self.cfg.min_range)
+            dist = cast_many(self._table, self._rays, *args)
+        else:
+            dist = np.empty((1, len(self.angles)))
+            cast_with(self._kernel, *self._views, self._inv_max, self.cfg.min_range, dist)
         return dist[0]
 
     def read(self, x: float, y: float, theta: float, rng: np.random.Generator) -> np.ndarray:

@@ -117,3 +117,9 @@ class Task:
         with one row per env; an entry that only some envs have (``at_reset`` ones, say) comes
         with its ``"_" + key`` mask. The single env takes row 0 (``diffdrive_env.envs.core``)."""
         return {}
+
+    def info_of(self, i: int, at_reset: bool) -> dict[str, Any] | None:
+        """Env ``i``'s entries of ``info`` as the single env reports them, built directly: the
+        same keys, values and types as env ``i``'s part of ``info`` (``envs.core.env_info``),
+        which the single env takes instead where this returns None (the default)."""
+        return None

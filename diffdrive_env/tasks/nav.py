@@ -229,8 +229,9 @@ class NavTask(Task):
         self, rows: np.ndarray, step: StepInput
     ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
         N = self.num_envs
-        terms = {term: np.zeros(N) for term in self.reward_terms}
-        reward = np.zeros(N)
+        out = np.zeros((len(self.reward_terms) + 1, N))  # the terms' rows, then their sum
+        terms = dict(zip(self.reward_terms, out))
+        reward = out[-1]
         terminated = np.zeros(N, dtype=bool)
         self._arrived[:] = False
         self._arrival_rows: dict[int, dict[str, Any]] = {}
@@ -321,6 +322,23 @@ class NavTask(Task):
             arrival_tolerance=self.options.arrival_tolerance,
             odometry_pose=self.odometry_pose(i),
         )
+
+    def info_of(self, i: int, at_reset: bool) -> dict[str, Any]:
+        # env_info(self.info(mask), i), without the batch (the single env's hot path).
+        info: dict[str, Any] = {
+            "odometry_pose": np.array(self.odometry_pose(i)),
+            "goal": np.array(self._goal_xy[i]),
+            "goal_relative": np.array(self._relative[i]),
+            "goal_index": int(self.goal_index[i]),
+            "goals_hit": int(self.hits[i]),
+        }
+        if self._params is not None:
+            info["odometry_covariance"] = self._cov[i, :3, :3].copy()
+        if at_reset:
+            info["goals"] = self.goals[i].copy()
+        elif self._arrived[i]:
+            info["arrival"] = dict(self._arrival_rows[i])
+        return info
 
     def info(self, at_reset: np.ndarray) -> dict[str, Any]:
         N = self.num_envs

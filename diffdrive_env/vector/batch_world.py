@@ -37,6 +37,7 @@ import pymunk.batch as pbatch
 
 from diffdrive_env.config import EnvConfig
 from diffdrive_env.sim import chipmunk as cp
+from diffdrive_env.sim import native
 from diffdrive_env.sim.fleet import FloorPatch
 from diffdrive_env.sim.robot import ROBOT_COLLISION_TYPE, Robot
 from diffdrive_env.sim.scenes import Scene, wall_boxes
@@ -143,11 +144,14 @@ class BatchWorld:
         # One write buffer per field set, bound once to its own array (a read into a buffer bound
         # to a numpy array would realloc numpy's memory, so reads and writes never share one).
         self._writers: dict[pbatch.BodyFields, tuple[pbatch.Buffer, np.ndarray]] = {}
+        # What the substeps carry over, one row per robot (native.drive_batch's state): wheel
+        # speeds [rad/s] and angles [rad] (left, right), rolling angle and last spin.
+        self._state = np.zeros((count, 6))
+        self.omega = self._state[:, 0:2]  # [rad/s] wheel speeds
+        self.wheel_angle = self._state[:, 2:4]  # [rad] what the encoders count
+        self._rolling = self._state[:, 4]
+        self._last_spin = self._state[:, 5]
         # Per robot, nominal order (left, right): actual radii, half track, motor gains.
-        self.omega = np.zeros((count, 2))  # [rad/s] wheel speeds
-        self.wheel_angle = np.zeros((count, 2))  # [rad] what the encoders count
-        self._rolling = np.zeros(count)
-        self._last_spin = np.zeros(count)
         self._radius = np.ones((count, 2))
         self._half_track = np.ones(count)
         self._gain = np.zeros((count, 2))
@@ -263,6 +267,17 @@ class BatchWorld:
         self._motor_ptrs = [r._motor_ptrs for r in robots]
         self._traction_ptrs = [r._traction_ptrs for r in robots]
         self._patch_slots = [i for i, r in enumerate(robots) if r.floor]
+        self._last_chassis = np.zeros((self.count, 3))
+        # The compiled loop's per-robot handles (the robot's, without the space) and geometry.
+        self._native = None
+        if native.available():
+            self._space_address = cp.handle_address(cp.space_handle(self.space))
+            pointers = np.stack([r.addresses[[0, *range(2, 10)]] for r in robots])
+            geometry = np.column_stack(
+                [self._radius, self._half_track, self._gain[:, 0], self._tmax[:, 0]]
+                + [self._gain[:, 1], self._tmax[:, 1]]
+            )
+            self._native = (pointers, geometry)
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -294,9 +309,26 @@ class BatchWorld:
         """One control period with wheel speed commands ``cmd`` (N, 2) [rad/s].
 
         Returns (N,) bool: whether each robot touched anything during the period. The same
-        substeps as ``Robot.drive``, for all robots at once.
+        substeps as ``Robot.drive``, for all robots at once: compiled
+        (``native.drive_batch``) where ``native.available()``, else in numpy (the same bits).
         """
         self._touched[:] = self.contacts > 0
+        if self._native is None:
+            self._step_in_numpy(cmd)
+        else:
+            for slot in self._patch_slots:
+                self.rooms[slot].robot.update_traction(tuple(self.offsets[slot]))
+            pointers, geometry = self._native
+            native.drive_batch(
+                native.functions(), self._space_address, pointers, geometry, self._state,
+                np.ascontiguousarray(cmd, dtype=np.float64), self.h, self.substeps,
+                self._last_chassis,
+            )  # fmt: skip
+        return self._touched | (self.contacts > 0)
+
+    def _step_in_numpy(self, cmd: np.ndarray) -> None:
+        """``step``'s substeps in numpy over all robots, with bulk reads and writes through
+        ``pymunk.batch``: what ``native.drive_batch`` compiles."""
         h = self.h
         radius, half_track = self._radius, self._half_track
         rl, rr = radius[:, 0], radius[:, 1]
@@ -321,10 +353,7 @@ class BatchWorld:
         rec[gli, 1:3] = centre
         rec[gri, 1:3] = centre
         for slot in self._patch_slots:
-            ox, oy = self.offsets[slot]
-            self.rooms[slot].robot._update_traction(
-                centre[slot, 0] - ox, centre[slot, 1] - oy, rec[ci[slot], 0], half_track[slot]
-            )
+            self.rooms[slot].robot.update_traction(tuple(self.offsets[slot]))
         vl, vr = cmd_l * rl, cmd_r * rr
         rolling = self._rolling
         for k in range(self.substeps):
@@ -367,17 +396,16 @@ class BatchWorld:
             wr = (rec[wri, 3] * c + rec[wri, 4] * s) / rr
         self.omega[:, 0], self.omega[:, 1] = wl, wr
         self.wheel_angle[:, 0], self.wheel_angle[:, 1] = al, ar
-        self._rolling, self._last_spin = rolling, last_spin
-        self._last_records = rec
-        return self._touched | (self.contacts > 0)
+        self._rolling[:], self._last_spin[:] = rolling, last_spin
+        self._last_chassis = rec[ci]
 
     def poses(self) -> np.ndarray:
         """(N, 3) true [x, y, theta] of each axle midpoint in its room's frame, theta wrapped."""
         rec = self._read()
-        return self._poses_from(rec)
+        return self._poses_from(rec[self._chassis_rec])
 
-    def _poses_from(self, rec: np.ndarray) -> np.ndarray:
-        chassis = rec[self._chassis_rec]
+    def _poses_from(self, chassis: np.ndarray) -> np.ndarray:
+        """Poses from the chassis' records (rows [angle, x, y, ...])."""
         pose = np.empty((self.count, 3))
         pose[:, 0] = chassis[:, 1] - self.offsets[:, 0]
         pose[:, 1] = chassis[:, 2] - self.offsets[:, 1]
@@ -388,7 +416,7 @@ class BatchWorld:
 
     def last_poses(self) -> np.ndarray:
         """The poses after the last ``step`` (no extra read)."""
-        return self._poses_from(self._last_records)
+        return self._poses_from(self._last_chassis)
 
 
 def arena_edges_with(scene: Scene) -> tuple[np.ndarray, np.ndarray]:

@@ -34,6 +34,7 @@ def test_make_vec_is_native_with_the_registered_limit():
         dict(scene="paper", preset="realistic"),
         dict(goal_frame="true", preset="ideal", num_goals=3),
         dict(progress_distance="geodesic"),
+        dict(odometry_error_model="default", preset="realistic"),
     ],
 )
 def test_one_env_equals_gym_make_bit_for_bit_over_whole_episodes(kwargs):

@@ -58,6 +58,29 @@ def test_range_noise_and_dropout():
     assert 0.02 < noise.std() < 0.1
 
 
+@pytest.mark.parametrize("std, dropout", [(0.05, 0.3), (0.05, 0.0), (0.0, 0.3), (0.0, 0.0)])
+@pytest.mark.parametrize("batch", [1, 5])
+def test_the_compiled_noise_is_numpys_arithmetic_on_the_same_draws(std, dropout, batch):
+    """The noise and dropout of B sensors, each from its own generator: the draws in the
+    generators' order (normals, then uniforms) and numpy's add, clip and drop on them."""
+    from diffdrive_env.config import RangeSensorConfig
+    from diffdrive_env.sim.sensors import add_noise_many
+
+    cfg = RangeSensorConfig(range_noise_std=std, dropout=dropout, max_range=3.0)
+    rng = np.random.default_rng(4)
+    dist = rng.uniform(0.0, 3.5, (batch, 32))  # below min_range and beyond max_range too
+    got = add_noise_many(dist.copy(), cfg, [np.random.default_rng(i) for i in range(batch)])
+    want = dist.copy()
+    for b in range(batch):
+        g = np.random.default_rng(b)
+        if std > 0:
+            want[b] = np.minimum(np.maximum(want[b] + g.normal(0.0, std, 32), cfg.min_range), 3.0)
+        if dropout > 0:
+            want[b][g.random(32) < dropout] = 3.0
+    np.testing.assert_array_equal(got, want)
+    assert (got != dist).any() == (std > 0 or dropout > 0)
+
+
 def test_encoders_quantize_and_count():
     env = gym.make("DiffDrive-v0", scene="empty")
     env.reset(seed=0)

@@ -1,0 +1,299 @@
+"""The physics substeps compiled: ``Robot.drive`` and ``BatchWorld.step`` with no Python inside.
+
+A substep sets a dozen Chipmunk values (motor limits, contact points, the rolling frame), steps
+the space and reads the wheels back. Through cffi from Python that glue costs more than
+Chipmunk's own solve (about 5 us against 3 us a substep). Compiled with numba, the loops here
+call the same C functions, at their addresses in pymunk's library
+(``chipmunk.function_address``), with the same arguments in the same order, and do the same
+arithmetic (scalar ``math``, libm's as CPython's, no fused multiply-adds): the physics is the
+same to the bit (``tests/sim/test_native.py`` runs both over whole episodes).
+
+Chipmunk passes and returns its vectors (``cpVect``, two doubles) by value. The calls declare
+them as LLVM's ``{double, double}``, which the C calling conventions of x86-64 (System V) and
+64-bit ARM pass and return in two floating-point registers, as a C compiler does a ``cpVect``.
+Elsewhere (Windows, other CPUs), without numba, with ``DIFFDRIVE_NATIVE=0`` in the environment,
+or when the check at first use (``available``) finds a value that differs from cffi's, the
+Python loops run instead: the same numbers, slower.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from functools import lru_cache
+
+import numpy as np
+
+from diffdrive_env.sim import chipmunk as cp
+
+try:
+    import numba
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+except ImportError:  # pragma: no cover - numba is a dependency; the Python loops run
+    numba = None
+
+# The Chipmunk functions the loops call, in the order of the table ``functions()`` returns.
+FUNCTIONS = (
+    "cpBodyGetPosition",
+    "cpBodyGetAngle",
+    "cpBodyGetAngularVelocity",
+    "cpBodyGetVelocity",
+    "cpBodySetPosition",
+    "cpBodySetAngle",
+    "cpBodySetVelocity",
+    "cpConstraintSetMaxForce",
+    "cpPivotJointSetAnchorB",
+    "cpSpaceStep",
+)
+GET_POSITION, GET_ANGLE, GET_SPIN, GET_VELOCITY = 0, 1, 2, 3
+SET_POSITION, SET_ANGLE, SET_VELOCITY, SET_MAX_FORCE, SET_ANCHOR_B, SPACE_STEP = 4, 5, 6, 7, 8, 9
+# The C conventions named in the module docstring: a cpVect in two floating-point registers.
+_ABIS = {("linux", "x86_64"), ("linux", "aarch64"), ("darwin", "x86_64"), ("darwin", "arm64")}
+
+
+@lru_cache(maxsize=1)
+def functions() -> np.ndarray:
+    """The addresses of ``FUNCTIONS`` (uint64), the loops' first argument."""
+    return np.array([cp.function_address(name) for name in FUNCTIONS], dtype=np.uint64)
+
+
+def handles(objects) -> np.ndarray:
+    """The C addresses (uint64) of pymunk spaces, bodies and constraints' handles, in order."""
+    return np.array([cp.handle_address(h) for h in objects], dtype=np.uint64)
+
+
+if numba is not None:
+    _f64 = ir.DoubleType()
+    _u64 = ir.IntType(64)
+    _vect = ir.LiteralStructType([_f64, _f64])
+
+    def _call(builder, address, result, args, values):
+        fnty = ir.FunctionType(result, [_u64, *args])
+        return builder.call(builder.inttoptr(address, fnty.as_pointer()), values)
+
+    @intrinsic
+    def _get_f64(typingctx, fn, ptr):
+        """``double f(void *)`` at address ``fn``."""
+
+        def codegen(context, builder, sig, args):
+            return _call(builder, args[0], _f64, [], [args[1]])
+
+        return types.float64(types.uint64, types.uint64), codegen
+
+    @intrinsic
+    def _get_vect(typingctx, fn, ptr):
+        """``cpVect f(void *)`` at address ``fn``, as an (x, y) tuple."""
+        sig = types.UniTuple(types.float64, 2)(types.uint64, types.uint64)
+
+        def codegen(context, builder, sig, args):
+            v = _call(builder, args[0], _vect, [], [args[1]])
+            xy = [builder.extract_value(v, 0), builder.extract_value(v, 1)]
+            return context.make_tuple(builder, sig.return_type, xy)
+
+        return sig, codegen
+
+    @intrinsic
+    def _set_f64(typingctx, fn, ptr, value):
+        """``void f(void *, double)`` at address ``fn``."""
+
+        def codegen(context, builder, sig, args):
+            _call(builder, args[0], ir.VoidType(), [_f64], [args[1], args[2]])
+            return context.get_dummy_value()
+
+        return types.void(types.uint64, types.uint64, types.float64), codegen
+
+    @intrinsic
+    def _set_vect(typingctx, fn, ptr, x, y):
+        """``void f(void *, cpVect)`` at address ``fn``."""
+
+        def codegen(context, builder, sig, args):
+            v = ir.Constant(_vect, ir.Undefined)
+            v = builder.insert_value(builder.insert_value(v, args[2], 0), args[3], 1)
+            _call(builder, args[0], ir.VoidType(), [_vect], [args[1], v])
+            return context.get_dummy_value()
+
+        sig = types.void(types.uint64, types.uint64, types.float64, types.float64)
+        return sig, codegen
+
+    @numba.njit(cache=True)
+    def _probe(fn, space, body, joint):  # pragma: no cover - compiled
+        _set_f64(fn[SPACE_STEP], space, 0.5)
+        turned = _get_f64(fn[GET_ANGLE], body)
+        _set_vect(fn[SET_VELOCITY], body, 0.5, -1.25)
+        _set_f64(fn[SET_ANGLE], body, 0.25)
+        _set_vect(fn[SET_POSITION], body, 2.0, -3.0)
+        _set_vect(fn[SET_ANCHOR_B], joint, 0.125, -0.375)
+        _set_f64(fn[SET_MAX_FORCE], joint, 7.0)
+        x, y = _get_vect(fn[GET_POSITION], body)
+        vx, vy = _get_vect(fn[GET_VELOCITY], body)
+        return turned, x, y, vx, vy, _get_f64(fn[GET_ANGLE], body), _get_f64(fn[GET_SPIN], body)
+
+
+def _self_check() -> bool:
+    """Drive a scratch body through the compiled calls; compare with pymunk's view and the
+    values set."""
+    import pymunk
+
+    space = pymunk.Space()
+    body = pymunk.Body(2.0, 1.0)
+    body.angular_velocity = 0.75
+    joint = pymunk.PivotJoint(body, space.static_body, (0, 0))
+    joint.max_force = 0.0
+    space.add(body, joint)
+    got = _probe(
+        functions(),
+        cp.handle_address(cp.space_handle(space)),
+        cp.handle_address(cp.body_handle(body)),
+        cp.handle_address(cp.constraint_handle(joint)),
+    )
+    seen = (*body.position, *body.velocity, body.angle, body.angular_velocity)
+    return (
+        got == (0.375, *seen)
+        and seen == (2.0, -3.0, 0.5, -1.25, 0.25, 0.75)
+        and tuple(joint.anchor_b) == (0.125, -0.375)
+        and joint.max_force == 7.0
+    )
+
+
+_switched_off = False
+
+
+def available() -> bool:
+    """Whether the compiled loops run here (see the module docstring for when they do not).
+    A robot or batch world asks when it is built and keeps the answer."""
+    return not _switched_off and _works_here()
+
+
+@contextmanager
+def switched_off() -> Iterator[None]:
+    """Inside, ``available()`` is False: what is built there runs the Python loops (for the
+    tests that compare the two)."""
+    global _switched_off
+    before, _switched_off = _switched_off, True
+    try:
+        yield
+    finally:
+        _switched_off = before
+
+
+@lru_cache(maxsize=1)
+def _works_here() -> bool:
+    if numba is None or os.environ.get("DIFFDRIVE_NATIVE", "1") == "0":
+        return False
+    if (sys.platform, platform.machine().lower()) not in _ABIS:
+        return False
+    try:
+        return _self_check()
+    except Exception:  # pragma: no cover - a numba that cannot build the calls: Python loops
+        return False
+
+
+def _drive_one(fn, ptr, geom, state, cmd_l, cmd_r, h, substeps):  # pragma: no cover - compiled
+    """``Robot.drive``'s loop: ``ptr`` the robot's handles (chassis, space, wheel l/r, ground
+    l/r, traction l/r, motor l/r), ``geom`` (radius l/r, half track, gain l, torque limit l,
+    gain r, torque limit r), ``state`` (in and out: wheel speeds l/r, wheel angles l/r, rolling
+    angle, last spin, motor force limits l/r)."""
+    chassis, space, wheel_l, wheel_r = ptr[0], ptr[1], ptr[2], ptr[3]
+    ground_l, ground_r, traction_l, traction_r = ptr[4], ptr[5], ptr[6], ptr[7]
+    motor_l, motor_r = ptr[8], ptr[9]
+    rl, rr, half_track = geom[0], geom[1], geom[2]
+    gain_l, tmax_l, gain_r, tmax_r = geom[3], geom[4], geom[5], geom[6]
+    wl, wr, al, ar = state[0], state[1], state[2], state[3]
+    rolling, last_spin, force_l, force_r = state[4], state[5], state[6], state[7]
+    x, y = _get_vect(fn[GET_POSITION], chassis)
+    for body in (wheel_l, wheel_r, ground_l, ground_r):
+        _set_vect(fn[SET_POSITION], body, x, y)
+    vl, vr = cmd_l * rl, cmd_r * rr
+    for _ in range(substeps):
+        al += wl * h
+        ar += wr * h
+        torque = abs(gain_l * (cmd_l - wl))
+        force = (tmax_l if torque > tmax_l else torque) / rl
+        if force != force_l:
+            _set_f64(fn[SET_MAX_FORCE], motor_l, force)
+            force_l = force
+        torque = abs(gain_r * (cmd_r - wr))
+        force = (tmax_r if torque > tmax_r else torque) / rr
+        if force != force_r:
+            _set_f64(fn[SET_MAX_FORCE], motor_r, force)
+            force_r = force
+        spin = _get_f64(fn[GET_SPIN], chassis)
+        ahead = (spin - 0.5 * last_spin) * h
+        last_spin = spin
+        rolling = _get_f64(fn[GET_ANGLE], chassis) + spin * h + ahead
+        c, s = math.cos(rolling), math.sin(rolling)
+        ca, sa = math.cos(ahead), math.sin(ahead)
+        _set_vect(fn[SET_ANCHOR_B], traction_l, -sa * half_track, ca * half_track)
+        _set_vect(fn[SET_ANCHOR_B], traction_r, sa * half_track, -ca * half_track)
+        _set_f64(fn[SET_ANGLE], ground_l, rolling)
+        _set_f64(fn[SET_ANGLE], ground_r, rolling)
+        _set_vect(fn[SET_VELOCITY], ground_l, vl * c, vl * s)
+        _set_vect(fn[SET_VELOCITY], ground_r, vr * c, vr * s)
+        _set_f64(fn[SPACE_STEP], space, h)
+        vx, vy = _get_vect(fn[GET_VELOCITY], wheel_l)
+        wl = (vx * c + vy * s) / rl
+        vx, vy = _get_vect(fn[GET_VELOCITY], wheel_r)
+        wr = (vx * c + vy * s) / rr
+    state[0], state[1], state[2], state[3] = wl, wr, al, ar
+    state[4], state[5], state[6], state[7] = rolling, last_spin, force_l, force_r
+
+
+def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, chassis_out):  # pragma: no cover
+    """``BatchWorld.step``'s loop for N robots in one space: ``ptr`` (N, 9) each robot's handles
+    (chassis, wheel l/r, ground l/r, traction l/r, motor l/r), ``geom`` (N, 7) as
+    ``_drive_one``'s, ``state`` (N, 6) in and out (wheel speeds l/r, wheel angles l/r, rolling
+    angle, last spin); ``chassis_out`` (N, 3) gets each chassis' (angle, x, y) at the end."""
+    n = ptr.shape[0]
+    c = np.empty(n)
+    s = np.empty(n)
+    for i in range(n):
+        x, y = _get_vect(fn[GET_POSITION], ptr[i, 0])
+        for k in range(1, 5):
+            _set_vect(fn[SET_POSITION], ptr[i, k], x, y)
+    for _ in range(substeps):
+        for i in range(n):
+            rl, rr, half_track = geom[i, 0], geom[i, 1], geom[i, 2]
+            wl, wr = state[i, 0], state[i, 1]
+            state[i, 2] += wl * h
+            state[i, 3] += wr * h
+            torque = abs(geom[i, 3] * (cmd[i, 0] - wl))
+            tmax = geom[i, 4]
+            _set_f64(fn[SET_MAX_FORCE], ptr[i, 7], (tmax if torque > tmax else torque) / rl)
+            torque = abs(geom[i, 5] * (cmd[i, 1] - wr))
+            tmax = geom[i, 6]
+            _set_f64(fn[SET_MAX_FORCE], ptr[i, 8], (tmax if torque > tmax else torque) / rr)
+            spin = _get_f64(fn[GET_SPIN], ptr[i, 0])
+            ahead = (spin - 0.5 * state[i, 5]) * h
+            state[i, 5] = spin
+            rolling = _get_f64(fn[GET_ANGLE], ptr[i, 0]) + spin * h + ahead
+            state[i, 4] = rolling
+            c[i], s[i] = math.cos(rolling), math.sin(rolling)
+            anchor_x = -math.sin(ahead) * half_track
+            anchor_y = math.cos(ahead) * half_track
+            _set_vect(fn[SET_ANCHOR_B], ptr[i, 5], anchor_x, anchor_y)
+            _set_vect(fn[SET_ANCHOR_B], ptr[i, 6], -anchor_x, -anchor_y)
+            _set_f64(fn[SET_ANGLE], ptr[i, 3], rolling)
+            _set_f64(fn[SET_ANGLE], ptr[i, 4], rolling)
+            vl, vr = cmd[i, 0] * rl, cmd[i, 1] * rr
+            _set_vect(fn[SET_VELOCITY], ptr[i, 3], vl * c[i], vl * s[i])
+            _set_vect(fn[SET_VELOCITY], ptr[i, 4], vr * c[i], vr * s[i])
+        _set_f64(fn[SPACE_STEP], space, h)
+        for i in range(n):
+            vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 1])
+            state[i, 0] = (vx * c[i] + vy * s[i]) / geom[i, 0]
+            vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 2])
+            state[i, 1] = (vx * c[i] + vy * s[i]) / geom[i, 1]
+    for i in range(n):
+        chassis_out[i, 0] = _get_f64(fn[GET_ANGLE], ptr[i, 0])
+        chassis_out[i, 1], chassis_out[i, 2] = _get_vect(fn[GET_POSITION], ptr[i, 0])
+
+
+if numba is not None:
+    drive_one = numba.njit(cache=True)(_drive_one)
+    drive_batch = numba.njit(cache=True)(_drive_batch)
