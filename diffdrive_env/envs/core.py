@@ -124,7 +124,10 @@ def write_observations(
     if task.obs_size:
         extra = np.zeros((len(rows), task.obs_size))
         task.observe(rows, extra)
-        obs[rows, n + 2 :] = extra
+        if len(rows) == len(obs):  # every env, in order (the single env): a plain slice
+            obs[:, n + 2 :] = extra
+        else:
+            obs[rows, n + 2 :] = extra
 
 
 def step_info(

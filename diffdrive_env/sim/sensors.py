@@ -51,33 +51,35 @@ _NO_DRAWS = np.zeros((1, 0))
 def draw_range_noise(
     cfg: RangeSensorConfig, rngs: list[np.random.Generator], n: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The draws of one reading of B sensors with n rays: normals (B, n) of the range noise,
-    then uniforms (B, n) of the dropout, sensor b's from ``rngs[b]`` in that order; an
-    array with no columns for a noise or dropout that is off (nothing drawn for it)."""
-    std, dropout = cfg.range_noise_std, cfg.dropout
-    if len(rngs) == 1:  # one sensor (the single env): the same draws, without the stacking
+    """The draws of one reading of B sensors with n rays: standard normals (B, n) of the
+    range noise, then uniforms (B, n) of the dropout, sensor b's from ``rngs[b]`` in that
+    order, written in place (the draws and the generator's state after them are those of
+    ``rng.normal(0, std, n)`` and ``rng.random(n)``); an array with no columns for a noise or
+    dropout that is off (nothing drawn for it)."""
+    noisy, dropping = cfg.range_noise_std > 0, cfg.dropout > 0
+    if len(rngs) == 1:  # one sensor (the single env): the same draws, fewer calls
         rng = rngs[0]
-        normals = rng.normal(0.0, std, (1, n)) if std > 0 else _NO_DRAWS
-        return normals, rng.random((1, n)) if dropout > 0 else _NO_DRAWS
-    empty = np.zeros((len(rngs), 0))
-    if std > 0 and dropout > 0:
-        draws = [(rng.normal(0.0, std, n), rng.random(n)) for rng in rngs]
-        return np.array([d[0] for d in draws]), np.array([d[1] for d in draws])
-    if std > 0:
-        return np.array([rng.normal(0.0, std, n) for rng in rngs]), empty
-    if dropout > 0:
-        return empty, np.array([rng.random(n) for rng in rngs])
-    return empty, empty
+        normals = rng.standard_normal((1, n)) if noisy else _NO_DRAWS
+        return normals, rng.random((1, n)) if dropping else _NO_DRAWS
+    normals = np.empty((len(rngs), n if noisy else 0))
+    uniforms = np.empty((len(rngs), n if dropping else 0))
+    for b, rng in enumerate(rngs):
+        if noisy:
+            rng.standard_normal(out=normals[b])
+        if dropping:
+            rng.random(out=uniforms[b])
+    return normals, uniforms
 
 
-def _noise_kernel(dist, normals, uniforms, min_range, max_range, dropout):  # pragma: no cover
-    """The measured distances, in place: plus the normals (if any), clipped to the sensor's
-    range, then max_range where a uniform is under the dropout (if any)."""
+def _noise_kernel(dist, normals, uniforms, std, min_range, max_range, dropout):  # pragma: no cover
+    """The measured distances, in place: plus the noise (if drawn), clipped to the sensor's
+    range, then max_range where a uniform is under the dropout (if drawn). The noise is
+    0 + std z, numpy's ``normal(0, std)`` from the standard normal z, to the bit."""
     for b in range(dist.shape[0]):
         for r in range(dist.shape[1]):
             d = dist[b, r]
             if normals.shape[1]:
-                d = min(max(d + normals[b, r], min_range), max_range)
+                d = min(max(d + (0.0 + std * normals[b, r]), min_range), max_range)
             if uniforms.shape[1] and uniforms[b, r] < dropout:
                 d = max_range
             dist[b, r] = d
@@ -93,7 +95,7 @@ def apply_range_noise(
 ) -> np.ndarray:
     """Measured distances [m] of B sensors, in place: the casts ``dist`` (B, n) with
     ``draw_range_noise``'s draws applied."""
-    _apply_noise(dist, *draws, cfg.min_range, cfg.max_range, cfg.dropout)
+    _apply_noise(dist, *draws, cfg.range_noise_std, cfg.min_range, cfg.max_range, cfg.dropout)
     return dist
 
 

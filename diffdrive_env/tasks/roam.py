@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -85,6 +86,9 @@ class RoamTask(Task):
 
     def reset(self, i: int, start: EpisodeStart) -> None:
         self._last[i] = 0.0
+
+    def info_of(self, i: int, at_reset: bool) -> dict[str, Any]:
+        return {}
 
     def step(
         self, rows: np.ndarray, step: StepInput
