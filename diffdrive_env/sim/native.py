@@ -244,11 +244,12 @@ def _drive_one(fn, ptr, geom, state, cmd_l, cmd_r, h, substeps):  # pragma: no c
     state[4], state[5], state[6], state[7] = rolling, last_spin, force_l, force_r
 
 
-def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, chassis_out):  # pragma: no cover
+def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, offsets, poses):  # pragma: no cover
     """``BatchWorld.step``'s loop for N robots in one space: ``ptr`` (N, 9) each robot's handles
     (chassis, wheel l/r, ground l/r, traction l/r, motor l/r), ``geom`` (N, 7) as
     ``_drive_one``'s, ``state`` (N, 6) in and out (wheel speeds l/r, wheel angles l/r, rolling
-    angle, last spin); ``chassis_out`` (N, 3) gets each chassis' (angle, x, y) at the end."""
+    angle, last spin); ``poses`` (N, 3) gets each robot's [x, y, theta] at the end, in its
+    room's frame (``offsets`` (N, 2) the rooms' origins), theta wrapped as ``wrap_angle``."""
     n = ptr.shape[0]
     c = np.empty(n)
     s = np.empty(n)
@@ -290,8 +291,12 @@ def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, chassis_out):  #
             vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 2])
             state[i, 1] = (vx * c[i] + vy * s[i]) / geom[i, 1]
     for i in range(n):
-        chassis_out[i, 0] = _get_f64(fn[GET_ANGLE], ptr[i, 0])
-        chassis_out[i, 1], chassis_out[i, 2] = _get_vect(fn[GET_POSITION], ptr[i, 0])
+        x, y = _get_vect(fn[GET_POSITION], ptr[i, 0])
+        poses[i, 0], poses[i, 1] = x - offsets[i, 0], y - offsets[i, 1]
+        a = np.fmod(_get_f64(fn[GET_ANGLE], ptr[i, 0]) + math.pi, 2 * math.pi)
+        if a <= 0:
+            a += 2 * math.pi
+        poses[i, 2] = a - math.pi
 
 
 if numba is not None:

@@ -2,11 +2,11 @@
 
 Room ``i`` sits at its own offset on a grid, far enough from the others that nothing of one
 room can touch another; robots never collide with robots (collision categories). All robots
-share one Chipmunk solve per substep, and the per-substep work the single ``Robot.drive`` does
-in Python scalars (motor force limits, rolling directions, wheel speeds) is done here as numpy
-over all robots, with body state read and written in bulk through ``pymunk.batch``. Only the
-four constraint parameters a robot's motors and traction need per substep are set one call at
-a time (pymunk has no bulk setter for constraints).
+share one Chipmunk solve per substep, and the per-substep work of the single ``Robot.drive``
+(motor force limits, rolling directions, wheel speeds) is one compiled loop over all robots
+(``native.drive_batch``). Where that cannot run, the same is done as numpy over all robots,
+with body state read and written in bulk through ``pymunk.batch`` and the four constraint
+parameters a robot's motors and traction need per substep set one call at a time.
 
 Bit for bit per room. The arithmetic is the single robot's, in the same order (numpy float64
 ``+ - * /``, ``minimum``, ``abs``, ``cos`` and ``sin`` give the same bits as Python's floats and
@@ -267,7 +267,7 @@ class BatchWorld:
         self._motor_ptrs = [r._motor_ptrs for r in robots]
         self._traction_ptrs = [r._traction_ptrs for r in robots]
         self._patch_slots = [i for i, r in enumerate(robots) if r.floor]
-        self._last_chassis = np.zeros((self.count, 3))
+        self._last_poses = np.zeros((self.count, 3))
         # The compiled loop's per-robot handles (the robot's, without the space) and geometry.
         self._native = None
         if native.available():
@@ -322,7 +322,7 @@ class BatchWorld:
             native.drive_batch(
                 native.functions(), self._space_address, pointers, geometry, self._state,
                 np.ascontiguousarray(cmd, dtype=np.float64), self.h, self.substeps,
-                self._last_chassis,
+                self.offsets, self._last_poses,
             )  # fmt: skip
         return self._touched | (self.contacts > 0)
 
@@ -397,7 +397,7 @@ class BatchWorld:
         self.omega[:, 0], self.omega[:, 1] = wl, wr
         self.wheel_angle[:, 0], self.wheel_angle[:, 1] = al, ar
         self._rolling[:], self._last_spin[:] = rolling, last_spin
-        self._last_chassis = rec[ci]
+        self._last_poses = self._poses_from(rec[ci])
 
     def poses(self) -> np.ndarray:
         """(N, 3) true [x, y, theta] of each axle midpoint in its room's frame, theta wrapped."""
@@ -415,8 +415,8 @@ class BatchWorld:
         return pose
 
     def last_poses(self) -> np.ndarray:
-        """The poses after the last ``step`` (no extra read)."""
-        return self._poses_from(self._last_chassis)
+        """The poses after the last ``step`` (no extra read): a fresh (N, 3) array."""
+        return self._last_poses.copy()
 
 
 def arena_edges_with(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
