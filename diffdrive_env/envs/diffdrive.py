@@ -34,6 +34,7 @@ _ROW = np.zeros(1, dtype=np.intp)  # the single env is row 0 of its task's array
 _ONE = np.ones(1, dtype=bool)
 _FRESH = np.ones(1, dtype=bool)
 _STEPPED = np.zeros(1, dtype=bool)
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))  # actions taken as they are
 
 
 class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -168,6 +169,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         low, high = observation_bounds(sensor_obs_size(self.config.sensor), self.task)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self._obs_shape = (1, len(low))
         self._max_speed = self.config.robot.max_wheel_speed
         self._dt = self.config.sim.dt
         self._world: World | None = None
@@ -271,15 +273,18 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._world is None:
             raise ResetNeeded("step() called before reset(): call env.reset() first")
-        act = check_actions(action, (2,), "action (left, right)")
-        if act.shape != (2,):
-            raise ValueError(
-                f"action must have shape (2,) = (left, right) wheel commands, got shape "
-                f"{act.shape} ({action!r})"
-            )
-        a_l, a_r = float(act[0]), float(act[1])
+        if type(action) is np.ndarray and action.dtype in _FLOATS and action.shape == (2,):
+            a_l, a_r = action.tolist()  # what check_actions passes, as Python floats
+        else:
+            act = check_actions(action, (2,), "action (left, right)")
+            if act.shape != (2,):
+                raise ValueError(
+                    f"action must have shape (2,) = (left, right) wheel commands, got shape "
+                    f"{act.shape} ({action!r})"
+                )
+            a_l, a_r = float(act[0]), float(act[1])
         if not (math.isfinite(a_l) and math.isfinite(a_r)):
-            raise ValueError(f"action must be finite, got {act.tolist()}")
+            raise ValueError(f"action must be finite, got {[a_l, a_r]}")
         self._replay["actions"].append((a_l, a_r))
         a_l, a_r = min(max(a_l, -1.0), 1.0), min(max(a_r, -1.0), 1.0)
         motor_l, motor_r = a_l * self._max_speed, a_r * self._max_speed
@@ -312,7 +317,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     def _observe(self, measured: np.ndarray) -> np.ndarray:
         x, y, th = self._pose
         sensor = self._world.sensor
-        obs = np.empty((1, self.observation_space.shape[0]), dtype=np.float32)
+        obs = np.empty(self._obs_shape, dtype=np.float32)
         if isinstance(sensor, SweptSensor):  # one reading now, at the servo's angle
             sensor.read(x, y, th, self.np_random)
             latest, ages = sensor.observation()
