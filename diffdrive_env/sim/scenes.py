@@ -79,8 +79,9 @@ def empty_scene() -> Scene:
     return Scene("empty", (), (0.0, 0.0, 0.0))
 
 
-def _distance_to_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Distance from each point (n, 2) to a convex CCW polygon; 0 inside."""
+def distance_to_polygon_numpy(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance from each point (n, 2) to a convex CCW polygon; 0 inside (the numpy reference
+    of the compiled ``_distance_to_polygon``)."""
     a = poly
     b = np.concatenate((poly[1:], poly[:1]))  # the next vertex (np.roll's values, cheaper)
     e = b - a  # (k, 2)
@@ -91,6 +92,63 @@ def _distance_to_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     d = np.sqrt((gap * gap).sum(-1)).min(axis=1)  # np.linalg.norm's own sum of squares
     inside = (e[None, :, 0] * ap[..., 1] - e[None, :, 1] * ap[..., 0] >= 0).all(axis=1)
     return np.where(inside, 0.0, d)
+
+
+def _polygon_kernel(points, poly, out):  # pragma: no cover - compiled
+    """``distance_to_polygon_numpy``'s arithmetic, point by point and edge by edge, in the
+    same order (the same bits)."""
+    k = poly.shape[0]
+    for i in range(points.shape[0]):
+        px, py = points[i, 0], points[i, 1]
+        best = math.inf
+        inside = True
+        for j in range(k):
+            ax, ay = poly[j, 0], poly[j, 1]
+            nxt = j + 1 if j + 1 < k else 0
+            ex, ey = poly[nxt, 0] - ax, poly[nxt, 1] - ay
+            apx, apy = px - ax, py - ay
+            t = min(max((apx * ex + apy * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+            gx, gy = px - (ax + t * ex), py - (ay + t * ey)
+            d = math.sqrt(gx * gx + gy * gy)
+            if d < best:
+                best = d
+            if not ex * apy - ey * apx >= 0:
+                inside = False
+        out[i] = 0.0 if inside else best
+
+
+def _clear_kernel(cells, vertices, ends, clearance, free):  # pragma: no cover - compiled
+    """``free`` (n,) off for the cells (n, 2) nearer than ``clearance`` to any polygon (their
+    CCW vertices one after the other, polygon p's ending at ``ends[p]``). Only cells within a
+    polygon's bounding box grown by ``clearance`` can be that near; the others are not
+    measured, as in numpy."""
+    start = 0
+    one = np.empty(1)
+    for p in range(ends.shape[0]):
+        poly = vertices[start : ends[p]]
+        start = ends[p]
+        lo_x, lo_y = poly[:, 0].min() - clearance, poly[:, 1].min() - clearance
+        hi_x, hi_y = poly[:, 0].max() + clearance, poly[:, 1].max() + clearance
+        for i in range(cells.shape[0]):
+            x, y = cells[i, 0], cells[i, 1]
+            if free[i] and lo_x <= x <= hi_x and lo_y <= y <= hi_y:
+                _polygon_kernel(cells[i : i + 1], poly, one)
+                free[i] = one[0] >= clearance
+
+
+if numba is None:  # pragma: no cover - numba is a dependency
+    _polygon, _clear = _polygon_kernel, _clear_kernel
+else:
+    _polygon_kernel = numba.njit(cache=True, nogil=True)(_polygon_kernel)
+    _polygon = _polygon_kernel
+    _clear = numba.njit(cache=True, nogil=True)(_clear_kernel)
+
+
+def _distance_to_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance from each point (n, 2) to a convex CCW polygon; 0 inside."""
+    out = np.empty(len(points))
+    _polygon(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(poly), out)
+    return out
 
 
 def free_space_grid(
@@ -108,11 +166,10 @@ def free_space_grid(
         & (flat[:, 1] - y0 >= clearance)
         & (y1 - flat[:, 1] >= clearance)
     )
-    for poly in obstacles:
-        # Only cells near the polygon's bounding box can be too close to it.
-        lo, hi = poly.min(axis=0) - clearance, poly.max(axis=0) + clearance
-        near = np.flatnonzero(((flat >= lo) & (flat <= hi)).all(axis=1))
-        free[near] &= _distance_to_polygon(flat[near], poly) >= clearance
+    if obstacles:
+        vertices = np.concatenate(obstacles).astype(np.float64)
+        ends = np.cumsum([len(p) for p in obstacles])
+        _clear(flat, vertices, ends, clearance, free)
     return centres, free.reshape(centres.shape[:2])
 
 

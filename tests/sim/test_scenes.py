@@ -50,3 +50,53 @@ def test_clutter_layout_comes_from_the_seed():
     env.reset(seed=1)
     for a, b in zip(first, env.scene.obstacles):
         np.testing.assert_array_equal(a, b)
+
+
+def _random_polygons(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    from diffdrive_env.sim.scenes import box, regular_polygon
+
+    polys = []
+    for _ in range(count):
+        cx, cy = rng.uniform(-3, 3, 2)
+        if rng.random() < 0.6:
+            polys.append(box(cx, cy, *rng.uniform(0.2, 0.7, 2), float(rng.uniform(0, np.pi))))
+        else:
+            polys.append(regular_polygon(cx, cy, float(rng.uniform(0.1, 0.35))))
+    return polys
+
+
+def test_the_compiled_polygon_distance_is_numpys_to_the_bit():
+    """The distances clutter draws are accepted by and the free-space grid is made of: the
+    compiled loop against the numpy reference, points inside, outside and on the vertices."""
+    from diffdrive_env.sim.scenes import _distance_to_polygon, distance_to_polygon_numpy
+
+    rng = np.random.default_rng(0)
+    for poly in _random_polygons(rng, 400):
+        points = rng.uniform(-3.2, 3.2, (50, 2))
+        points[:3] = poly[:3]
+        points[3] = poly.mean(axis=0)
+        got, want = _distance_to_polygon(points, poly), distance_to_polygon_numpy(points, poly)
+        np.testing.assert_array_equal(got, want)
+        assert got[3] == 0.0 and (got[:3] == 0.0).all()
+
+
+def test_the_free_space_grid_is_the_numpy_grid():
+    from diffdrive_env.sim.scenes import ARENA_BOUNDS, distance_to_polygon_numpy
+
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        obstacles = tuple(_random_polygons(rng, 12))
+        clearance = float(rng.uniform(0.1, 0.6))
+        centres, free = free_space_grid(obstacles, clearance)
+        flat = centres.reshape(-1, 2)
+        x0, y0, x1, y1 = ARENA_BOUNDS
+        want = (
+            (flat[:, 0] - x0 >= clearance)
+            & (x1 - flat[:, 0] >= clearance)
+            & (flat[:, 1] - y0 >= clearance)
+            & (y1 - flat[:, 1] >= clearance)
+        )
+        for poly in obstacles:
+            want &= distance_to_polygon_numpy(flat, poly) >= clearance
+        np.testing.assert_array_equal(free.reshape(-1), want)
+        assert 0 < free.sum() < free.size
