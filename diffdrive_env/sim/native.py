@@ -4,16 +4,17 @@ A substep sets a dozen Chipmunk values (motor limits, contact points, the rollin
 the space and reads the wheels back. Through cffi from Python that glue costs more than
 Chipmunk's own solve (about 5 us against 3 us a substep). Compiled with numba, the loops here
 call the same C functions, at their addresses in pymunk's library
-(``chipmunk.function_address``), with the same arguments in the same order, and do the same
+(``chipmunk.function_address``), with ``Robot.drive``'s arguments in its order (the batched loop
+robot by robot, where its numpy fallback writes the same values in bulk), and do the same
 arithmetic (scalar ``math``, libm's as CPython's, no fused multiply-adds): the physics is the
 same to the bit (``tests/sim/test_native.py`` runs both over whole episodes).
 
 Chipmunk passes and returns its vectors (``cpVect``, two doubles) by value. The calls declare
 them as LLVM's ``{double, double}``, which the C calling conventions of x86-64 (System V) and
 64-bit ARM pass and return in two floating-point registers, as a C compiler does a ``cpVect``.
-Elsewhere (Windows, other CPUs), without numba, with ``DIFFDRIVE_NATIVE=0`` in the environment,
-or when the check at first use (``available``) finds a value that differs from cffi's, the
-Python loops run instead: the same numbers, slower.
+Elsewhere (systems other than Linux and macOS, other CPUs), without numba, with
+``DIFFDRIVE_NATIVE=0`` in the environment, or when the check at first use (``available``) finds
+a value that differs from cffi's, the Python loops run instead: the same numbers, slower.
 """
 
 from __future__ import annotations

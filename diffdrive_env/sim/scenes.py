@@ -147,7 +147,8 @@ else:
 def _distance_to_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Distance from each point (n, 2) to a convex CCW polygon; 0 inside."""
     out = np.empty(len(points))
-    _polygon(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(poly), out)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    _polygon(points, np.ascontiguousarray(poly, dtype=np.float64), out)
     return out
 
 

@@ -132,6 +132,8 @@ class BatchWorld:
         self.offsets = room_offsets(count)
         self.rooms: list[Room | None] = [None] * count
         self.space: pymunk.Space | None = None  # every room's, built by build_many
+        self._indexed = False  # stepping needs a finished build_many
+        self._native: tuple[np.ndarray, np.ndarray] | None = None
         self._walls: list[list[pymunk.Shape]] = []
         # The same objects as the callbacks' (changed in place only).
         self._watch = RoomContacts(count)
@@ -188,7 +190,12 @@ class BatchWorld:
         self.build_many([(slot, cfg, scene, floor, start)])
 
     def build_many(self, episodes: list[tuple]) -> None:
-        """Replace the episodes of several rooms, then restore the canonical solver order."""
+        """Replace the episodes of several rooms, then restore the canonical solver order.
+
+        Until it has finished, the world cannot be stepped: a rebuild an error broke off (a
+        KeyboardInterrupt, say) leaves rooms removed and the substeps' C addresses stale."""
+        self._indexed = False
+        self._native = None
         if self.count == 1:
             self._slot_of_shape.clear()
             self.rooms[0] = None
@@ -267,10 +274,11 @@ class BatchWorld:
         self._motor_ptrs = [r._motor_ptrs for r in robots]
         self._traction_ptrs = [r._traction_ptrs for r in robots]
         self._patch_slots = [i for i, r in enumerate(robots) if r.floor]
+        self._indexed = True
         self._last_poses = np.zeros((self.count, 3))
         # The compiled loop's per-robot handles (the robot's, without the space) and geometry.
         self._native = None
-        if native.available():
+        if native.available() and all(r.addresses is not None for r in robots):
             self._space_address = cp.handle_address(cp.space_handle(self.space))
             pointers = np.stack([r.addresses[[0, *range(2, 10)]] for r in robots])
             geometry = np.column_stack(
@@ -281,6 +289,7 @@ class BatchWorld:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self._native = None  # a copy's C objects are new: the compiled loop's addresses are not
         if self.space is not None:
             cp.unlink_handlers(self.space)  # the copy's space has fresh handlers and objects
             if self.count == 1:
@@ -312,6 +321,13 @@ class BatchWorld:
         substeps as ``Robot.drive``, for all robots at once: compiled
         (``native.drive_batch``) where ``native.available()``, else in numpy (the same bits).
         """
+        if not self._indexed:
+            raise RuntimeError(
+                "the batch world's last rebuild did not finish (an error broke it off): reset "
+                "every env before stepping"
+            )
+        if np.shape(cmd) != (self.count, 2):
+            raise ValueError(f"cmd must have shape ({self.count}, 2), got {np.shape(cmd)}")
         self._touched[:] = self.contacts > 0
         if self._native is None:
             self._step_in_numpy(cmd)

@@ -15,7 +15,12 @@ from diffdrive_env.sim import native
 from tests.env.test_vector import assert_same, held_actions
 
 # Where the compiled loops must run: a silent fall-back to Python there is a defect.
-EXPECTED = sys.platform.startswith("linux") and platform.machine() in ("x86_64", "aarch64")
+EXPECTED = (sys.platform, platform.machine().lower()) in {
+    ("linux", "x86_64"),
+    ("linux", "aarch64"),
+    ("darwin", "x86_64"),
+    ("darwin", "arm64"),
+}
 
 # Light wheels with a dead-beat motor, rigid traction, ice, a heavy robot, a pushed-over
 # top speed with latency: the corners where a wrong argument or order would show first.
@@ -68,18 +73,23 @@ def test_the_single_env_steps_the_same_bits_compiled_and_in_python(overrides):
 
 @pytest.mark.skipif(not native.available(), reason="no compiled loops here")
 @pytest.mark.parametrize("env_id", ["DiffDrive-v0", "DiffDriveNav-v0"])
-def test_the_batched_env_steps_the_same_bits_compiled_and_in_numpy(env_id):
-    n = 6
+@pytest.mark.parametrize("n", [1, 6])
+def test_the_batched_env_steps_the_same_bits_compiled_and_in_numpy(env_id, n):
+    """Over autoresets too (episodes of 120 steps): rebuilt rooms get fresh C addresses."""
     actions = held_actions(np.random.default_rng(5), 500, n, hold=30)
-    kwargs = {"preset": "realistic"} if env_id == "DiffDrive-v0" else {}
+    kwargs = {"preset": "realistic", "scene": "clutter"} if env_id == "DiffDrive-v0" else {}
 
     def make():
-        return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+        return gym.make_vec(
+            env_id, num_envs=n, vectorization_mode="vector_entry_point",
+            max_episode_steps=120, **kwargs,
+        )  # fmt: skip
 
     compiled = _rollout(make, actions, seed=2)
     with native.switched_off():
         python = _rollout(make, actions, seed=2)
     _assert_same_records(compiled, python)
+    assert sum(step[3].sum() for step in compiled[1:]) >= 4 * n  # truncations: resets between
     assert any(step[4]["collision"].any() for step in compiled[1:])
 
 
@@ -90,3 +100,28 @@ def test_switched_off_builds_robots_that_run_the_python_loop():
         env.reset(seed=0)
         assert env.unwrapped.robot.addresses is None
     env.close()
+
+
+def test_a_batch_world_whose_rebuild_broke_off_refuses_to_step(monkeypatch):
+    """An error in the middle of a reset leaves removed rooms behind; stepping them would drive
+    freed Chipmunk bodies. The world refuses until a reset finishes."""
+    import diffdrive_env.vector.batch_world as batch_world
+
+    envs = gym.make_vec("DiffDrive-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+
+    def interrupted(scene):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(batch_world, "arena_edges_with", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            envs.reset(seed=1)
+    with pytest.raises(RuntimeError, match="reset every env before stepping"):
+        envs.step(np.zeros((3, 2), np.float32))
+    envs.reset(seed=2)
+    envs.step(np.zeros((3, 2), np.float32))
+    world = envs.unwrapped._world
+    with pytest.raises(ValueError, match=r"cmd must have shape \(3, 2\), got \(1, 2\)"):
+        world.step(np.zeros((1, 2)))
+    envs.close()

@@ -69,7 +69,8 @@ def test_the_compiled_noise_is_numpys_arithmetic_on_the_same_draws(std, dropout,
     cfg = RangeSensorConfig(range_noise_std=std, dropout=dropout, max_range=3.0)
     rng = np.random.default_rng(4)
     dist = rng.uniform(0.0, 3.5, (batch, 32))  # below min_range and beyond max_range too
-    got = add_noise_many(dist.copy(), cfg, [np.random.default_rng(i) for i in range(batch)])
+    rngs = [np.random.default_rng(i) for i in range(batch)]
+    got = add_noise_many(dist.copy(), cfg, rngs)
     want = dist.copy()
     for b in range(batch):
         g = np.random.default_rng(b)
@@ -77,6 +78,7 @@ def test_the_compiled_noise_is_numpys_arithmetic_on_the_same_draws(std, dropout,
             want[b] = np.minimum(np.maximum(want[b] + g.normal(0.0, std, 32), cfg.min_range), 3.0)
         if dropout > 0:
             want[b][g.random(32) < dropout] = 3.0
+        assert rngs[b].bit_generator.state == g.bit_generator.state  # nothing else drawn
     np.testing.assert_array_equal(got, want)
     assert (got != dist).any() == (std > 0 or dropout > 0)
 
