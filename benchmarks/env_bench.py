@@ -88,7 +88,8 @@ def _pymunk_rays(world, pose: tuple[float, float, float]) -> list:
 
 
 def breakdown(scene: str, steps: int = 5000) -> str:
-    """Median time per call of the step's parts: physics, ray cast, and the whole step."""
+    """Median time per call of the step's parts: physics (and Chipmunk's solve in it), ray
+    cast, and the whole step."""
     import timeit
 
     env = gym.make("DiffDrive-v0", scene=scene)
@@ -103,15 +104,23 @@ def breakdown(scene: str, steps: int = 5000) -> str:
             1e6 * statistics.median(timeit.repeat(fn, number=steps // 5, repeat=5)) / (steps // 5)
         )
 
+    from diffdrive_env.sim import chipmunk
+
+    substeps, space = base.config.sim.substeps, chipmunk.space_handle(world.space)
+    h = base.config.sim.dt / substeps
+
+    def solve() -> None:
+        for _ in range(substeps):
+            chipmunk.space_step(space, h)
+
     parts = {
-        f"physics (world.step, {base.config.sim.substeps} substeps)": per_call(
-            lambda: world.step(3.0, 4.0)
-        ),
+        f"physics (world.step, {substeps} substeps)": per_call(lambda: world.step(3.0, 4.0)),
+        f"  of it Chipmunk's solve ({substeps} cpSpaceStep)": per_call(solve),
         "range sensor (batched ray cast)": per_call(lambda: world.sensor.cast(*pose)),
         "same rays, one pymunk query each": per_call(lambda: _pymunk_rays(world, pose)),
         "whole env.step": per_call(lambda: env.step(action)),
     }
-    return "\n".join(f"{name:34s} {us:6.1f} us" for name, us in parts.items())
+    return "\n".join(f"{name:40s} {us:6.1f} us" for name, us in parts.items())
 
 
 def _replot(parser: argparse.ArgumentParser, numbers: str, png: str) -> None:

@@ -1,8 +1,8 @@
 """The physics substeps compiled: ``Robot.drive`` and ``BatchWorld.step`` with no Python inside.
 
 A substep sets a dozen Chipmunk values (motor limits, contact points, the rolling frame), steps
-the space and reads the wheels back. Through cffi from Python that glue costs more than
-Chipmunk's own solve (about 5 us against 3 us a substep). Compiled with numba, the loops here
+the space and reads the wheels back. Through cffi from Python that glue costs microseconds a
+substep, of the order of Chipmunk's own solve. Compiled with numba, the loops here
 call the same C functions, at their addresses in pymunk's library
 (``chipmunk.function_address``), with ``Robot.drive``'s arguments in its order (the batched loop
 robot by robot, where its numpy fallback writes the same values in bulk), and do the same

@@ -7,7 +7,8 @@ def test_bench_reports_ratio_and_breakdown(capsys):
     main(["--steps", "30", "--rounds", "1", "--breakdown"])
     out = capsys.readouterr().out
     assert "ratio to CartPole-v1" in out
-    for part in ("physics (world.step", "batched ray cast", "one pymunk query each", "env.step"):
+    parts = ("physics (world.step", "Chipmunk's solve", "batched ray cast", "one pymunk query")
+    for part in (*parts, "env.step"):
         assert part in out, part
 
 
