@@ -121,7 +121,9 @@ def write_observations(
         target[:, 2 * n : 2 * n + 2] = np.minimum(np.maximum(measured / speed, -1.0), 1.0)
         obs[rows] = target
         n *= 2
-    if task.obs_size:
+    if task.obs_size and len(obs) == 1 and len(rows) == 1:  # one env (row 0): no batch
+        task.observe_row(obs, n + 2)
+    elif task.obs_size:
         extra = np.zeros((len(rows), task.obs_size))
         task.observe(rows, extra)
         if len(rows) == len(obs):  # every env, in order (the single env): a plain slice
@@ -172,7 +174,8 @@ def row_info(
     at_reset: np.ndarray,
 ) -> dict[str, Any]:
     """Env 0's ``info`` as the single env reports it, from its own values (``measured`` and
-    ``ticks`` (2,) arrays, ``rewards`` (N,) arrays): ``step_info``'s keys, as ``env_info``
+    ``ticks`` (2,) arrays, ``rewards`` the terms as floats in ``reward_terms`` order, a dict
+    the info keeps): ``step_info``'s keys, as ``env_info``
     takes them out of a batched one (plain Python scalars, numpy arrays), without the batch."""
     info = {
         "pose": np.array(pose),
@@ -180,7 +183,7 @@ def row_info(
         "wheel_speeds_cmd": np.array(commanded),
         "encoder_ticks": ticks.copy(),
         "collision": collision,
-        "rewards": {term: float(rewards[term][0]) for term in task.reward_terms},
+        "rewards": rewards,
         "t": t,
         "dt": dt,
     }

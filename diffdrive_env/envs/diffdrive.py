@@ -260,7 +260,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         self.task.reset(0, EpisodeStart(self._pose, scene, cfg, self.np_random))
         zero = np.zeros((1, 2))
         obs = self._observe(zero)
-        info = self._info(zero, (0.0, 0.0), False, dict.fromkeys(self.reward_terms, (0.0,)), _FRESH)
+        info = self._info(zero, (0.0, 0.0), False, dict.fromkeys(self.reward_terms, 0.0), _FRESH)
         info["robot"] = self._robot_info()
         if self.render_mode == "human":
             self.render()
@@ -307,12 +307,12 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         step.collision[0] = collision
         step.t[0] = self._steps * self._dt
         step.measured[0] = measured[0]
-        rewards, reward, terminated = self.task.step(_ROW, step)
+        rewards, reward, terminated = self.task.step_row(step)
         obs = self._observe(measured)
         info = self._info(measured, cmd, collision, rewards, _STEPPED)
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward[0]), bool(terminated[0]), False, info
+        return obs, reward, terminated, False, info
 
     def _observe(self, measured: np.ndarray) -> np.ndarray:
         x, y, th = self._pose

@@ -16,6 +16,8 @@ import numpy as np
 from diffdrive_env.config import EnvConfig, RewardConfig
 from diffdrive_env.sim.scenes import Scene
 
+_ROW = np.zeros(1, dtype=np.intp)  # the rows argument of a task of one env
+
 
 @dataclass(frozen=True)
 class EpisodeStart:
@@ -104,9 +106,24 @@ class Task:
         rows not stepped get zeros and False."""
         raise NotImplementedError
 
+    def step_row(self, step: StepInput) -> tuple[dict[str, float], float, bool]:
+        """``step`` for a task of one env (the single env's hot path): env 0's reward terms as
+        floats (a fresh dict in ``reward_terms`` order), their sum and whether it terminates,
+        the values of row 0 of ``step(rows=[0], step)``. Subclasses may do it without arrays."""
+        terms, reward, terminated = self.step(_ROW, step)
+        rewards = {term: float(terms[term][0]) for term in self.reward_terms}
+        return rewards, float(reward[0]), bool(terminated[0])
+
     def observe(self, rows: np.ndarray, out: np.ndarray) -> None:
         """Write the task's observation entries of the envs ``rows`` into ``out`` (len(rows),
         obs_size), in float64 (the env casts)."""
+
+    def observe_row(self, obs: np.ndarray, start: int) -> None:
+        """``observe`` for a task of one env: env 0's entries into ``obs[0, start:]`` (the (1, D)
+        float32 observation), the same values cast once to float32."""
+        extra = np.zeros((1, self.obs_size))
+        self.observe(_ROW, extra)
+        obs[0, start:] = extra[0]
 
     def goals_view(self, i: int) -> GoalsView | None:
         """Env ``i``'s goals for a picture, or None for a task without goals."""

@@ -246,6 +246,15 @@ class NavTask(Task):
             terminated[i] = done
         return terms, reward, terminated
 
+    def step_row(self, step: StepInput) -> tuple[dict[str, float], float, bool]:
+        self._arrived[0] = False
+        self._arrival_rows = {}
+        values, done = self._step_one(0, step)
+        self._relative[0] = self._goal_relative(0)
+        reward = values["progress"] + values["hit"] + values["time"] + values["collision"]
+        reward += values["drift"]  # as step() sums them
+        return values, reward, done
+
     def _step_one(self, i: int, step: StepInput) -> tuple[dict[str, float], bool]:
         opts, rcfg = self.options, self.reward
         pose = tuple(step.pose[i].tolist())
@@ -255,9 +264,13 @@ class NavTask(Task):
             self._propagate(i, measured)
         self._odometry[i] = pose_step(*self._odometry[i], *measured, *self._odo_args[i])
         collision = bool(step.collision[i])
-        rewards = {"progress": 0.0, "hit": 0.0, "time": -opts.time_penalty}
-        rewards["collision"] = -rcfg.collision_penalty if collision else 0.0
-        rewards["drift"] = 0.0
+        rewards = {  # in reward_terms order: the single env's info["rewards"] is this dict
+            "progress": 0.0,
+            "hit": 0.0,
+            "collision": -rcfg.collision_penalty if collision else 0.0,
+            "time": -opts.time_penalty,
+            "drift": 0.0,
+        }
         if opts.drift_penalty:
             ox, oy, _ = self._odometry[i]
             drift = math.hypot(ox - pose[0], oy - pose[1])
@@ -313,6 +326,15 @@ class NavTask(Task):
                 out[j, 1] = min(max(left / GOAL_SCALE, -limit), limit)
             else:
                 out[j] = 0.0
+
+    def observe_row(self, obs: np.ndarray, start: int) -> None:
+        if self.goal_index[0] < self.options.num_goals:
+            limit = GOAL_OBS_LIMIT
+            fwd, left = self._relative[0]
+            obs[0, start] = min(max(fwd / GOAL_SCALE, -limit), limit)  # one rounding to float32
+            obs[0, start + 1] = min(max(left / GOAL_SCALE, -limit), limit)
+        else:
+            obs[0, start] = obs[0, start + 1] = 0.0
 
     def goals_view(self, i: int) -> GoalsView:
         return GoalsView(

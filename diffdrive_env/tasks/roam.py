@@ -10,6 +10,8 @@ import numpy as np
 from diffdrive_env.config import EnvConfig
 from diffdrive_env.tasks.base import EpisodeStart, StepInput, Task
 
+_ROW = np.zeros(1, dtype=np.intp)  # step_row's rows: env 0
+
 try:
     import numba
 except ImportError:  # pragma: no cover - numba is a dependency; the kernel runs uncompiled
@@ -83,12 +85,24 @@ class RoamTask(Task):
         )
         self._last = np.zeros((num_envs, 2))
         self._none = np.zeros(num_envs, dtype=bool)
+        self._row_out = np.zeros((5, 1))  # step_row's terms and sum
 
     def reset(self, i: int, start: EpisodeStart) -> None:
         self._last[i] = 0.0
 
     def info_of(self, i: int, at_reset: bool) -> dict[str, Any]:
         return {}
+
+    def step_row(self, step: StepInput) -> tuple[dict[str, float], float, bool]:
+        out = self._row_out  # every entry rewritten: the one row is stepped
+        _roam(
+            _ROW, step.prev_pose, step.pose, step.action, self._last, step.collision,
+            self._weights, out,
+        )  # fmt: skip
+        progress, collision, spin, jerk, total = out[:, 0].tolist()
+        rewards = {"progress": progress, "collision": collision, "spin": spin, "jerk": jerk}
+        terminated = self.reward.terminate_on_collision and bool(step.collision[0])
+        return rewards, total, terminated
 
     def step(
         self, rows: np.ndarray, step: StepInput
