@@ -23,8 +23,9 @@ SOURCES = ("measured", "commanded")
 PI = math.pi
 # a step record: t, true x y theta, deduced x y theta, measured L R, commanded L R, collision
 _RECORD = 12
+_FIRST_ROWS = 256  # the step records' first allocation (rows)
 # bound once: module globals are cheaper than attribute lookups on the hot path
-array, hypot = np.array, math.hypot
+hypot = math.hypot
 DEDUCED_TRAIL_COLOR = (200, 40, 200)
 
 
@@ -116,40 +117,45 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._track = self.track_width
         self._set_step_constants(info["dt"])
         x, y, th = info["pose"].tolist()
-        self._pose = (x, y, wrap_angle(th))
+        start = (x, y, wrap_angle(th))
         self._tx, self._ty = x, y
         self._distance = 0.0
-        self._start = (info["t"], self._pose)
+        self._start = (info["t"], start)
         self._cov = np.zeros((5, 5))  # pose and the encoders' residuals (deduction.covariance)
         self._prev = (0.0, 0.0)  # the last step's wheel travels [m]: at rest before the start
-        # One flat list of plain floats, _RECORD values a step: keeping the info arrays alive
-        # instead made every step measurably slower.
-        self._log: list[float] | None = []
+        # deduced pose, then what _record reads: k_left, k_right, 1/track, method, commanded
+        self._state = np.array(
+            (*start, self._k_left, self._k_right, self._inv_track, self._method_code,
+             self._commanded), dtype=np.float64,
+        )  # fmt: skip
+        # The step records, _RECORD float64 a row, grown by doubling: a list of Python floats
+        # (four times the memory) made the env's own step measurably slower.
+        self._deduced = self._state[:3]  # a view: _record writes the deduced pose there
+        self._log: np.ndarray | None = np.empty((_FIRST_ROWS, _RECORD))
+        self._rows = 0
         return obs, self._add_odometry(info)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         if self._log is None:
             raise gym.error.ResetNeeded("step() called before reset(): call env.reset() first")
         obs, reward, terminated, truncated, info = self.env.step(action)
-        m_l, m_r = info["wheel_speeds"].tolist()
-        c_l, c_r = info["wheel_speeds_cmd"].tolist()
-        w_l, w_r = (c_l, c_r) if self._commanded else (m_l, m_r)
         if self._params is not None:
-            self._propagate(w_l, w_r)
-        x, y, th1 = pose_step(
-            *self._pose, w_l, w_r, self._k_left, self._k_right, self._inv_track, self._method_code
-        )
-        self._pose = (x, y, th1)
-        tx, ty, tth = info["pose"].tolist()
+            self._propagate(info["wheel_speeds_cmd" if self._commanded else "wheel_speeds"])
+        if self._rows == len(self._log):
+            self._log = np.concatenate((self._log, np.empty_like(self._log)))
+        x, y, th1, tx, ty, tth = _record(
+            self._state, self._log, self._rows, info["wheel_speeds"], info["wheel_speeds_cmd"],
+            info["pose"], info["t"], info["collision"],
+        )  # fmt: skip
+        self._rows += 1
         distance = self._distance = self._distance + hypot(tx - self._tx, ty - self._ty)
         self._tx, self._ty = tx, ty
-        self._log += (info["t"], tx, ty, tth, x, y, th1, m_l, m_r, c_l, c_r, info["collision"])
-        error = hypot(x - tx, y - ty)
+        error = hypot(x - tx, y - ty)  # CPython's hypot, not the C library's: the published bits
         heading_error = th1 - tth
         if not -PI < heading_error <= PI:
             heading_error = wrap_angle(heading_error)
         info["odometry"] = {
-            "pose": array((x, y, th1)),
+            "pose": self._deduced.copy(),
             "position_error": error,
             "heading_error": heading_error,
             "distance": distance,
@@ -160,12 +166,14 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["drift_m"] = error
         return obs, reward, terminated, truncated, info
 
-    def _propagate(self, w_l: float, w_r: float) -> None:
-        """One step of the covariance (compiled, ``covariance_kernel``), from the start pose."""
+    def _propagate(self, speeds: np.ndarray) -> None:
+        """One step of the covariance (compiled, ``covariance_kernel``) with the wheel
+        ``speeds`` [rad/s], from the deduced pose before the step."""
+        w_l, w_r = speeds.tolist()
         d_l, d_r = w_l * self._k_left, w_r * self._k_right
         step_covariance(
             self._cov,
-            self._pose[2],
+            float(self._state[2]),
             d_l,
             d_r,
             *self._prev,
@@ -183,7 +191,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _add_odometry(self, info: dict[str, Any]) -> dict[str, Any]:
         assert "odometry" not in info and "drift_m" not in info, "info already has odometry"
         info["odometry"] = {
-            "pose": np.array(self._pose),
+            "pose": np.array(self._start[1]),
             "position_error": 0.0,
             "heading_error": 0.0,
             "distance": 0.0,
@@ -198,7 +206,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """The episode's step records as an (N, _RECORD) float64 array."""
         if self._log is None:
             raise gym.error.ResetNeeded("trajectory() needs an episode: call env.reset() first")
-        return np.array(self._log, dtype=np.float64).reshape(-1, _RECORD)
+        return self._log[: self._rows].copy()
 
     def trajectory(self) -> Trajectory:
         """The episode so far (since the last reset)."""
@@ -233,3 +241,30 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 DEDUCED_TRAIL_COLOR,
             )
         return self.env.render()
+
+
+def _record_kernel(state, log, row, measured, commanded, pose, t, collision):  # pragma: no cover
+    """One step of ``DeadReckoning``: the deduced pose ``state[:3]`` advanced by ``pose_step``
+    with the measured or commanded wheel speeds (``state[7]``), and the step's record written
+    to ``log[row]``. Returns the deduced pose and the true one."""
+    speeds = commanded if state[7] else measured
+    x, y, th1 = pose_step(
+        state[0], state[1], state[2], speeds[0], speeds[1], state[3], state[4], state[5],
+        int(state[6]),
+    )  # fmt: skip
+    state[0], state[1], state[2] = x, y, th1
+    tx, ty, tth = pose[0], pose[1], pose[2]
+    record = log[row]
+    record[0], record[1], record[2], record[3] = t, tx, ty, tth
+    record[4], record[5], record[6] = x, y, th1
+    record[7], record[8] = measured[0], measured[1]
+    record[9], record[10] = commanded[0], commanded[1]
+    record[11] = collision
+    return x, y, th1, tx, ty, tth
+
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency; the Python runs the same math
+    numba = None
+_record = _record_kernel if numba is None else numba.njit(cache=True, nogil=True)(_record_kernel)

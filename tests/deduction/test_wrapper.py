@@ -42,11 +42,15 @@ def test_deduced_pose_equals_deduce_on_the_logged_speeds(method):
 def test_heading_stays_wrapped_over_many_turns_and_trajectory_repeats_info():
     env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty"), method="exact")
     env.reset(seed=0, options={"start_pose": [0.0, 0.0, 3.0]})
-    reported = []
-    for _ in range(300):  # spin in place: about 4.5 turns, crossing +-pi each time
+    reported, true = [], []
+    # spin in place: about 9 turns, crossing +-pi each time; 600 steps also outgrow the step
+    # records' first two allocations (256, then 512 rows)
+    for _ in range(600):
         *_, info = env.step([-1.0, 1.0])
         reported.append(info["odometry"]["pose"])
+        true.append(info["pose"])
     traj = env.trajectory()
+    np.testing.assert_array_equal(traj.true[1:], np.array(true))
     headings = traj.deduced[:, 2]
     assert np.all((headings > -np.pi) & (headings <= np.pi))
     assert np.count_nonzero(np.abs(np.diff(headings)) > np.pi) >= 4  # it did wrap, repeatedly
