@@ -408,11 +408,13 @@ def training_envs(
     vec_env: str,
     seed: int,
     env_kwargs: dict[str, Any] | None = None,
+    nav_presets: tuple[str, ...] = ("default", "realistic"),
 ) -> Any:
     """The training VecEnv: the batched env (``native``) or a DummyVecEnv of single envs, with
     the scene mix of ``cfg.scenes`` (3 clutter : 1 paper), seeded 1000 x seed + i;
     ``env_kwargs`` go to every env's constructor (the trainer passes none: experiments change
-    the training envs' reward options with them)."""
+    the training envs' reward options with them); the batched nav envs split every scene's
+    share evenly over ``nav_presets``' robots (the first takes the remainder)."""
     env_kwargs = env_kwargs or {}
     env_id = TASKS[task]["env_id"]
     if vec_env == "native":
@@ -420,11 +422,12 @@ def training_envs(
 
         quarter = num_envs // 4
         groups = [("clutter", 3 * quarter, False, "default"), ("paper", quarter, True, "default")]
-        if task == "nav":  # every scene on both robots: halves
+        if task == "nav":  # every scene on each robot type: halves by default
+            k = len(nav_presets)
             groups = [
-                (scene, n - n // 2 if preset == "default" else n // 2, start, preset)
+                (scene, n // k + (j < n % k), start, preset)
                 for scene, n, start, _ in groups
-                for preset in ("default", "realistic")
+                for j, preset in enumerate(nav_presets)
             ]
         venv = VectorEnvAdapter(
             [

@@ -47,7 +47,9 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
   (``progress_distance="geodesic"``);
 - E20: E13 trained with a drift term (``drift_penalty=20``: -20 per metre the odometry's
   position error grows);
-- E21: E13 with gamma 0.999.
+- E21: E13 with gamma 0.999;
+- E22, E23: E19 and E13 with the RL stage on default robots only (the clone still learns on
+  both robot types).
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -114,6 +116,8 @@ class Experiment:
     # DAPG's demonstration term (add_bc_term): its weight, and its decay a rollout
     bc_weight: float = 0.0
     bc_decay: float = 1.0
+    # the robot types the RL stage trains on (the clone learns on both whatever this says)
+    rl_presets: tuple[str, ...] = ("default", "realistic")
 
 
 EXPERIMENTS = {
@@ -182,6 +186,9 @@ EXPERIMENTS["E20"] = replace(EXPERIMENTS["E13"], reward=(("drift_penalty", 20.0)
 # sums to the same distance at any speed, so the discount is what pays for speed, and speed
 # costs realistic robots their hits
 EXPERIMENTS["E21"] = replace(EXPERIMENTS["E13"], gamma=0.999)
+# The RL stage on default robots only (its clone learnt on both): E22 from E19, E23 from E13.
+EXPERIMENTS["E22"] = replace(EXPERIMENTS["E19"], rl_presets=("default",))
+EXPERIMENTS["E23"] = replace(EXPERIMENTS["E13"], rl_presets=("default",))
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
@@ -200,7 +207,7 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
         num_envs=NUM_ENVS,
         n_steps=exp.rollout // NUM_ENVS,
     )
-    venv = training_envs(cfg, "nav", NUM_ENVS, "native", seed, dict(exp.reward))
+    venv = training_envs(cfg, "nav", NUM_ENVS, "native", seed, dict(exp.reward), exp.rl_presets)
     if exp.normalize != "none":
         from stable_baselines3.common.vec_env import VecNormalize
 

@@ -135,6 +135,10 @@ def test_nav_trains_on_the_batched_nav_env_with_both_robots_in_every_scene():
         ("paper", "default"): 2,
         ("paper", "realistic"): 2,
     }
+    venv = train.training_envs(cfg, "nav", 16, "native", 0, nav_presets=("default",))
+    pairs = list(zip(venv.get_attr("scene_name"), venv.get_attr("preset")))
+    assert sorted(set(pairs)) == [("clutter", "default"), ("paper", "default")]
+    assert pairs.count(("clutter", "default")) == 12
 
 
 def test_batch_size_sets_the_minibatch_and_must_divide_the_rollout(capsys):
