@@ -92,7 +92,12 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._method_code = METHODS.index(method)  # paper, euler, midpoint, exact
         self.source = source
         self._commanded = source == "commanded"
-        self._log: list[float] | None = None
+        self._log: np.ndarray | None = None  # the step records, from the first reset on
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self._log is not None:  # a copy's view of its own state, not of the original's
+            self._deduced = self._state[:3]
 
     @property
     def wheel_radius(self) -> tuple[float, float]:
@@ -113,6 +118,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
+        _check_inputs(info)
         self._radii = self.wheel_radius
         self._track = self.track_width
         self._set_step_constants(info["dt"])
@@ -131,7 +137,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # The step records, _RECORD float64 a row, grown by doubling: a list of Python floats
         # (four times the memory) made the env's own step measurably slower.
         self._deduced = self._state[:3]  # a view: _record writes the deduced pose there
-        self._log: np.ndarray | None = np.empty((_FIRST_ROWS, _RECORD))
+        self._log = np.empty((_FIRST_ROWS, _RECORD))
         self._rows = 0
         return obs, self._add_odometry(info)
 
@@ -243,15 +249,34 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self.env.render()
 
 
+def _check_inputs(info: dict[str, Any]) -> None:
+    """``ValueError`` unless ``info`` has what the deduction reads, as the DiffDrive envs give
+    it: ``wheel_speeds`` and ``wheel_speeds_cmd`` (2,) and ``pose`` (3,) float32 or float64
+    arrays."""
+    for key, size in (("wheel_speeds", 2), ("wheel_speeds_cmd", 2), ("pose", 3)):
+        value = info.get(key)
+        if not (
+            isinstance(value, np.ndarray)
+            and value.shape == (size,)
+            and value.dtype in (np.float32, np.float64)
+        ):
+            raise ValueError(
+                f"DeadReckoning needs info[{key!r}] as a float32 or float64 array of shape "
+                f"({size},) at every reset and step (as the DiffDrive envs give it), got {value!r}"
+            )
+
+
 def _record_kernel(state, log, row, measured, commanded, pose, t, collision):  # pragma: no cover
     """One step of ``DeadReckoning``: the deduced pose ``state[:3]`` advanced by ``pose_step``
     with the measured or commanded wheel speeds (``state[7]``), and the step's record written
     to ``log[row]``. Returns the deduced pose and the true one."""
-    speeds = commanded if state[7] else measured
+    if state[7]:  # the values, not the arrays: the two may differ in dtype
+        w_l, w_r = commanded[0], commanded[1]
+    else:
+        w_l, w_r = measured[0], measured[1]
     x, y, th1 = pose_step(
-        state[0], state[1], state[2], speeds[0], speeds[1], state[3], state[4], state[5],
-        int(state[6]),
-    )  # fmt: skip
+        state[0], state[1], state[2], w_l, w_r, state[3], state[4], state[5], int(state[6])
+    )
     state[0], state[1], state[2] = x, y, th1
     tx, ty, tth = pose[0], pose[1], pose[2]
     record = log[row]
@@ -260,7 +285,8 @@ def _record_kernel(state, log, row, measured, commanded, pose, t, collision):  #
     record[7], record[8] = measured[0], measured[1]
     record[9], record[10] = commanded[0], commanded[1]
     record[11] = collision
-    return x, y, th1, tx, ty, tth
+    # Python floats also where the kernel runs uncompiled (NUMBA_DISABLE_JIT)
+    return float(x), float(y), float(th1), float(tx), float(ty), float(tth)
 
 
 try:

@@ -1,5 +1,8 @@
 """DeadReckoning: info contract, transparency, drift in ideal and pinned cases, vector envs."""
 
+import copy
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -124,6 +127,64 @@ def test_commanded_source_and_parameter_overrides():
 def test_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         DeadReckoning(gym.make("DiffDrive-v0"), **kwargs)
+
+
+@pytest.mark.parametrize("clone", [copy.deepcopy, lambda env: pickle.loads(pickle.dumps(env))])
+def test_a_copy_mid_episode_goes_on_as_the_original(clone):
+    env = DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"), method="midpoint")
+    env.reset(seed=0)
+    for _ in range(300):  # past the step records' first allocation
+        env.step([0.5, 0.8])
+    twin = clone(env)
+    for _ in range(30):
+        *_, info = env.step([0.9, 0.4])
+        *_, twin_info = twin.step([0.9, 0.4])
+        for key in ("pose", "position_error", "heading_error", "distance"):
+            np.testing.assert_array_equal(twin_info["odometry"][key], info["odometry"][key])
+    np.testing.assert_array_equal(twin.trajectory().deduced, env.trajectory().deduced)
+    np.testing.assert_array_equal(info["odometry"]["pose"], env.trajectory().deduced[-1])
+
+
+class _Retyped(gym.Wrapper):
+    """Hands DeadReckoning the measured wheel speeds in another form."""
+
+    def __init__(self, env, convert):
+        super().__init__(env)
+        self.convert = convert
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        info["wheel_speeds"] = self.convert(info["wheel_speeds"])
+        return obs, info
+
+    def step(self, action):
+        *out, info = self.env.step(action)
+        info["wheel_speeds"] = self.convert(info["wheel_speeds"])
+        return (*out, info)
+
+
+@pytest.mark.parametrize("source", ["measured", "commanded"])
+def test_float32_speeds_beside_float64_commands(source):
+    plain = DeadReckoning(gym.make("DiffDrive-v0"), source=source)
+    float32 = _Retyped(gym.make("DiffDrive-v0"), lambda w: w.astype(np.float32))
+    mixed = DeadReckoning(float32, source=source)
+    for env in (plain, mixed):
+        env.reset(seed=1)
+        for _ in range(20):
+            *_, info = env.step([0.7, 0.6])
+        env.info = info
+    expected = plain.info["odometry"]["pose"]
+    if source == "measured":  # float32 speeds: the same steps, rounded first
+        assert not np.array_equal(mixed.info["odometry"]["pose"], expected)
+        np.testing.assert_allclose(mixed.info["odometry"]["pose"], expected, atol=1e-6)
+    else:
+        np.testing.assert_array_equal(mixed.info["odometry"]["pose"], expected)
+
+
+def test_speeds_that_are_not_an_array_are_refused_with_what_is_needed():
+    env = DeadReckoning(_Retyped(gym.make("DiffDrive-v0"), lambda w: w.tolist()))
+    with pytest.raises(ValueError, match=r"info\['wheel_speeds'\] as a float32 or float64 array"):
+        env.reset(seed=0)
 
 
 def test_reset_passes_seed_and_options_through():

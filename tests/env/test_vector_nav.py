@@ -99,6 +99,43 @@ def test_autoreset_as_sync_vector_env(mode):
         assert ends >= 2 * num_envs and arrivals >= num_envs
 
 
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(),
+        dict(goal_frame="true", num_goals=3, drift_penalty=5.0, preset="realistic"),
+        dict(odometry_error_model="default", preset="realistic", scene="paper"),
+        dict(terminate_on_collision=True, time_penalty=0.0, hit_reward=3.0),
+    ],
+)
+def test_the_compiled_step_is_the_python_one(kwargs):
+    """NavTask's compiled step (straight-line progress) against its Python loop, the one the
+    geodesic progress runs: the same bits over episodes with arrivals, ends and autoresets."""
+    runs = []
+    for compiled in (True, False):
+        venv = make_native(3, max_episode_steps=400, **kwargs)
+        assert venv.unwrapped.task._compiled
+        venv.unwrapped.task._compiled = compiled
+        pilot = GoToGoal()
+        obs, info = venv.reset(seed=[3, 4, 5])
+        rng = np.random.default_rng(2)
+        rows = [(obs, info)]
+        for _ in range(900):
+            action = np.clip(pilot.predict(obs)[0] + rng.uniform(-0.3, 0.3, (3, 2)), -1, 1)
+            obs, *out, info = venv.step(action)
+            rows.append((obs, *out, info))
+        runs.append(rows)
+    arrivals = ends = 0
+    for t, (a, b) in enumerate(zip(*runs)):
+        for x, y in zip(a[:-1], b[:-1]):
+            np.testing.assert_array_equal(x, y, err_msg=f"step {t}")
+        for i in range(3):
+            assert_same(env_info(a[-1], i), env_info(b[-1], i), f"info {t}, env {i}")
+        arrivals += int(a[-1].get("_arrival", np.zeros(3, bool)).sum())
+        ends += int(np.sum(a[2] | a[3])) if len(a) == 5 else 0
+    assert arrivals >= 6 and ends >= 3, (arrivals, ends)
+
+
 def test_an_env_does_not_depend_on_the_others():
     """Env 1's rollout bit for bit whatever the others do (seeds, actions, arrivals, resets)."""
     pilot = GoToGoal()

@@ -1,0 +1,42 @@
+"""deduction.pyhypot: CPython's math.hypot, compiled, to the bit."""
+
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from deduction import pyhypot
+
+pytestmark = pytest.mark.skipif(
+    sys.version_info < (3, 11), reason="Python 3.10's hypot is another algorithm"
+)
+
+
+def test_equals_math_hypot_where_the_c_library_does_not():
+    rng = np.random.default_rng(7)
+    n = 100_000
+    metres = rng.uniform(-8.0, 8.0, (2, n))
+    wide = rng.standard_normal((2, n)) * 10.0 ** rng.uniform(-250, 250, (2, n))
+    xs, ys = np.concatenate([metres, wide], axis=1).tolist()
+    ours = np.array([pyhypot.hypot(x, y) for x, y in zip(xs, ys)])
+    python = np.array([math.hypot(x, y) for x, y in zip(xs, ys)])
+    assert ours.tobytes() == python.tobytes()
+    libm = np.hypot(xs, ys)  # the C library's: off by an ulp now and then, so the test can tell
+    assert np.count_nonzero(libm != python) > 100
+
+
+@pytest.mark.parametrize(
+    "x, y", [(0.0, 0.0), (-0.0, 3.0), (3.0, -4.0), (1e308, 1e308), (1e-300, 3e-300), (7.0, 0.0)]
+)
+def test_the_edges(x, y):
+    assert pyhypot.hypot(x, y) == math.hypot(x, y)
+
+
+def test_inf_and_nan_as_python():
+    assert pyhypot.hypot(math.inf, math.nan) == math.inf
+    assert math.isnan(pyhypot.hypot(math.nan, 1.0))
+
+
+def test_the_self_check_passes_here():
+    assert pyhypot.matches_python()
