@@ -9,7 +9,7 @@ import pytest
 from deduction import pyhypot
 
 pytestmark = pytest.mark.skipif(
-    sys.version_info < (3, 11), reason="Python 3.10's hypot is another algorithm"
+    sys.version_info < (3, 11), reason="Python 3.10 writes hypot's algorithm another way"
 )
 
 

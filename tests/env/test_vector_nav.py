@@ -111,6 +111,12 @@ def test_autoreset_as_sync_vector_env(mode):
 def test_the_compiled_step_is_the_python_one(kwargs):
     """NavTask's compiled step (straight-line progress) against its Python loop, the one the
     geodesic progress runs: the same bits over episodes with arrivals, ends and autoresets."""
+    import numba
+
+    from deduction import pyhypot
+
+    if numba.config.DISABLE_JIT or not pyhypot.matches_python():
+        pytest.skip("the compiled step does not run here (no JIT, or another hypot)")
     runs = []
     for compiled in (True, False):
         venv = make_native(3, max_episode_steps=400, **kwargs)
