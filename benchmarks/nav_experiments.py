@@ -49,7 +49,8 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
   position error grows);
 - E21: E13 with gamma 0.999;
 - E22, E23: E19 and E13 with the RL stage on default robots only (the clone still learns on
-  both robot types).
+  both robot types);
+- E24: E19 with E20's drift term.
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
@@ -189,6 +190,10 @@ EXPERIMENTS["E21"] = replace(EXPERIMENTS["E13"], gamma=0.999)
 # The RL stage on default robots only (its clone learnt on both): E22 from E19, E23 from E13.
 EXPERIMENTS["E22"] = replace(EXPERIMENTS["E19"], rl_presets=("default",))
 EXPERIMENTS["E23"] = replace(EXPERIMENTS["E13"], rl_presets=("default",))
+# E19 charged for the odometry's drift as E20 is: faster driving slips more
+EXPERIMENTS["E24"] = replace(
+    EXPERIMENTS["E19"], reward=(("progress_distance", "geodesic"), ("drift_penalty", 20.0))
+)
 
 
 def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
