@@ -4,10 +4,11 @@ CPython (3.11 and later) does not call the C library's ``hypot``: it scales by a
 squares and sums without loss, takes the square root and corrects it once (``vector_norm`` in
 ``Modules/mathmodule.c``), which is correctly rounded in nearly every case. The C library's
 ``hypot`` (numpy's, numba's ``math.hypot``) differs from it in the last bit for about 0.6 % of
-pairs, so a kernel that must reproduce the Python floats of the env's published numbers calls
-``hypot`` here. ``matches_python()`` checks it against ``math.hypot`` on a fixed sample at first
-use (Python 3.10 writes the algorithm another way, which may round differently); callers keep
-their Python path where it fails.
+differences of arena positions (``tests/deduction/test_pyhypot.py``), so a kernel that must
+reproduce the Python floats of the env's published numbers calls ``hypot`` here.
+``matches_python()`` checks it against ``math.hypot`` on a fixed sample at first use (Python
+3.10 writes the algorithm another way, which may round differently); callers keep their Python
+path where it fails.
 
 Subnormal arguments (both below 2.2e-308) are outside what it reproduces: no difference of two
 positions in the arena is one (a difference is 0 or above 1e-17).

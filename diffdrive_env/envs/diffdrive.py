@@ -29,8 +29,8 @@ from diffdrive_env.sim.sensors import Encoders, add_noise_many
 from diffdrive_env.sim.sweep import SweptSensor
 from diffdrive_env.sim.world import World
 from diffdrive_env.tasks import EpisodeStart, RoamTask, StepInput, Task
+from diffdrive_env.tasks.base import ONE_ROW
 
-_ROW = np.zeros(1, dtype=np.intp)  # the single env is row 0 of its task's arrays
 _ONE = np.ones(1, dtype=bool)
 _FRESH = np.ones(1, dtype=bool)
 _STEPPED = np.zeros(1, dtype=bool)
@@ -322,11 +322,11 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
             sensor.read(x, y, th, self.np_random)
             latest, ages = sensor.observation()
             args = (latest[None, :], measured, self.config, self.task, ages[None, :])
-            write_observations(obs, _ROW, *args)
+            write_observations(obs, ONE_ROW, *args)
             return obs[0]
         ranges = sensor.cast(x, y, th)[None, :]
         add_noise_many(ranges, self.config.sensor, [self.np_random])
-        write_observations(obs, _ROW, ranges, measured, self.config, self.task)
+        write_observations(obs, ONE_ROW, ranges, measured, self.config, self.task)
         return obs[0]
 
     def _info(

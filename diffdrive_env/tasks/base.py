@@ -16,7 +16,7 @@ import numpy as np
 from diffdrive_env.config import EnvConfig, RewardConfig
 from diffdrive_env.sim.scenes import Scene
 
-_ROW = np.zeros(1, dtype=np.intp)  # the rows argument of a task of one env
+ONE_ROW = np.zeros(1, dtype=np.intp)  # the rows argument of a task of one env: env 0
 
 
 @dataclass(frozen=True)
@@ -110,7 +110,7 @@ class Task:
         """``step`` for a task of one env (the single env's hot path): env 0's reward terms as
         floats (a fresh dict in ``reward_terms`` order), their sum and whether it terminates,
         the values of row 0 of ``step(rows=[0], step)``. Subclasses may do it without arrays."""
-        terms, reward, terminated = self.step(_ROW, step)
+        terms, reward, terminated = self.step(ONE_ROW, step)
         rewards = {term: float(terms[term][0]) for term in self.reward_terms}
         return rewards, float(reward[0]), bool(terminated[0])
 
@@ -122,7 +122,7 @@ class Task:
         """``observe`` for a task of one env: env 0's entries into ``obs[0, start:]`` (the (1, D)
         float32 observation), the same values cast once to float32."""
         extra = np.zeros((1, self.obs_size))
-        self.observe(_ROW, extra)
+        self.observe(ONE_ROW, extra)
         obs[0, start:] = extra[0]
 
     def goals_view(self, i: int) -> GoalsView | None:

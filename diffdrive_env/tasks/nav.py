@@ -17,7 +17,7 @@ from deduction.kinematics import METHODS
 from diffdrive_env.config import EnvConfig
 from diffdrive_env.sim.distance_field import DistanceField
 from diffdrive_env.sim.scenes import free_space_grid, reachable
-from diffdrive_env.tasks.base import EpisodeStart, GoalsView, StepInput, Task
+from diffdrive_env.tasks.base import ONE_ROW, EpisodeStart, GoalsView, StepInput, Task
 
 GOAL_FRAMES = ("odometry", "true")
 PROGRESS_DISTANCES = ("euclidean", "geodesic")  # what the progress term measures to the goal
@@ -26,8 +26,7 @@ GOAL_OBS_LIMIT = 2.0  # the scaled goal coordinates are clipped to [-2, 2]
 MIN_GOAL_SEPARATION = 1.0  # [m] between consecutive goals (and from the start)
 GOAL_CLEARANCE = 0.25  # [m] free space around the robot's bounding circle at a goal
 MAX_GOALS = 20
-_COLUMNS = 17  # of NavTask's per-env array (see NavTask.__init__)
-_ROW = np.zeros(1, dtype=np.intp)  # step_row's rows: env 0
+_COLUMNS = 17  # of NavTask's per-env values (see NavTask._bind_views)
 
 
 @dataclass(frozen=True)
@@ -130,9 +129,8 @@ class NavTask(Task):
         self.arrivals: list[list[dict[str, Any]]] = [[] for _ in range(N)]
         # Each env's running values in one float64 array, one row per env (the compiled step
         # reads and writes it whole); named views of its columns:
-        self._rows = np.zeros((N, _COLUMNS))
+        self._values = np.zeros((N, _COLUMNS))
         self._bind_views()
-        self._odo_args: list[tuple[float, float, float, int]] = [(1.0, 1.0, 1.0, 0)] * N
         # with progress_distance="geodesic" each env's free space and the current goal's field
         self._free_space: list[DistanceField | None] = [None] * N
         self._field: list[np.ndarray | None] = [None] * N
@@ -159,15 +157,15 @@ class NavTask(Task):
         self._row_terminated = np.zeros(1, dtype=bool)
 
     def _bind_views(self) -> None:
-        rows = self._rows
-        self._odometry = rows[:, 0:3]  # the robot's deduced pose [x, y, theta]
-        self._pose = rows[:, 3:6]  # the true pose after the last step
-        self._goal_xy = rows[:, 6:8]  # the current goal
-        self._goal_distance = rows[:, 8]  # the progress term's distance at the last step
-        self._drift = rows[:, 9]  # [m] the odometry's position error after the last step
-        self._relative = rows[:, 10:12]  # goal_relative, cached
-        self._odo_table = rows[:, 12:16]  # wheel travel per rad/s l, r, 1/track, method
-        self._true_distance = rows[:, 16]  # at an arrival: the true distance to the goal
+        values = self._values
+        self._odometry = values[:, 0:3]  # the robot's deduced pose [x, y, theta]
+        self._pose = values[:, 3:6]  # the true pose after the last step
+        self._goal_xy = values[:, 6:8]  # the current goal
+        self._goal_distance = values[:, 8]  # the progress term's distance at the last step
+        self._drift = values[:, 9]  # [m] the odometry's position error after the last step
+        self._relative = values[:, 10:12]  # goal_relative, cached
+        self._odo_table = values[:, 12:16]  # wheel travel per rad/s l, r, 1/track, method
+        self._true_distance = values[:, 16]  # at an arrival: the true distance to the goal
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
@@ -180,8 +178,7 @@ class NavTask(Task):
         self._odometry[i] = start.pose  # the robot's own odometry starts at the true pose
         k = robot.wheel_radius * self.dt  # wheel travel per rad/s, nominal
         method = METHODS.index(self.options.odometry_method)
-        self._odo_args[i] = (k, k, 1.0 / robot.track_width, method)
-        self._odo_table[i] = self._odo_args[i]
+        self._odo_table[i] = (k, k, 1.0 / robot.track_width, method)
         self._cov[i] = 0.0
         self._travel[i] = (0.0, 0.0)
         self._drift[i] = 0.0
@@ -276,7 +273,7 @@ class NavTask(Task):
 
     def step_row(self, step: StepInput) -> tuple[dict[str, float], float, bool]:
         out, terminated = self._row_out, self._row_terminated  # every entry rewritten
-        self._step_rows(_ROW, step, out, terminated)
+        self._step_rows(ONE_ROW, step, out, terminated)
         progress, hit, collision, time, drift, total = out[:, 0].tolist()
         rewards = {  # in reward_terms order: the single env's info["rewards"] is this dict
             "progress": progress,
@@ -307,7 +304,7 @@ class NavTask(Task):
                 self._propagate(i, tuple(step.measured[i].tolist()))
         arriving = self._arriving
         _nav_rows(
-            rows, step.pose, step.measured, step.collision, self._rows, self.goal_index,
+            rows, step.pose, step.measured, step.collision, self._values, self.goal_index,
             self._constants, out, terminated, arriving,
         )  # fmt: skip
         if arriving.any():  # an arrival: the hit, its record and the next goal, in Python
@@ -328,7 +325,10 @@ class NavTask(Task):
         measured = tuple(step.measured[i].tolist())
         if self._params is not None:
             self._propagate(i, measured)
-        odometry = pose_step(*self._odometry[i].tolist(), *measured, *self._odo_args[i])
+        k_l, k_r, inv_track, method = self._odo_table[i].tolist()
+        odometry = pose_step(
+            *self._odometry[i].tolist(), *measured, k_l, k_r, inv_track, int(method)
+        )
         self._odometry[i] = odometry
         collision = bool(step.collision[i])
         rewards = {
@@ -384,10 +384,10 @@ class NavTask(Task):
 
     def _propagate(self, i: int, measured: tuple[float, float]) -> None:
         """One step of env ``i``'s odometry covariance, from the pose before the step."""
-        k_l, k_r, inv_track, method = self._odo_args[i]
+        k_l, k_r, inv_track, method = self._odo_table[i].tolist()
         d_l, d_r = measured[0] * k_l, measured[1] * k_r
         theta = self._odometry[i][2]
-        args = (theta, d_l, d_r, *self._travel[i], inv_track, self._params, method)
+        args = (theta, d_l, d_r, *self._travel[i], inv_track, self._params, int(method))
         step_covariance(self._cov[i], *args)
         self._travel[i] = (d_l, d_r)
 
@@ -475,10 +475,11 @@ def _nav_rows_kernel(rows, pose, measured, collision, state, goal_index, constan
                      terminated, arriving):  # fmt: skip  # pragma: no cover - compiled
     """``NavTask._step_one`` for the envs ``rows`` with straight-line progress, but the end of
     an arrival: ``arriving[i]`` is set with the true distance in ``state[i, 16]``, for Python
-    to judge (``NavTask._arrive``) and to add the hit to the terms. ``state``: NavTask's rows
-    (odometry 0:3, true pose 3:6, goal 6:8, progress distance 8, drift 9, goal-relative 10:12,
-    odometry constants 12:16); ``out`` (6, N) the terms (progress, hit, collision, time, drift)
-    and their sum; the distances are CPython's hypot (``deduction.pyhypot``)."""
+    to judge (``NavTask._arrive``) and to add the hit to the terms. ``state``: NavTask's
+    per-env values (odometry 0:3, true pose 3:6, goal 6:8, progress distance 8, drift 9,
+    goal-relative 10:12, odometry constants 12:16); ``out`` (6, N) the terms (progress, hit,
+    collision, time, drift) and their sum; the distances are CPython's hypot
+    (``deduction.pyhypot``)."""
     num_goals, time_penalty, collision_penalty = constants[0], constants[1], constants[2]
     stop_on_contact, drift_penalty, weight = constants[3] != 0.0, constants[4], constants[5]
     tolerance, odometry_frame = constants[6], constants[7] != 0.0

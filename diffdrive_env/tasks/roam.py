@@ -8,9 +8,7 @@ from typing import Any
 import numpy as np
 
 from diffdrive_env.config import EnvConfig
-from diffdrive_env.tasks.base import EpisodeStart, StepInput, Task
-
-_ROW = np.zeros(1, dtype=np.intp)  # step_row's rows: env 0
+from diffdrive_env.tasks.base import ONE_ROW, EpisodeStart, StepInput, Task
 
 try:
     import numba
@@ -96,7 +94,7 @@ class RoamTask(Task):
     def step_row(self, step: StepInput) -> tuple[dict[str, float], float, bool]:
         out = self._row_out  # every entry rewritten: the one row is stepped
         _roam(
-            _ROW, step.prev_pose, step.pose, step.action, self._last, step.collision,
+            ONE_ROW, step.prev_pose, step.pose, step.action, self._last, step.collision,
             self._weights, out,
         )  # fmt: skip
         progress, collision, spin, jerk, total = out[:, 0].tolist()

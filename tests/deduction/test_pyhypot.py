@@ -22,8 +22,10 @@ def test_equals_math_hypot_where_the_c_library_does_not():
     ours = np.array([pyhypot.hypot(x, y) for x, y in zip(xs, ys)])
     python = np.array([math.hypot(x, y) for x, y in zip(xs, ys)])
     assert ours.tobytes() == python.tobytes()
-    libm = np.hypot(xs, ys)  # the C library's: off by an ulp now and then, so the test can tell
-    assert np.count_nonzero(libm != python) > 100
+    # the C library's hypot, off by an ulp for about 0.6 % of these differences of positions
+    # (the figure the docs quote), so the comparison above can tell the two apart
+    libm = np.hypot(xs[:n], ys[:n])
+    assert 0.003 < np.mean(libm != python[:n]) < 0.012
 
 
 @pytest.mark.parametrize(
