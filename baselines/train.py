@@ -113,6 +113,9 @@ class PPOConfig:
     # rollouts, so that the actor's first updates use advantages of a fitted value function.
     normalize_reward: bool = False
     critic_warmup_rollouts: int = 0
+    # Training-side reward options of the training envs (the env's keywords, as (name, value)
+    # pairs); the periodic evaluation and the benchmark keep the env's own reward.
+    training_reward: tuple[tuple[str, Any], ...] = ()
     # torch's intra-op threads for the policy's passes and PPO's update: the two cores the
     # project's figures are measured on (2 threads: about 30 % more steps/s of learn than 1,
     # train_bench --profile 64,512,10,1 64,512,10,2)
@@ -191,27 +194,35 @@ WARM_START_DAGGER_NOISE = 0.1
 # the noise itself wrecks the clone's driving and PPO's updates follow that noisy policy down
 # (docs/guides/train-ppo.md has the measurements).
 WARM_START_LOG_STD = -2.5
-# Fine-tuning a cloned policy: a small step size, so that the first updates do not undo it.
-NAV_LEARNING_RATE = 5e-5
+# The navigation RL stage (docs/guides/train-ppo.md measures it and its variants): updates
+# from rollouts of 16,384 transitions (512 steps of 32 robots) in 4 epochs of minibatches of
+# 4,096 (16 steps of Adam a rollout) at step size 1e-4, the critic alone for the first 3
+# rollouts (49,152 steps), and a training reward whose progress term runs along the shortest
+# path round the obstacles and which charges the growth of the odometry's position error,
+# 20 a metre. Over three seeds, paired with each seed's clone on the same 50 episodes per
+# robot type, this stage adds goals on default robots beyond its interval.
+NAV_LEARNING_RATE = 1e-4
 NAV_NUM_ENVS = 32  # robots of the batched nav env (native), half default and half realistic
-NAV_CRITIC_WARMUP = 20  # rollouts (40,960 steps) of critic-only training before the actor moves
+NAV_ROLLOUT = 16_384
+NAV_CRITIC_WARMUP = 3
+NAV_BATCH_SIZE = 4096
+NAV_EPOCHS = 4
+NAV_TRAINING_REWARD = (("progress_distance", "geodesic"), ("drift_penalty", 20.0))
 # Model selection by goals hit on both robot types: the return weighs progress, contacts and
 # time as well, and the model of the best return is not always the one that reaches most goals.
 NAV_EVAL_EPISODES = 40  # 10 per scene and robot type, the same 40 at every evaluation
-# The navigation RL stage keeps version 0.3's update: 80 minibatches of 256 per rollout, and an
-# evaluation every 50,000 steps.
-NAV_BATCH_SIZE = 256
-NAV_EPOCHS = 10
 NAV_EVAL_FREQ = 50_000
-NAV_TORCH_THREADS = 1  # minibatches of 256 gain little from a second thread, and risk contention
+NAV_TORCH_THREADS = 1  # small networks: a second thread gains little and risks contention
 
 
 def nav_config(cfg: PPOConfig) -> PPOConfig:
-    """The navigation task's settings on top of ``cfg``: the fine-tuning step size, the
-    reward normalisation and the critic warm-up of the cloned policy's RL stage, and the
-    model selection by goals hit on default and realistic robots."""
+    """The navigation task's settings on top of ``cfg``: the cloned policy's RL stage (its
+    rollouts, updates, step size, reward normalisation, critic warm-up and training reward),
+    and the model selection by goals hit on default and realistic robots."""
     return replace(
         cfg,
+        num_envs=NAV_NUM_ENVS,
+        n_steps=NAV_ROLLOUT // NAV_NUM_ENVS,
         learning_rate=NAV_LEARNING_RATE,
         batch_size=NAV_BATCH_SIZE,
         n_epochs=NAV_EPOCHS,
@@ -219,6 +230,7 @@ def nav_config(cfg: PPOConfig) -> PPOConfig:
         torch_threads=NAV_TORCH_THREADS,
         normalize_reward=True,
         critic_warmup_rollouts=NAV_CRITIC_WARMUP,
+        training_reward=NAV_TRAINING_REWARD,
         eval_episodes=NAV_EVAL_EPISODES,
         eval_presets=NAV_PRESETS[:2],
         select_by="goals",
@@ -382,22 +394,21 @@ def num_envs_argument(text: str) -> int:
     if n < 4 or n % 4 or 2048 % n:
         raise argparse.ArgumentTypeError(
             f"{n}: the number of envs must be a multiple of 4 that divides 2048 (4, 8, 16, ..., "
-            "2048), so that every rollout holds 2048 transitions and a quarter of the envs are "
-            "paper rooms"
+            "2048), so that every rollout keeps its size (2048 transitions for roam, 16384 for "
+            "nav) and a quarter of the envs are paper rooms"
         )
     return n
 
 
 def batch_size_argument(text: str) -> int:
-    """An argparse type: a PPO minibatch dividing the rollout of 2048 transitions."""
+    """An argparse type: a PPO minibatch of at least 2 transitions (``_sb3_config`` checks that
+    it divides the task's rollout)."""
     try:
         n = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if n < 2 or 2048 % n:
-        raise argparse.ArgumentTypeError(
-            f"{n}: the minibatch must divide the rollout of 2048 transitions (2, 4, ..., 2048)"
-        )
+    if n < 2:
+        raise argparse.ArgumentTypeError(f"{n}: the minibatch must hold at least 2 transitions")
     return n
 
 
@@ -412,10 +423,11 @@ def training_envs(
 ) -> Any:
     """The training VecEnv: the batched env (``native``) or a DummyVecEnv of single envs, with
     the scene mix of ``cfg.scenes`` (3 clutter : 1 paper), seeded 1000 x seed + i;
-    ``env_kwargs`` go to every env's constructor (the trainer passes none: experiments change
-    the training envs' reward options with them); the batched nav envs split every scene's
-    share evenly over ``nav_presets``' robots (the first takes the remainder)."""
-    env_kwargs = env_kwargs or {}
+    ``cfg.training_reward``'s options and then ``env_kwargs`` go to every env's constructor
+    (experiments change the training envs' reward options with them); the batched nav envs
+    split every scene's share evenly over ``nav_presets``' robots (the first takes the
+    remainder)."""
+    env_kwargs = {**dict(cfg.training_reward), **(env_kwargs or {})}
     env_id = TASKS[task]["env_id"]
     if vec_env == "native":
         from baselines.sb3_vec import VectorEnvAdapter
@@ -505,9 +517,9 @@ def _add_sb3_arguments(parser: argparse.ArgumentParser, cfg: PPOConfig) -> None:
         "--batch-size",
         type=batch_size_argument,
         default=None,
-        help="sb3: PPO's minibatch, dividing the rollout of 2048 transitions; larger minibatches "
-        f"make fewer, cheaper updates per rollout (default: {cfg.batch_size} for roam, "
-        f"{NAV_BATCH_SIZE} for nav)",
+        help=f"sb3: PPO's minibatch, dividing the task's rollout ({cfg.rollout} transitions for "
+        f"roam, {NAV_ROLLOUT} for nav); larger minibatches make fewer, cheaper updates per "
+        f"rollout (default: {cfg.batch_size} for roam, {NAV_BATCH_SIZE} for nav)",
     )
     parser.add_argument(
         "--torch-threads",
@@ -526,9 +538,9 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         "--timesteps",
         type=_timesteps,
         default=1_000_000,
-        help=f"environment steps to train for; sb3: at least {cfg.rollout}, rounded up to a "
-        f"multiple of {cfg.rollout} (one rollout); rllib: rounded up to a multiple of "
-        "--train-batch",
+        help=f"environment steps to train for; sb3: at least one rollout ({cfg.rollout} steps "
+        f"for roam, {NAV_ROLLOUT} for nav), rounded up to whole rollouts; rllib: rounded up "
+        "to a multiple of --train-batch",
     )
     parser.add_argument(
         "--seed",
@@ -558,7 +570,8 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         type=num_envs_argument,
         default=None,
         help=f"training envs, a multiple of 4 dividing 2048 (3/4 clutter, 1/4 paper from random "
-        f"starts); PPO's rollout stays 2048 transitions (2048 / N steps per env) (default: "
+        f"starts); PPO's rollout keeps its size ({cfg.rollout} transitions for roam, "
+        f"{NAV_ROLLOUT} for nav: rollout / N steps per env) (default: "
         f"{DEFAULT_NUM_ENVS} for roam and {NAV_NUM_ENVS} for nav with --vec-env native, 4 with "
         "dummy)",
     )
@@ -671,15 +684,16 @@ def _callbacks(cfg: PPOConfig, out: Path, eval_env: Any, planned: int) -> tuple[
 def _sb3_config(args: argparse.Namespace, prog: str) -> tuple[PPOConfig, str]:
     """The run's PPOConfig and vec env kind from the command line (exit 2 on a bad mix)."""
     cfg = PPOConfig()
+    if args.task == "nav":
+        cfg = nav_config(cfg)
     if args.timesteps < cfg.rollout:
         print(
-            f"{prog}: --timesteps must be at least {cfg.rollout} with --backend sb3 (one "
-            f"rollout: PPO updates after every {cfg.rollout} steps), got {args.timesteps}",
+            f"{prog}: --timesteps must be at least {cfg.rollout} with --backend sb3 for "
+            f"{args.task} (one rollout: PPO updates after every {cfg.rollout} steps), got "
+            f"{args.timesteps}",
             file=sys.stderr,
         )
         raise SystemExit(2)
-    if args.task == "nav":
-        cfg = nav_config(cfg)
     vec_env = args.vec_env or "native"
     native_envs = NAV_NUM_ENVS if args.task == "nav" else DEFAULT_NUM_ENVS
     num_envs = args.num_envs or (native_envs if vec_env == "native" else 4)
@@ -689,7 +703,15 @@ def _sb3_config(args: argparse.Namespace, prog: str) -> tuple[PPOConfig, str]:
         print(f"{prog}: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     cfg = replace(cfg, n_steps=cfg.rollout // num_envs, num_envs=num_envs)
-    cfg = replace(cfg, batch_size=args.batch_size or cfg.batch_size)
+    batch = args.batch_size or cfg.batch_size
+    if cfg.rollout % batch:
+        print(
+            f"{prog}: --batch-size {batch}: the minibatch must divide the rollout of "
+            f"{cfg.rollout} transitions ({args.task})",
+            file=sys.stderr,
+        )
+        raise SystemExit(2)
+    cfg = replace(cfg, batch_size=batch)
     return replace(cfg, torch_threads=args.torch_threads or cfg.torch_threads), vec_env
 
 
