@@ -103,6 +103,9 @@ def test_rllib_timesteps_are_not_held_to_sb3s_rollout(monkeypatch, capsys, tmp_p
     with pytest.raises(SystemExit):
         train.main(["--timesteps", "1000", "--out", str(tmp_path / "r")])
     assert "at least 2048 with --backend sb3" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train.main(["--task", "nav", "--timesteps", "4096", "--out", str(tmp_path / "r")])
+    assert "at least 16384 with --backend sb3 for nav" in capsys.readouterr().err
 
 
 def test_help_speaks_of_each_backend_in_its_own_terms(capsys):
@@ -147,25 +150,39 @@ def test_batch_size_sets_the_minibatch_and_must_divide_the_rollout(capsys):
     assert (cfg.num_envs, cfg.n_steps, cfg.batch_size) == (64, 32, 512)
     cfg, _ = train._sb3_config(parser.parse_args([]), "t")
     assert cfg.batch_size == train.PPOConfig().batch_size
-    for bad in ("300", "1", "4096", "x"):
+    for bad in ("1", "x"):
         with pytest.raises(SystemExit):
             parser.parse_args(["--batch-size", bad])
         err = capsys.readouterr().err
-        assert "--batch-size" in err and (
-            "divide the rollout of 2048" in err or "not a whole" in err
+        assert "--batch-size" in err and ("at least 2" in err or "not a whole" in err)
+    # each task's own rollout: 2048 transitions for roam, 16,384 for nav
+    for task, bad in (("roam", "300"), ("roam", "4096"), ("nav", "3000"), ("nav", "32768")):
+        with pytest.raises(SystemExit) as exit_info:
+            train._sb3_config(parser.parse_args(["--task", task, "--batch-size", bad]), "t")
+        assert exit_info.value.code == 2
+        rollout = {"roam": 2048, "nav": 16384}[task]
+        assert f"--batch-size {bad}: the minibatch must divide the rollout of {rollout}" in (
+            capsys.readouterr().err
         )
+    nav, _ = train._sb3_config(parser.parse_args(["--task", "nav", "--batch-size", "8192"]), "t")
+    assert nav.batch_size == 8192 and nav.rollout == 16384
 
 
 def test_each_task_has_its_own_default_update_and_torch_threads_can_be_set(capsys):
     """Roam: 64 robots, minibatches of 1,024 for 5 epochs, evaluations every 100,000 steps;
-    nav keeps its RL stage's update (256 x 10 epochs on 32 robots, every 50,000 steps) unless
-    --batch-size says otherwise; --torch-threads overrides the 2 threads, refusing 0."""
+    nav keeps its RL stage's update (rollouts of 512 steps of 32 robots, 4,096 x 4 epochs,
+    every 50,000 steps, one torch thread) unless --batch-size says otherwise; --torch-threads
+    overrides the 2 threads, refusing 0."""
     parser = train.build_parser()
     roam, _ = train._sb3_config(parser.parse_args([]), "t")
     assert (roam.num_envs, roam.n_steps, roam.batch_size, roam.n_epochs) == (64, 32, 1024, 5)
     assert (roam.eval_freq, roam.torch_threads) == (100_000, 2)
     nav, _ = train._sb3_config(parser.parse_args(["--task", "nav"]), "t")
-    assert (nav.num_envs, nav.n_steps, nav.batch_size, nav.n_epochs) == (32, 64, 256, 10)
+    assert (nav.num_envs, nav.n_steps, nav.batch_size, nav.n_epochs) == (32, 512, 4096, 4)
+    assert nav.critic_warmup_rollouts == 3 and nav.learning_rate == 1e-4
+    assert dict(nav.training_reward) == {"progress_distance": "geodesic", "drift_penalty": 20.0}
+    dummy, _ = train._sb3_config(parser.parse_args(["--task", "nav", "--vec-env", "dummy"]), "t")
+    assert (dummy.num_envs, dummy.n_steps, dummy.rollout) == (4, 4096, 16384)
     assert nav.eval_freq == 50_000 and nav.eval_episodes == 40 and nav.torch_threads == 1
     nav, _ = train._sb3_config(parser.parse_args(["--task", "nav", "--batch-size", "512"]), "t")
     assert nav.batch_size == 512
@@ -294,7 +311,7 @@ def test_a_warm_start_keeps_its_samples_only_when_asked(monkeypatch):
 def test_navigation_training_smoke_starts_from_the_cloned_navigator(tmp_path, capsys):
     pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
     before = hashlib.sha256((MODELS / "ppo_nav.npz").read_bytes()).hexdigest()
-    train.main(["--task", "nav", "--timesteps", "2048", "--out", str(tmp_path)])
+    train.main(["--task", "nav", "--timesteps", "16384", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert "warm start: behaviour cloning of GoToGoal" in out
     record = json.loads((tmp_path / "policy.json").read_text())
@@ -384,6 +401,23 @@ def test_nav_normalises_the_training_reward_only():
     np.testing.assert_array_equal(obs[0], raw.reset(seed=0)[0])  # env 0: clutter, default
     _, reward, _, _ = venv.step(np.zeros((4, 2), dtype=np.float32))
     assert np.isfinite(reward).all()
+    # the training envs' reward is the env's own with the recipe's training options
+    options = dict(cfg.training_reward)
+    assert options == {"progress_distance": "geodesic", "drift_penalty": 20.0}
+    shaped = gym.make("DiffDriveNav-v0", scene="clutter", preset="default", **options)
+    plain = gym.make("DiffDriveNav-v0", scene="clutter", preset="default")
+    venv = train.training_envs(cfg, "nav", 4, "native", 0)
+    venv.reset()  # env 0's first episode again: seed 0
+    shaped.reset(seed=0), plain.reset(seed=0)
+    differs = False
+    for k in range(40):
+        action = np.array([0.6, 0.2 + 0.02 * k], dtype=np.float32)
+        venv.step(np.tile(action, (4, 1)))
+        _, r_shaped, *_ = shaped.step(action)
+        _, r_plain, *_ = plain.step(action)
+        assert venv.get_original_reward()[0] == np.float32(r_shaped)
+        differs |= r_shaped != r_plain
+    assert differs
     episodes = train.evaluation_envs(cfg, "DiffDriveNav-v0", 0)
     assert episodes.num_episodes == cfg.eval_episodes
     assert [(g.scene, g.preset) for g in episodes.groups] == [

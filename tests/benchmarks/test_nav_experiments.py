@@ -11,23 +11,19 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     e = ne.EXPERIMENTS
     assert e["E1"] == ne.Experiment() and e["E2"] == ne.Experiment(normalize="both")
     assert not e["E1"].clone and all(e[k].clone for k in ("E3", "E4", "E5", "E6"))
-    # E5 is diffdrive-train --task nav's recipe: its std, step size and critic warm-up
-    from baselines.train import NAV_CRITIC_WARMUP, NAV_LEARNING_RATE, WARM_START_LOG_STD
-
-    assert e["E5"].log_std == WARM_START_LOG_STD and e["E3"].log_std == -1.5
-    assert e["E5"].learning_rate == NAV_LEARNING_RATE
-    assert e["E5"].critic_rollouts == NAV_CRITIC_WARMUP and e["E5"].normalize == "reward"
-    # E7 is diffdrive-train --task nav's recipe: E5 from the clone refitted by DAgger
+    from baselines.train import WARM_START_LOG_STD
     from baselines.train_common import WARM_START_DAGGER_ROUNDS
 
+    assert e["E5"].log_std == WARM_START_LOG_STD and e["E3"].log_std == -1.5
+    assert e["E5"].learning_rate == 5e-5 and e["E5"].critic_rollouts == 20
+    assert e["E5"].normalize == "reward"
+    # E7: E5 from the clone refitted by DAgger (the clone diffdrive-train --task nav starts from)
     assert e["E7"] == replace(e["E5"], dagger_rounds=WARM_START_DAGGER_ROUNDS)
     assert all(e[k].dagger_rounds == 0 for k in ("E3", "E4", "E5", "E6"))
     # every experiment of the guide's tables keeps the minibatch it was measured with
     # (version 0.3's 256), whatever PPOConfig's default becomes
-    from baselines.train import NAV_EPOCHS
-
     assert all(e[f"E{k}"].batch_size == 256 for k in (1, 2, 3, 4, 5, 6, 7, 8, 10))
-    assert e["E7"].n_epochs == NAV_EPOCHS == 10
+    assert e["E7"].n_epochs == 10
     # E8 and E9 change E7 in one respect each: the training reward, the update's data
     assert e["E8"] == replace(e["E7"], reward=(("hit_reward", 50.0), ("collision_penalty", 3.0)))
     assert e["E9"].reward == () and e["E9"].rollout == 8 * e["E7"].rollout
@@ -50,6 +46,29 @@ def test_the_experiments_are_the_guides_changes_one_at_a_time():
     assert e["E19"] == replace(e["E13"], reward=(("progress_distance", "geodesic"),))
     assert e["E20"] == replace(e["E13"], reward=(("drift_penalty", 20.0),))
     assert e["E21"] == replace(e["E13"], gamma=0.999)
+    # E22, E23: the RL stage on default robots only; E24: E19 with E20's drift term
+    assert e["E22"] == replace(e["E19"], rl_presets=("default",))
+    assert e["E23"] == replace(e["E13"], rl_presets=("default",))
+    assert e["E24"] == replace(e["E19"], reward=e["E19"].reward + e["E20"].reward)
+
+
+def test_e24_is_the_trainers_nav_recipe():
+    """diffdrive-train --task nav runs E24: the same clone, exploration, rollouts, updates,
+    step size, critic warm-up, reward normalisation and training reward, on the same 32
+    robots with one torch thread (the experiments' own)."""
+    from baselines import train
+    from baselines.train_common import WARM_START_DAGGER_ROUNDS
+
+    e24 = ne.EXPERIMENTS["E24"]
+    cfg = train.nav_config(train.PPOConfig())
+    assert e24.clone and e24.dagger_rounds == WARM_START_DAGGER_ROUNDS
+    assert e24.log_std == train.WARM_START_LOG_STD and e24.target_kl is cfg.target_kl is None
+    assert (e24.rollout, e24.batch_size, e24.n_epochs) == (cfg.rollout, cfg.batch_size, cfg.n_epochs)
+    assert (e24.learning_rate, e24.gamma) == (cfg.learning_rate, cfg.gamma)
+    assert e24.critic_rollouts == cfg.critic_warmup_rollouts and cfg.normalize_reward
+    assert e24.normalize == "reward" and e24.reward == cfg.training_reward
+    assert e24.rl_presets == ("default", "realistic") and cfg.num_envs == ne.NUM_ENVS
+    assert cfg.torch_threads == 1 and e24.bc_weight == 0.0
 
 
 def test_the_gain_is_paired_per_episode_with_a_bootstrap_interval():
