@@ -63,7 +63,8 @@ def test_e24_is_the_trainers_nav_recipe():
     cfg = train.nav_config(train.PPOConfig())
     assert e24.clone and e24.dagger_rounds == WARM_START_DAGGER_ROUNDS
     assert e24.log_std == train.WARM_START_LOG_STD and e24.target_kl is cfg.target_kl is None
-    assert (e24.rollout, e24.batch_size, e24.n_epochs) == (cfg.rollout, cfg.batch_size, cfg.n_epochs)
+    assert (e24.rollout, e24.batch_size) == (cfg.rollout, cfg.batch_size)
+    assert e24.n_epochs == cfg.n_epochs
     assert (e24.learning_rate, e24.gamma) == (cfg.learning_rate, cfg.gamma)
     assert e24.critic_rollouts == cfg.critic_warmup_rollouts and cfg.normalize_reward
     assert e24.normalize == "reward" and e24.reward == cfg.training_reward
