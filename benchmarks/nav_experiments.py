@@ -30,7 +30,7 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 - E4: the clone, std 0.22, lr 1e-4, reward normalised, critic alone for 10 rollouts;
 - E5: the clone, std 0.082, lr 5e-5, reward normalised, critic alone for 20 rollouts;
 - E6: E5 with rollouts of 8,192 steps, 5 epochs, lr 3e-5, critic alone for 10 rollouts;
-- E7: E5 from the clone refitted by DAgger (the recipe of ``diffdrive-train --task nav``);
+- E7: E5 from the clone refitted by DAgger (the clone of ``diffdrive-train --task nav``);
 - E8: E7 trained on a reward weighted to goals and contacts (hit 50 instead of 10, contact
   -3 a period instead of -1; the evaluation's goals hit are the same measure);
 - E9: E7 with rollouts of 16,384 steps, minibatches of 4,096, 4 epochs, critic alone for 3
@@ -50,7 +50,7 @@ rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 - E21: E13 with gamma 0.999;
 - E22, E23: E19 and E13 with the RL stage on default robots only (the clone still learns on
   both robot types);
-- E24: E19 with E20's drift term.
+- E24: E19 with E20's drift term (the RL stage of ``diffdrive-train --task nav``).
 
 E3 to E6 start from the clone of GoToGoal's own states alone (no DAgger rounds).
 
