@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from diffdrive_env.config import EncoderConfig, RangeSensorConfig
+from diffdrive_env.sim.draws import GeneratorDraws
 from diffdrive_env.sim.raycast import EdgeTable, cast_many, cast_with, kernel_arrays
 
 try:
@@ -49,13 +50,17 @@ _NO_DRAWS = np.zeros((1, 0))
 
 
 def draw_range_noise(
-    cfg: RangeSensorConfig, rngs: list[np.random.Generator], n: int
+    cfg: RangeSensorConfig,
+    rngs: list[np.random.Generator],
+    n: int,
+    draws: GeneratorDraws | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The draws of one reading of B sensors with n rays: standard normals (B, n) of the
     range noise, then uniforms (B, n) of the dropout, sensor b's from ``rngs[b]`` in that
     order, written in place (the draws and the generator's state after them are those of
     ``rng.normal(0, std, n)`` and ``rng.random(n)``); an array with no columns for a noise or
-    dropout that is off (nothing drawn for it)."""
+    dropout that is off (nothing drawn for it). With ``draws`` (the caller's, kept across
+    steps) several sensors' draws are made in one compiled pass, the same bits."""
     noisy, dropping = cfg.range_noise_std > 0, cfg.dropout > 0
     if len(rngs) == 1:  # one sensor (the single env): the same draws, fewer calls
         rng = rngs[0]
@@ -63,6 +68,8 @@ def draw_range_noise(
         return normals, rng.random((1, n)) if dropping else _NO_DRAWS
     normals = np.empty((len(rngs), n if noisy else 0))
     uniforms = np.empty((len(rngs), n if dropping else 0))
+    if (noisy or dropping) and draws is not None and draws.fill(rngs, normals, uniforms):
+        return normals, uniforms
     for b, rng in enumerate(rngs):
         if noisy:
             rng.standard_normal(out=normals[b])
@@ -100,11 +107,15 @@ def apply_range_noise(
 
 
 def add_noise_many(
-    dist: np.ndarray, cfg: RangeSensorConfig, rngs: list[np.random.Generator]
+    dist: np.ndarray,
+    cfg: RangeSensorConfig,
+    rngs: list[np.random.Generator],
+    draws: GeneratorDraws | None = None,
 ) -> np.ndarray:
     """Measured distances [m] of B sensors, in place: the casts ``dist`` (B, n) plus noise and
-    dropout, sensor b's drawn from ``rngs[b]`` (normals, then uniforms, n of each)."""
-    return apply_range_noise(dist, draw_range_noise(cfg, rngs, dist.shape[1]), cfg)
+    dropout, sensor b's drawn from ``rngs[b]`` (normals, then uniforms, n of each; with
+    ``draws``, in one compiled pass)."""
+    return apply_range_noise(dist, draw_range_noise(cfg, rngs, dist.shape[1], draws), cfg)
 
 
 def add_reading_noise(

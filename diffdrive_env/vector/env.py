@@ -29,6 +29,7 @@ from diffdrive_env.envs.diffdrive import (
     renderer_for,
     validate_pose,
 )
+from diffdrive_env.sim.draws import GeneratorDraws
 from diffdrive_env.sim.raycast import EdgeTable, cast_many
 from diffdrive_env.sim.scenes import ARENA_BOUNDS, free_space_grid, wall_boxes
 from diffdrive_env.sim.sensors import Encoders, RangeSensor, add_noise_many, fan_angles
@@ -152,6 +153,7 @@ class DiffDriveVectorEnv(VectorEnv):
         self._rays = (np.cos(angles), np.sin(angles))
         self._table = EdgeTable(N, 4)
         self._rngs: list[np.random.Generator | None] = [None] * N
+        self._noise_draws = GeneratorDraws()  # the range noise of all robots in one pass
         self._seeds: list[int | None] = [None] * N
         self._steps = np.zeros(N, dtype=np.int64)
         self._poses = np.zeros((N, 3))
@@ -497,7 +499,7 @@ class DiffDriveVectorEnv(VectorEnv):
         px, py = pose[:, 0] + offset * c, pose[:, 1] + offset * s
         table = self._table if len(slots) == self.num_envs else _rows(self._table, slots)
         dist = cast_many(table, self._rays, px, py, c, s, 1.0 / cfg.max_range, cfg.min_range)
-        add_noise_many(dist, cfg, [self._rngs[i] for i in slots.tolist()])
+        add_noise_many(dist, cfg, [self._rngs[i] for i in slots.tolist()], self._noise_draws)
         write_observations(self._obs, slots, dist, measured, self.config, self.task)
         return self._obs
 

@@ -1,0 +1,192 @@
+"""Standard normal and uniform draws of many numpy generators in one compiled pass.
+
+The batched env draws every robot's range noise from that robot's own generator (env i's
+results are those of ``gym.make`` with its seed), one numpy call per generator and step: about
+1.3 µs a call, most of it the call itself. ``fill`` makes the same draws in one numba kernel
+that calls each generator's bit generator through its C interface (``BitGenerator.ctypes``:
+the state and the ``next_uint64`` and ``next_double`` functions numpy's own distributions call)
+and runs numpy's algorithms: ``random_standard_normal`` (the ziggurat of
+numpy/random/src/distributions/distributions.c, with numpy's tables as numba carries them for
+its own ``Generator`` support) and ``next_double`` for ``random``. The draws and the generators'
+states after them are numpy's to the bit: ``matches_numpy()`` checks that at first use, for
+each of numpy's bit generators, and where it fails (or numba is missing) ``fill`` returns False
+and the caller draws with numpy. The kernel does not take a generator's lock (numpy's calls
+do): a generator must not be drawn from by another thread meanwhile, as the envs never do.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from functools import lru_cache
+
+import numpy as np
+
+try:
+    import numba
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+    from numba.np.random._constants import (
+        fi_double,
+        ki_double,
+        wi_double,
+        ziggurat_nor_inv_r,
+        ziggurat_nor_r,
+    )
+except ImportError:  # pragma: no cover - numba is a dependency; numpy draws instead
+    numba = None
+
+# numpy's own bit generators: their C functions are the same for every instance of a class
+BIT_GENERATORS = (np.random.PCG64, np.random.PCG64DXSM, np.random.MT19937, np.random.Philox,
+                  np.random.SFC64)  # fmt: skip
+_FUNCTIONS: dict[type, tuple[int, int]] = {}
+
+if numba is not None:
+    _u64 = ir.IntType(64)
+
+    def _call(builder, address, result, state):
+        fnty = ir.FunctionType(result, [_u64])
+        return builder.call(builder.inttoptr(address, fnty.as_pointer()), [state])
+
+    @intrinsic
+    def _next_uint64(typingctx, fn, state):
+        """``uint64_t next_uint64(void *state)`` at address ``fn``."""
+
+        def codegen(context, builder, sig, args):
+            return _call(builder, args[0], _u64, args[1])
+
+        return types.uint64(types.uint64, types.uint64), codegen
+
+    @intrinsic
+    def _next_double(typingctx, fn, state):
+        """``double next_double(void *state)`` at address ``fn``."""
+
+        def codegen(context, builder, sig, args):
+            return _call(builder, args[0], ir.DoubleType(), args[1])
+
+        return types.float64(types.uint64, types.uint64), codegen
+
+    @numba.njit(cache=True, nogil=True)
+    def _standard_normal(u64, dbl, state):  # pragma: no cover - compiled
+        """numpy's ``random_standard_normal`` (the ziggurat), line for line."""
+        while True:
+            r = _next_uint64(u64, state)
+            idx = r & 0xFF
+            r >>= 8
+            sign = r & 0x1
+            rabs = (r >> 1) & 0x000FFFFFFFFFFFFF
+            x = rabs * wi_double[idx]
+            if sign & 0x1:
+                x = -x
+            if rabs < ki_double[idx]:
+                return x  # 99.3 % of the draws
+            if idx == 0:
+                while True:
+                    xx = -ziggurat_nor_inv_r * np.log1p(-_next_double(dbl, state))
+                    yy = -np.log1p(-_next_double(dbl, state))
+                    if yy + yy > xx * xx:
+                        if (rabs >> 8) & 0x1:
+                            return -(ziggurat_nor_r + xx)
+                        return ziggurat_nor_r + xx
+            elif (fi_double[idx - 1] - fi_double[idx]) * _next_double(
+                dbl, state
+            ) + fi_double[idx] < np.exp(-0.5 * x * x):
+                return x
+
+    @numba.njit(cache=True, nogil=True)
+    def _fill(functions, states, normals, uniforms):  # pragma: no cover - compiled
+        for b in range(states.shape[0]):
+            u64, dbl, state = functions[b, 0], functions[b, 1], states[b]
+            for k in range(normals.shape[1]):
+                normals[b, k] = _standard_normal(u64, dbl, state)
+            for k in range(uniforms.shape[1]):
+                uniforms[b, k] = _next_double(dbl, state)
+
+
+def _functions(kind: type, interface) -> tuple[int, int]:
+    if kind not in _FUNCTIONS:
+        address = ctypes.cast(interface.next_uint64, ctypes.c_void_p).value
+        _FUNCTIONS[kind] = (address, ctypes.cast(interface.next_double, ctypes.c_void_p).value)
+    return _FUNCTIONS[kind]
+
+
+def _addresses(rngs) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each generator's bit generator's functions (B, 2) and state (B,) addresses, or None if
+    one is not one of numpy's bit generators."""
+    bits = [rng.bit_generator for rng in rngs]
+    kinds = [type(b) for b in bits]
+    if not all(kind in BIT_GENERATORS for kind in kinds):
+        return None
+    interfaces = [b.ctypes for b in bits]
+    states = np.array([i.state_address for i in interfaces], dtype=np.uint64)
+    functions = np.array([_functions(k, i) for k, i in zip(kinds, interfaces)], dtype=np.uint64)
+    return functions.reshape(len(rngs), 2), states
+
+
+def _fill_compiled(rngs, normals: np.ndarray, uniforms: np.ndarray) -> bool:
+    addresses = _addresses(rngs)
+    if addresses is None:
+        return False
+    _fill(*addresses, normals, uniforms)
+    return True
+
+
+class GeneratorDraws:
+    """``fill`` for a caller that draws from the same generators step after step (the batched
+    env's robots): their C addresses are looked up once and kept while the list holds the same
+    generators (the table keeps them alive, so an address never outlives its generator). A
+    copied or unpickled table starts empty: addresses belong to one process's objects."""
+
+    def __init__(self) -> None:
+        self._rngs: list = []
+        self._addresses: tuple[np.ndarray, np.ndarray] | None = None
+
+    def fill(self, rngs: list, normals: np.ndarray, uniforms: np.ndarray) -> bool:
+        """As the module's ``fill``."""
+        if numba is None or not matches_numpy():
+            return False
+        if rngs != self._rngs:  # identity first: generators define no equality
+            self._rngs, self._addresses = list(rngs), _addresses(rngs)
+        if self._addresses is None:
+            return False
+        _fill(*self._addresses, normals, uniforms)
+        return True
+
+    def __getstate__(self) -> dict:
+        return {}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__()
+
+
+def fill(rngs, normals: np.ndarray, uniforms: np.ndarray) -> bool:
+    """Row b of ``normals`` (B, n) float64 then row b of ``uniforms`` (B, m) float64 drawn from
+    ``rngs[b]`` in place, as ``standard_normal(out=normals[b])`` then ``random(out=uniforms[b])``
+    would draw them, in one compiled pass; False (nothing drawn) where that is not available: no
+    numba, a bit generator that is not one of numpy's, or compiled draws that differ from
+    numpy's here (``matches_numpy``)."""
+    if numba is None or not matches_numpy():
+        return False
+    return _fill_compiled(rngs, normals, uniforms)
+
+
+@lru_cache(maxsize=1)
+def matches_numpy() -> bool:
+    """Whether the compiled draws equal numpy's, bit for bit, with the same generator states
+    after them (the next raw outputs equal): 16 generators of each of numpy's bit generators,
+    4,000 normals (about 30 drawn off the ziggurat's fast path) and 500 uniforms each."""
+    if numba is None:
+        return False
+    for kind in BIT_GENERATORS:
+        ours = [np.random.Generator(kind(seed)) for seed in range(16)]
+        theirs = [np.random.Generator(kind(seed)) for seed in range(16)]
+        normals, uniforms = np.empty((16, 4000)), np.empty((16, 500))
+        if not _fill_compiled(ours, normals, uniforms):
+            return False
+        for b, rng in enumerate(theirs):
+            same = normals[b].tobytes() == rng.standard_normal(4000).tobytes()
+            same = same and uniforms[b].tobytes() == rng.random(500).tobytes()
+            after = ours[b].bit_generator.random_raw(8), rng.bit_generator.random_raw(8)
+            if not same or not np.array_equal(*after):  # the same state after the draws
+                return False
+    return True
