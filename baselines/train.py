@@ -2,19 +2,20 @@
 (--backend sb3, the default) or RLlib on a Ray cluster (--backend rllib, baselines/rllib_train.py).
 
     diffdrive-train --timesteps 1000000 --seed 0 --out runs/ppo
+    diffdrive-train --task nav --timesteps 1600000 --seed 0 --out runs/ppo-nav
     diffdrive-train --backend rllib --env-runners 2 --timesteps 200000 --out runs/rllib
 
 (also python -m baselines.train). With sb3, both tasks train on the batched env in one process
 (baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs): roaming on 64 robots,
 navigation on 32 of DiffDriveNav-v0, half default and half realistic ones in every scene, from a
 behaviour-cloned GoToGoal (see baselines.train.nav_config for its RL stage's settings).
-Training runs in whole rollouts of 2,048 steps (2,048 / N per environment),
-so the step count is rounded up to a multiple of 2,048. The policy is evaluated before training,
-periodically and once more at the end, on the same episodes every time (roam: 10 episodes,
-clutter and paper scenes, every 100,000 steps; nav: 40, both scenes on default and realistic
-robots, every 50,000; all at once on the batched env, baselines.train_eval); the best evaluated
-model is exported (roam:
-by mean return; nav: by goals hit per episode, ties by return). Written into OUT:
+Training runs in whole rollouts (roam: 2,048 steps, nav: 16,384; rollout / N per
+environment), so the step count is rounded up to whole rollouts. The policy is evaluated
+before training, periodically and once more at the end, on the same episodes every time
+(roam: 10 episodes, clutter and paper scenes, every 100,000 steps; nav: 40, both scenes on
+default and realistic robots, every 50,000; all at once on the batched env,
+baselines.train_eval); the best evaluated model is exported (roam: by mean return; nav: by
+goals hit per episode, ties by return). Written into OUT:
 
   policy.npz         the numpy actor of the best evaluated model (baselines.ppo.NumpyPolicy)
   policy.json        its record: command, steps, seed, wall time, configuration, which model
@@ -212,7 +213,9 @@ NAV_TRAINING_REWARD = (("progress_distance", "geodesic"), ("drift_penalty", 20.0
 # time as well, and the model of the best return is not always the one that reaches most goals.
 NAV_EVAL_EPISODES = 40  # 10 per scene and robot type, the same 40 at every evaluation
 NAV_EVAL_FREQ = 50_000
-NAV_TORCH_THREADS = 1  # small networks: a second thread gains little and risks contention
+# 3 critic rollouts and 95 of the RL stage: E24's 1,500,000 steps (98 rollouts, 1,605,632)
+NAV_TIMESTEPS = 1_600_000
+NAV_TORCH_THREADS = 1  # as E24 was measured (benchmarks.nav_experiments runs one thread)
 
 
 def nav_config(cfg: PPOConfig) -> PPOConfig:
@@ -383,6 +386,7 @@ def _timesteps(text: str) -> int:
 
 
 DEFAULT_NUM_ENVS = PPOConfig.num_envs  # roam on the batched env
+DEFAULT_TIMESTEPS = 1_000_000
 
 
 def num_envs_argument(text: str) -> int:
@@ -537,10 +541,11 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
     parser.add_argument(
         "--timesteps",
         type=_timesteps,
-        default=1_000_000,
+        default=None,
         help=f"environment steps to train for; sb3: at least one rollout ({cfg.rollout} steps "
         f"for roam, {NAV_ROLLOUT} for nav), rounded up to whole rollouts; rllib: rounded up "
-        "to a multiple of --train-batch",
+        f"to a multiple of --train-batch (default: {DEFAULT_TIMESTEPS:,}; {NAV_TIMESTEPS:,} for "
+        "nav with sb3, the length its RL stage was measured at)",
     )
     parser.add_argument(
         "--seed",
@@ -681,8 +686,16 @@ def _callbacks(cfg: PPOConfig, out: Path, eval_env: Any, planned: int) -> tuple[
     return evaluation, callbacks
 
 
+def _default_timesteps(args: argparse.Namespace) -> None:
+    """``--timesteps`` when not given: the task's (sb3 nav: its recipe's length)."""
+    if args.timesteps is None:
+        sb3_nav = args.task == "nav" and args.backend == "sb3"
+        args.timesteps = NAV_TIMESTEPS if sb3_nav else DEFAULT_TIMESTEPS
+
+
 def _sb3_config(args: argparse.Namespace, prog: str) -> tuple[PPOConfig, str]:
     """The run's PPOConfig and vec env kind from the command line (exit 2 on a bad mix)."""
+    _default_timesteps(args)
     cfg = PPOConfig()
     if args.task == "nav":
         cfg = nav_config(cfg)
@@ -758,6 +771,7 @@ def _export_best(evaluation: Any, out: Path, cfg: PPOConfig) -> tuple[Any, dict,
 
 def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     args = build_parser(prog).parse_args(argv)
+    _default_timesteps(args)
     if args.backend == "rllib":
         return rllib_train.run(args, argv, prog)
     cfg, vec_env = _sb3_config(args, prog)

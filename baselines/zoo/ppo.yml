@@ -33,20 +33,21 @@ DiffDrive-v0:
 
 # Navigation: the same PPO values. diffdrive-train --task nav first clones the scripted
 # GoToGoal into the actor and then fine-tunes it (baselines.train.nav_config: learning rate
-# 5e-5, exploration std 0.082, the reward normalised, the critic trained alone for its first 20
-# rollouts, minibatches of 256 for 10 epochs, on 32 batched robots); rl_zoo3 has no such
+# 1e-4, exploration std 0.082, the reward normalised, the critic trained alone for its first 3
+# rollouts, rollouts of 16,384 in 4 epochs of minibatches of 4,096, on 32 batched robots, with
+# the geodesic progress and a drift term in the training reward); rl_zoo3 has no such
 # warm start, so this entry is plain PPO with the roam values (version 0.3's roam values, 4 x
 # 512 steps and 256 x 10 epochs, learned no navigation in 1.5 M steps: docs/guides/train-ppo.md):
 # a starting point to tune, not the shipped nav policy's recipe.
 # All envs use the default robot (diffdrive-train's nav envs are half realistic).
 DiffDriveNav-v0:
   policy: 'MlpPolicy'                  # as DiffDrive-v0
-  n_timesteps: !!float 6e5             # docs/guides/train-ppo.md: the nav command's --timesteps
+  n_timesteps: !!float 1.6e6           # docs/guides/train-ppo.md: the nav command's --timesteps
   n_envs: 64                           # PPOConfig.num_envs
   n_steps: 32                          # PPOConfig.n_steps
   batch_size: 1024                     # PPOConfig.batch_size
   n_epochs: 5                          # PPOConfig.n_epochs
-  learning_rate: !!float 3e-4          # PPOConfig.learning_rate (5e-5 only after the clone)
+  learning_rate: !!float 3e-4          # PPOConfig.learning_rate (1e-4 only after the clone)
   gamma: 0.99                          # PPOConfig.gamma
   gae_lambda: 0.95                     # PPOConfig.gae_lambda
   clip_range: 0.2                      # PPOConfig.clip_range

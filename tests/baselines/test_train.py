@@ -183,6 +183,12 @@ def test_each_task_has_its_own_default_update_and_torch_threads_can_be_set(capsy
     assert dict(nav.training_reward) == {"progress_distance": "geodesic", "drift_penalty": 20.0}
     dummy, _ = train._sb3_config(parser.parse_args(["--task", "nav", "--vec-env", "dummy"]), "t")
     assert (dummy.num_envs, dummy.n_steps, dummy.rollout) == (4, 4096, 16384)
+    # --timesteps defaults to each task's length: nav's is its RL stage's, 98 whole rollouts
+    for argv, steps in (([], 1_000_000), (["--task", "nav"], 1_600_000)):
+        args = parser.parse_args(argv)
+        cfg, _ = train._sb3_config(args, "t")
+        assert args.timesteps == steps
+    assert cfg.planned_timesteps(args.timesteps) == 98 * 16_384
     assert nav.eval_freq == 50_000 and nav.eval_episodes == 40 and nav.torch_threads == 1
     nav, _ = train._sb3_config(parser.parse_args(["--task", "nav", "--batch-size", "512"]), "t")
     assert nav.batch_size == 512
@@ -311,7 +317,8 @@ def test_a_warm_start_keeps_its_samples_only_when_asked(monkeypatch):
 def test_navigation_training_smoke_starts_from_the_cloned_navigator(tmp_path, capsys):
     pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
     before = hashlib.sha256((MODELS / "ppo_nav.npz").read_bytes()).hexdigest()
-    train.main(["--task", "nav", "--timesteps", "16384", "--out", str(tmp_path)])
+    # 4 rollouts: 3 of the critic alone, then one update of the actor
+    train.main(["--task", "nav", "--timesteps", "65536", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert "warm start: behaviour cloning of GoToGoal" in out
     record = json.loads((tmp_path / "policy.json").read_text())
@@ -327,6 +334,14 @@ def test_navigation_training_smoke_starts_from_the_cloned_navigator(tmp_path, ca
     }
     assert record["warm_start"]["rms_error"] < 0.2
     assert record["exported"]["selected_by"] == "goals"  # 40 episodes, both robot types
+    assert record["config"]["training_reward"] == [["progress_distance", "geodesic"],
+                                                   ["drift_penalty", 20.0]]  # fmt: skip
+    import torch
+    from stable_baselines3 import PPO
+
+    clone = PPO.load(tmp_path / "checkpoints" / "ppo_0_steps.zip", device="cpu").policy
+    final = PPO.load(tmp_path / "final_model.zip", device="cpu").policy
+    assert not torch.equal(clone.action_net.weight, final.action_net.weight)  # the actor moved
     assert all(0 <= e["goals_hit"] <= 5 for e in record["evaluations"])
     assert record["exported"]["eval_goals_hit"] == max(
         e["goals_hit"] for e in record["evaluations"]
@@ -418,6 +433,12 @@ def test_nav_normalises_the_training_reward_only():
         assert venv.get_original_reward()[0] == np.float32(r_shaped)
         differs |= r_shaped != r_plain
     assert differs
+    dummy = train.training_envs(cfg, "nav", 4, "dummy", 0)  # SB3's DummyVecEnv too
+    for env in dummy.venv.envs:
+        assert env.unwrapped.task.options.progress_distance == "geodesic"
+        assert env.unwrapped.task.options.drift_penalty == 20.0
+    plain_dummy = train.training_envs(train.PPOConfig(), "nav", 4, "dummy", 0)
+    assert plain_dummy.envs[0].unwrapped.task.options.progress_distance == "euclidean"
     episodes = train.evaluation_envs(cfg, "DiffDriveNav-v0", 0)
     assert episodes.num_episodes == cfg.eval_episodes
     assert [(g.scene, g.preset) for g in episodes.groups] == [
@@ -580,3 +601,13 @@ def test_dagger_rollouts_let_the_clone_drive_and_label_each_state_with_gotogoal(
             np.testing.assert_array_equal(expert.predict(o)[0], label)
     driven, _ = train._navigator_rollouts(None, envs, 7, 120, 0.0, rng)
     assert not np.array_equal(np.array(driven[1:60]), np.array(obs[1:60]))
+
+
+def test_the_shipped_nav_policy_was_trained_with_the_trainers_nav_recipe():
+    """baselines/models/ppo_nav.json's configuration is nav_config's as the command runs it."""
+    from dataclasses import asdict
+
+    record = json.loads((MODELS / "ppo_nav.json").read_text())
+    recipe = json.loads(json.dumps(asdict(train.nav_config(train.PPOConfig()))))
+    assert record["config"] == recipe and record["vec_env"] == "native"
+    assert record["task"] == "nav" and record["timesteps"] == 98 * 16_384
