@@ -5,7 +5,10 @@ robot-steps each, CartPole-v1 and Gymnasium's own batched CartPole (the referenc
 ``DiffDrive-v0`` (bare and with ``DeadReckoning``), ``DiffDriveNav-v0``, and the native batched
 envs at N = 1 to 256 (bare and with ``DeadReckoningVector``), and prints one Markdown table:
 robot-steps per second (median over rounds), microseconds per robot-step, and the ratio to
-CartPole-v1 (median of the per-round ratios), with the machine's load before and after.
+CartPole-v1 (median of the per-round ratios), with the machine's load before and after. Then,
+for both tasks, the batched env at 64 robots over its single env per robot-step, measured in
+short interleaved chunks (single, batched, single), which a machine whose speed drifts within a
+round disturbs less than the table's ratios.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import argparse
 import os
 import platform
 import statistics
+import time
 from collections.abc import Callable
 
 import gymnasium as gym
@@ -95,6 +99,57 @@ def measure(
     return rates
 
 
+GAIN_BATCH = 64
+
+
+def _chunk_rate(env: gym.Env | gym.vector.VectorEnv, actions: np.ndarray) -> float:
+    """Robot-steps per second over ``actions`` (one row per step), without resetting first: a
+    single env resets where an episode ends, a batched env autoresets."""
+    batched = isinstance(env, gym.vector.VectorEnv)
+    start = time.perf_counter()
+    for action in actions:
+        if batched:
+            env.step(action)
+        else:
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+    return len(actions) * (env.num_envs if batched else 1) / (time.perf_counter() - start)
+
+
+def batch_gain(env_id: str, pairs: int, **kwargs) -> list[float]:
+    """Per robot-step rate of ``env_id`` batched at ``GAIN_BATCH`` robots over the single env,
+    one ratio per pair of chunks (1,500 single steps, 1,600 batched robot-steps, 1,500 single
+    steps), after a warm-up of each."""
+    single = gym.make(env_id, **kwargs)
+    batched = gym.make_vec(
+        env_id, num_envs=GAIN_BATCH, vectorization_mode="vector_entry_point", **kwargs
+    )
+    rng = np.random.default_rng(0)
+    one = rng.uniform(-1, 1, (1500, 2)).astype(np.float32)
+    many = rng.uniform(-1, 1, (1600 // GAIN_BATCH, GAIN_BATCH, 2)).astype(np.float32)
+    single.reset(seed=0)
+    batched.reset(seed=0)
+    _chunk_rate(single, one[:300]), _chunk_rate(batched, many[:5])
+    gains = []
+    for _ in range(pairs):
+        first = _chunk_rate(single, one)
+        rate = _chunk_rate(batched, many)
+        gains.append(rate / ((first + _chunk_rate(single, one)) / 2))
+    single.close()
+    batched.close()
+    return gains
+
+
+def gain_line(name: str, gains: list[float]) -> str:
+    """One line: the median gain with its quartiles."""
+    q1, _, q3 = statistics.quantiles(gains, n=4) if len(gains) > 1 else (gains[0],) * 3
+    return (
+        f"{name} batched x{GAIN_BATCH} over the single env, per robot-step: median "
+        f"{statistics.median(gains):.2f} (quartiles {q1:.2f}-{q3:.2f}, {len(gains)} pairs)"
+    )
+
+
 def table(rates: dict[str, list[float]]) -> str:
     """The Markdown table: robot-steps/s, us per robot-step, x CartPole-v1 (per robot-step)."""
     reference = rates["CartPole-v1"]
@@ -149,11 +204,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--sizes", type=positive_int, nargs="+", default=list(SIZES), help="batch sizes"
     )
+    parser.add_argument(
+        "--pairs",
+        type=positive_int,
+        default=20,
+        help="interleaved pairs of the batched-over-single lines",
+    )
     args = parser.parse_args(argv)
     before = load()
     rates = measure(args.scene, args.robot_steps, args.rounds, tuple(args.sizes))
     print()
     print(table(rates))
+    print()
+    print()
+    roam = batch_gain("DiffDrive-v0", args.pairs, scene=args.scene)
+    print(gain_line(f"DiffDrive-v0 ({args.scene})", roam))
+    print(gain_line("DiffDriveNav-v0 (clutter)", batch_gain("DiffDriveNav-v0", args.pairs)))
     print()
     print(f"{args.rounds} rounds x {args.robot_steps} robot-steps; {machine()}")
     print(f"load average (1 min): {before} before, {load()} after; {rss_line()}")

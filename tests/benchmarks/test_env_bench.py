@@ -115,8 +115,13 @@ def test_vector_numbers_round_trip_through_json_and_replot_draws_them(tmp_path, 
 def test_speed_table_prints_every_row(capsys):
     from benchmarks import speed_table
 
-    speed_table.main(["--robot-steps", "200", "--rounds", "1", "--sizes", "1", "2"])
+    speed_table.main(["--robot-steps", "200", "--rounds", "1", "--sizes", "1", "2", "--pairs", "2"])
     out = capsys.readouterr().out
+    # the batched-over-single lines of both tasks, from interleaved pairs
+    for name in ("DiffDrive-v0 (paper)", "DiffDriveNav-v0 (clutter)"):
+        line = next(x for x in out.splitlines() if x.startswith(f"{name} batched x64 over"))
+        median = float(line.split("median ")[1].split(" ")[0])
+        assert median > 0 and line.endswith("2 pairs)")
     rows = [line for line in out.splitlines() if line.startswith("| ") and "---" not in line]
     names = [row.split(" | ")[0].lstrip("| ") for row in rows[1:]]
     assert names[0] == "CartPole-v1" and "DiffDriveNav-v0 batched x64" in names
