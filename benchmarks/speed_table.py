@@ -6,9 +6,9 @@ robot-steps each, CartPole-v1 and Gymnasium's own batched CartPole (the referenc
 envs at N = 1 to 256 (bare and with ``DeadReckoningVector``), and prints one Markdown table:
 robot-steps per second (median over rounds), microseconds per robot-step, and the ratio to
 CartPole-v1 (median of the per-round ratios), with the machine's load before and after. Then,
-for both tasks, the batched env at 64 robots over its single env per robot-step, measured in
-short interleaved chunks (single, batched, single), which a machine whose speed drifts within a
-round disturbs less than the table's ratios.
+for both tasks, the batched env at 64 robots over its single env per robot-step, measured
+first (before the table's envs exist) in short interleaved chunks (single, batched, single),
+which a machine whose speed drifts within a round disturbs less than the table's ratios.
 """
 
 from __future__ import annotations
@@ -212,14 +212,15 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     before = load()
+    # the gains first, in a process that holds no other envs yet (as a training run would)
+    roam = batch_gain("DiffDrive-v0", args.pairs, scene=args.scene)
+    nav = batch_gain("DiffDriveNav-v0", args.pairs)
     rates = measure(args.scene, args.robot_steps, args.rounds, tuple(args.sizes))
     print()
     print(table(rates))
     print()
-    print()
-    roam = batch_gain("DiffDrive-v0", args.pairs, scene=args.scene)
     print(gain_line(f"DiffDrive-v0 ({args.scene})", roam))
-    print(gain_line("DiffDriveNav-v0 (clutter)", batch_gain("DiffDriveNav-v0", args.pairs)))
+    print(gain_line("DiffDriveNav-v0 (clutter)", nav))
     print()
     print(f"{args.rounds} rounds x {args.robot_steps} robot-steps; {machine()}")
     print(f"load average (1 min): {before} before, {load()} after; {rss_line()}")
