@@ -8,7 +8,9 @@ robot-steps per second (median over rounds), microseconds per robot-step, and th
 CartPole-v1 (median of the per-round ratios), with the machine's load before and after. Then,
 for both tasks, the batched env at 64 robots over its single env per robot-step, measured
 first (before the table's envs exist) in short interleaved chunks (single, batched, single),
-which a machine whose speed drifts within a round disturbs less than the table's ratios.
+which a machine whose speed drifts within a round disturbs less than the table's ratios; those
+chunks time steps only, no resets (the table's rows time whatever resets their robot-steps
+reach: a single env's episode ends, few of a batched env's).
 """
 
 from __future__ import annotations
@@ -102,25 +104,33 @@ def measure(
 GAIN_BATCH = 64
 
 
-def _chunk_rate(env: gym.Env | gym.vector.VectorEnv, actions: np.ndarray) -> float:
-    """Robot-steps per second over ``actions`` (one row per step), without resetting first: a
-    single env resets where an episode ends, a batched env autoresets."""
-    batched = isinstance(env, gym.vector.VectorEnv)
+def _single_rate(env: gym.Env, actions: np.ndarray) -> float:
+    """Steps per second of a single env over ``actions``, its resets (where an episode ends)
+    not timed."""
+    timed = 0.0
+    for action in actions:
+        start = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(action)
+        timed += time.perf_counter() - start
+        if terminated or truncated:
+            env.reset()
+    return len(actions) / timed
+
+
+def _batched_rate(env: gym.vector.VectorEnv, actions: np.ndarray) -> float:
+    """Robot-steps per second of a batched env over ``actions`` (one row per step); the caller
+    keeps its episodes from ending inside (no autoreset is timed)."""
     start = time.perf_counter()
     for action in actions:
-        if batched:
-            env.step(action)
-        else:
-            _, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                env.reset()
-    return len(actions) * (env.num_envs if batched else 1) / (time.perf_counter() - start)
+        env.step(action)
+    return len(actions) * env.num_envs / (time.perf_counter() - start)
 
 
 def batch_gain(env_id: str, pairs: int, **kwargs) -> list[float]:
     """Per robot-step rate of ``env_id`` batched at ``GAIN_BATCH`` robots over the single env,
     one ratio per pair of chunks (1,500 single steps, 1,600 batched robot-steps, 1,500 single
-    steps), after a warm-up of each."""
+    steps), after a warm-up of each; no reset is timed in either (a batched env about to reach
+    its episodes' end is reset between chunks, untimed)."""
     single = gym.make(env_id, **kwargs)
     batched = gym.make_vec(
         env_id, num_envs=GAIN_BATCH, vectorization_mode="vector_entry_point", **kwargs
@@ -130,12 +140,18 @@ def batch_gain(env_id: str, pairs: int, **kwargs) -> list[float]:
     many = rng.uniform(-1, 1, (1600 // GAIN_BATCH, GAIN_BATCH, 2)).astype(np.float32)
     single.reset(seed=0)
     batched.reset(seed=0)
-    _chunk_rate(single, one[:300]), _chunk_rate(batched, many[:5])
+    length, done = batched.unwrapped.max_episode_steps, 0
+    _single_rate(single, one[:300])
     gains = []
-    for _ in range(pairs):
-        first = _chunk_rate(single, one)
-        rate = _chunk_rate(batched, many)
-        gains.append(rate / ((first + _chunk_rate(single, one)) / 2))
+    for k in range(pairs + 1):  # the first pair warms up
+        if length is not None and done + len(many) > length:
+            batched.reset(seed=k)
+            done = 0
+        first = _single_rate(single, one)
+        rate = _batched_rate(batched, many)
+        done += len(many)
+        if k:
+            gains.append(rate / ((first + _single_rate(single, one)) / 2))
     single.close()
     batched.close()
     return gains
@@ -212,7 +228,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     before = load()
-    # the gains first, in a process that holds no other envs yet (as a training run would)
+    # the gains first, in a process that holds no other envs yet
     roam = batch_gain("DiffDrive-v0", args.pairs, scene=args.scene)
     nav = batch_gain("DiffDriveNav-v0", args.pairs)
     rates = measure(args.scene, args.robot_steps, args.rounds, tuple(args.sizes))

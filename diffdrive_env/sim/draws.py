@@ -1,8 +1,8 @@
 """Standard normal and uniform draws of many numpy generators in one compiled pass.
 
 The batched env draws every robot's range noise from that robot's own generator (env i's
-results are those of ``gym.make`` with its seed), one numpy call per generator and step: about
-1.3 µs a call, most of it the call itself. ``fill`` makes the same draws in one numba kernel
+results are those of ``gym.make`` with its seed), one numpy call per generator and step, most
+of whose cost is the call itself. ``fill`` makes the same draws in one numba kernel
 that calls each generator's bit generator through its C interface (``BitGenerator.ctypes``:
 the state and the ``next_uint64`` and ``next_double`` functions numpy's own distributions call)
 and runs numpy's algorithms: ``random_standard_normal`` (the ziggurat of
@@ -17,6 +17,7 @@ do): a generator must not be drawn from by another thread meanwhile, as the envs
 from __future__ import annotations
 
 import ctypes
+import operator
 from functools import lru_cache
 
 import numpy as np
@@ -66,7 +67,7 @@ if numba is not None:
 
         return types.float64(types.uint64, types.uint64), codegen
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True)
     def _standard_normal(u64, dbl, state):  # pragma: no cover - compiled
         """numpy's ``random_standard_normal`` (the ziggurat), line for line."""
         while True:
@@ -93,7 +94,7 @@ if numba is not None:
             ) + fi_double[idx] < np.exp(-0.5 * x * x):
                 return x
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True)  # holding the GIL: numpy's calls hold the generator's lock
     def _fill(functions, states, normals, uniforms):  # pragma: no cover - compiled
         for b in range(states.shape[0]):
             u64, dbl, state = functions[b, 0], functions[b, 1], states[b]
@@ -110,64 +111,70 @@ def _functions(kind: type, interface) -> tuple[int, int]:
     return _FUNCTIONS[kind]
 
 
-def _addresses(rngs) -> tuple[np.ndarray, np.ndarray] | None:
-    """Each generator's bit generator's functions (B, 2) and state (B,) addresses, or None if
-    one is not one of numpy's bit generators."""
-    bits = [rng.bit_generator for rng in rngs]
-    kinds = [type(b) for b in bits]
-    if not all(kind in BIT_GENERATORS for kind in kinds):
-        return None
+def _addresses(bits: list) -> tuple[np.ndarray, np.ndarray]:
+    """The functions (B, 2) and state (B,) addresses of bit generators of numpy's own kinds."""
     interfaces = [b.ctypes for b in bits]
     states = np.array([i.state_address for i in interfaces], dtype=np.uint64)
-    functions = np.array([_functions(k, i) for k, i in zip(kinds, interfaces)], dtype=np.uint64)
-    return functions.reshape(len(rngs), 2), states
+    pairs = [_functions(type(b), i) for b, i in zip(bits, interfaces)]
+    return np.array(pairs, dtype=np.uint64).reshape(len(bits), 2), states
 
 
-def _fill_compiled(rngs, normals: np.ndarray, uniforms: np.ndarray) -> bool:
-    addresses = _addresses(rngs)
-    if addresses is None:
-        return False
-    _fill(*addresses, normals, uniforms)
-    return True
+def _outputs_fit(rngs, normals: np.ndarray, uniforms: np.ndarray) -> bool:
+    """Whether the kernel may write ``normals`` and ``uniforms``: one row per generator, float64,
+    C-contiguous and writeable (numba checks no bounds)."""
+    return all(
+        type(a) is np.ndarray
+        and a.ndim == 2
+        and len(a) == len(rngs)
+        and a.dtype == np.float64
+        and a.flags.c_contiguous
+        and a.flags.writeable
+        for a in (normals, uniforms)
+    )
 
 
 class GeneratorDraws:
     """``fill`` for a caller that draws from the same generators step after step (the batched
-    env's robots): their C addresses are looked up once and kept while the list holds the same
-    generators (the table keeps them alive, so an address never outlives its generator). A
+    env's robots): the C addresses of their bit generators are looked up once and kept while
+    the same bit generators are passed (the table keeps them alive, so an address never
+    outlives its bit generator; a generator given a new bit generator is looked up again).
+    Another list (a few robots resetting) is looked up without replacing a longer kept one. A
     copied or unpickled table starts empty: addresses belong to one process's objects."""
 
     def __init__(self) -> None:
-        self._rngs: list = []
+        self._bits: list = []
         self._addresses: tuple[np.ndarray, np.ndarray] | None = None
 
     def fill(self, rngs: list, normals: np.ndarray, uniforms: np.ndarray) -> bool:
         """As the module's ``fill``."""
-        if numba is None or not matches_numpy():
+        if numba is None or not _outputs_fit(rngs, normals, uniforms) or not matches_numpy():
             return False
-        if rngs != self._rngs:  # identity first: generators define no equality
-            self._rngs, self._addresses = list(rngs), _addresses(rngs)
-        if self._addresses is None:
+        if not all(type(rng) is np.random.Generator for rng in rngs):
+            return False  # a subclass may draw otherwise
+        bits = [rng.bit_generator for rng in rngs]
+        if len(bits) == len(self._bits) and all(map(operator.is_, bits, self._bits)):
+            addresses = self._addresses
+        elif all(type(b) in BIT_GENERATORS for b in bits):
+            addresses = _addresses(bits)
+            if len(bits) >= len(self._bits):
+                self._bits, self._addresses = bits, addresses
+        else:
             return False
-        _fill(*self._addresses, normals, uniforms)
+        _fill(*addresses, normals, uniforms)
         return True
 
-    def __getstate__(self) -> dict:
-        return {}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__init__()
+    def __reduce__(self):
+        return (GeneratorDraws, ())
 
 
 def fill(rngs, normals: np.ndarray, uniforms: np.ndarray) -> bool:
     """Row b of ``normals`` (B, n) float64 then row b of ``uniforms`` (B, m) float64 drawn from
     ``rngs[b]`` in place, as ``standard_normal(out=normals[b])`` then ``random(out=uniforms[b])``
     would draw them, in one compiled pass; False (nothing drawn) where that is not available: no
-    numba, a bit generator that is not one of numpy's, or compiled draws that differ from
+    numba, arrays of another shape or kind, a generator that is not a plain
+    ``np.random.Generator`` on one of numpy's bit generators, or compiled draws that differ from
     numpy's here (``matches_numpy``)."""
-    if numba is None or not matches_numpy():
-        return False
-    return _fill_compiled(rngs, normals, uniforms)
+    return GeneratorDraws().fill(rngs, normals, uniforms)
 
 
 @lru_cache(maxsize=1)
@@ -181,8 +188,7 @@ def matches_numpy() -> bool:
         ours = [np.random.Generator(kind(seed)) for seed in range(16)]
         theirs = [np.random.Generator(kind(seed)) for seed in range(16)]
         normals, uniforms = np.empty((16, 4000)), np.empty((16, 500))
-        if not _fill_compiled(ours, normals, uniforms):
-            return False
+        _fill(*_addresses([g.bit_generator for g in ours]), normals, uniforms)
         for b, rng in enumerate(theirs):
             same = normals[b].tobytes() == rng.standard_normal(4000).tobytes()
             same = same and uniforms[b].tobytes() == rng.random(500).tobytes()

@@ -98,11 +98,10 @@ def test_a_copied_table_starts_empty():
     table = draws.GeneratorDraws()
     rngs = [np.random.default_rng(s) for s in range(3)]
     assert table.fill(rngs, np.empty((3, 4)), np.empty((3, 0)))
-    for clone, copies in (
-        copy.deepcopy((table, rngs)),
-        pickle.loads(pickle.dumps((table, rngs))),
-    ):
-        assert clone._rngs == [] and clone._addresses is None
+    copies_of = [copy.deepcopy((table, rngs))]
+    copies_of += [pickle.loads(pickle.dumps((table, rngs), protocol=p)) for p in range(6)]
+    for clone, copies in copies_of:
+        assert clone._bits == [] and clone._addresses is None
         before = [r.bit_generator.state for r in rngs]
         normals = np.empty((3, 4))
         assert clone.fill(copies, normals, np.empty((3, 0)))
@@ -110,3 +109,54 @@ def test_a_copied_table_starts_empty():
         twins = [np.random.default_rng(s) for s in range(3)]
         _numpy_draws(twins, 4, 0)  # the draws the original made
         assert normals.tobytes() == _numpy_draws(twins, 4, 0)[0].tobytes()
+
+
+def test_a_generator_given_a_new_bit_generator_is_looked_up_again():
+    """The table keys on the bit generators, not the Generator objects: re-initialising a
+    generator in place draws from its new bit generator, and the old one is left alone."""
+    rngs = [np.random.default_rng(1), np.random.default_rng(2)]
+    table = draws.GeneratorDraws()
+    assert table.fill(rngs, np.empty((2, 8)), np.empty((2, 0)))
+    old = rngs[1].bit_generator
+    before = old.state
+    rngs[1].__init__(np.random.PCG64(5))
+    normals = np.empty((2, 8))
+    assert table.fill(rngs, normals, np.empty((2, 0)))
+    assert old.state == before
+    assert normals[1].tobytes() == np.random.default_rng(5).standard_normal(8).tobytes()
+
+
+def test_arrays_the_kernel_cannot_write_safely_and_generator_subclasses_are_refused():
+    class Drawing(np.random.Generator):
+        def standard_normal(self, *args, **kwargs):
+            raise AssertionError("overridden")
+
+    rngs = [np.random.default_rng(s) for s in range(4)]
+    states = [r.bit_generator.state for r in rngs]
+    big = np.zeros((8, 5))
+    for normals, uniforms in (
+        (big[:1], np.empty((4, 0))),  # fewer rows than generators
+        (np.empty((4, 5), dtype=np.float32), np.empty((4, 0))),
+        (big[::2], np.empty((4, 0))),  # not contiguous
+        (np.empty((4, 5)), np.empty((3, 2))),
+        (np.empty(4), np.empty((4, 0))),
+    ):
+        assert not draws.fill(rngs, normals, uniforms)
+        assert not draws.GeneratorDraws().fill(rngs, normals, uniforms)
+    read_only = np.empty((4, 5))
+    read_only.flags.writeable = False
+    assert not draws.fill(rngs, read_only, np.empty((4, 0)))
+    assert not big.any() and [r.bit_generator.state for r in rngs] == states
+    mixed = [*rngs[:3], Drawing(np.random.PCG64(3))]
+    assert not draws.fill(mixed, np.empty((4, 5)), np.empty((4, 0)))
+
+
+def test_a_sub_list_does_not_replace_the_kept_addresses():
+    """Robots resetting draw from a few of the generators: looked up on the spot, while the
+    whole list's addresses stay kept for the next step."""
+    rngs = [np.random.default_rng(s) for s in range(6)]
+    table = draws.GeneratorDraws()
+    assert table.fill(rngs, np.empty((6, 3)), np.empty((6, 0)))
+    kept = table._addresses
+    assert table.fill(rngs[1:3], np.empty((2, 3)), np.empty((2, 0)))
+    assert table._addresses is kept and len(table._bits) == 6
