@@ -10,14 +10,18 @@ numpy/random/src/distributions/distributions.c, with numpy's tables as numba car
 its own ``Generator`` support) and ``next_double`` for ``random``. The draws and the generators'
 states after them are numpy's to the bit: ``matches_numpy()`` checks that at first use, for
 each of numpy's bit generators, and where it fails (or numba is missing) ``fill`` returns False
-and the caller draws with numpy. The kernel does not take a generator's lock (numpy's calls
-do): a generator must not be drawn from by another thread meanwhile, as the envs never do.
+and the caller draws with numpy. Only on x86-64: where the C compiler may fuse numpy's
+``(a - b) * u + c`` into one multiply-add (64-bit ARM's compilers do by default, numba does
+not), a rare draw on the ziggurat's edge could differ, too rarely for that check to see. The
+kernel does not take a generator's lock (numpy's calls do): a generator must not be drawn from
+by another thread meanwhile, as the envs never do.
 """
 
 from __future__ import annotations
 
 import ctypes
 import operator
+import platform
 from functools import lru_cache
 
 import numpy as np
@@ -182,7 +186,7 @@ def matches_numpy() -> bool:
     """Whether the compiled draws equal numpy's, bit for bit, with the same generator states
     after them (the next raw outputs equal): 16 generators of each of numpy's bit generators,
     4,000 normals (about 30 drawn off the ziggurat's fast path) and 500 uniforms each."""
-    if numba is None:
+    if numba is None or platform.machine().lower() not in ("x86_64", "amd64"):
         return False
     for kind in BIT_GENERATORS:
         ours = [np.random.Generator(kind(seed)) for seed in range(16)]

@@ -3,7 +3,6 @@
 import copy
 import pickle
 import platform
-import sys
 
 import numpy as np
 import pytest
@@ -29,11 +28,10 @@ def _same_states(ours, theirs) -> bool:
 
 
 def test_the_compiled_draws_run_here():
-    """Linux and macOS on x86-64 and 64-bit ARM use the compiled draws (no silent fallback)."""
-    if sys.platform not in ("linux", "darwin") or platform.machine() not in (
-        "x86_64", "aarch64", "arm64"
-    ):  # fmt: skip
-        pytest.skip("the compiled draws are checked on Linux and macOS, x86-64 and ARM64")
+    """x86-64 uses the compiled draws (no silent fallback); elsewhere numpy's calls run."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        assert not draws.matches_numpy()
+        pytest.skip("the compiled draws run on x86-64 only")
     assert draws.matches_numpy()
 
 
