@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from functools import lru_cache
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from deduction import pyhypot
 from deduction.covariance import WheelErrorModel, error_model_of
 from deduction.covariance_kernel import step_covariance
-from deduction.integrator import pose_step
+from deduction.integrator import pose_step, wrap_heading
 from deduction.kinematics import (
     METHODS,
     check_track_width,
@@ -21,6 +24,7 @@ from deduction.trajectory import Trajectory
 
 SOURCES = ("measured", "commanded")
 PI = math.pi
+_LAST_X, _LAST_Y, _DISTANCE = 8, 9, 10  # in the state array (see reset)
 # a step record: t, true x y theta, deduced x y theta, measured L R, commanded L R, collision
 _RECORD = 12
 _FIRST_ROWS = 256  # the step records' first allocation (rows)
@@ -98,6 +102,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.__dict__.update(state)
         if self._log is not None:  # a copy's view of its own state, not of the original's
             self._deduced = self._state[:3]
+            self._compiled = _compiled_step()  # unpickled in a process that has not compiled it
 
     @property
     def wheel_radius(self) -> tuple[float, float]:
@@ -124,16 +129,16 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._set_step_constants(info["dt"])
         x, y, th = info["pose"].tolist()
         start = (x, y, wrap_angle(th))
-        self._tx, self._ty = x, y
-        self._distance = 0.0
         self._start = (info["t"], start)
         self._cov = np.zeros((5, 5))  # pose and the encoders' residuals (deduction.covariance)
         self._prev = (0.0, 0.0)  # the last step's wheel travels [m]: at rest before the start
-        # deduced pose, then what _record reads: k_left, k_right, 1/track, method, commanded
+        # deduced pose, then what _record reads: k_left, k_right, 1/track, method, commanded;
+        # then the true position at the last step and the true path length so far [m]
         self._state = np.array(
             (*start, self._k_left, self._k_right, self._inv_track, self._method_code,
-             self._commanded), dtype=np.float64,
+             self._commanded, x, y, 0.0), dtype=np.float64,
         )  # fmt: skip
+        self._compiled = _compiled_step()
         # The step records, _RECORD float64 a row, grown by doubling: a list of Python floats
         # (four times the memory) made the env's own step measurably slower.
         self._deduced = self._state[:3]  # a view: _record writes the deduced pose there
@@ -142,35 +147,61 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, self._add_odometry(info)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        if self._log is None:
+        log = self._log
+        if log is None:
             raise gym.error.ResetNeeded("step() called before reset(): call env.reset() first")
         obs, reward, terminated, truncated, info = self.env.step(action)
-        if self._params is not None:
+        params = self._params
+        if params is not None:
             self._propagate(info["wheel_speeds_cmd" if self._commanded else "wheel_speeds"])
-        if self._rows == len(self._log):
-            self._log = np.concatenate((self._log, np.empty_like(self._log)))
-        x, y, th1, tx, ty, tth = _record(
-            self._state, self._log, self._rows, info["wheel_speeds"], info["wheel_speeds_cmd"],
-            info["pose"], info["t"], info["collision"],
-        )  # fmt: skip
-        self._rows += 1
-        distance = self._distance = self._distance + hypot(tx - self._tx, ty - self._ty)
-        self._tx, self._ty = tx, ty
-        error = hypot(x - tx, y - ty)  # CPython's hypot, not the C library's: the published bits
-        heading_error = th1 - tth
-        if not -PI < heading_error <= PI:
-            heading_error = wrap_angle(heading_error)
-        info["odometry"] = {
+        row = self._rows
+        if row == len(log):
+            log = self._log = np.concatenate((log, np.empty_like(log)))
+        if self._compiled:
+            try:
+                m_l, m_r = info["wheel_speeds"].tolist()
+                c_l, c_r = info["wheel_speeds_cmd"].tolist()
+                tx, ty, tth = info["pose"].tolist()
+            except (AttributeError, TypeError, ValueError):
+                _check_inputs(info)  # says what is wrong
+                raise
+            error, heading_error, distance = _step_entry(
+                self._state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, info["t"],
+                info["collision"],
+            )  # fmt: skip
+        else:
+            error, heading_error, distance = self._python_step(info)
+        self._rows = row + 1
+        odometry = {
             "pose": self._deduced.copy(),
             "position_error": error,
             "heading_error": heading_error,
             "distance": distance,
             "drift_ratio": error / distance if distance > 0 else 0.0,
         }
-        if self._params is not None:
-            info["odometry"]["covariance"] = self._cov[:3, :3].copy()
+        if params is not None:
+            odometry["covariance"] = self._cov[:3, :3].copy()
+        info["odometry"] = odometry
         info["drift_m"] = error
         return obs, reward, terminated, truncated, info
+
+    def _python_step(self, info: dict[str, Any]) -> tuple[float, ...]:
+        """``step``'s deduction where the compiled one does not run (``_compiled_step``): the
+        same numbers, with Python's ``math.hypot``. Returns the position error, the heading
+        error and the path length."""
+        state = self._state
+        x, y, th1, tx, ty, tth = _record(
+            state, self._log, self._rows, info["wheel_speeds"], info["wheel_speeds_cmd"],
+            info["pose"], info["t"], info["collision"],
+        )  # fmt: skip
+        distance = state[_DISTANCE] + hypot(tx - state[_LAST_X], ty - state[_LAST_Y])
+        state[_LAST_X], state[_LAST_Y], state[_DISTANCE] = tx, ty, distance
+        distance = float(distance)
+        error = hypot(x - tx, y - ty)  # CPython's hypot, not the C library's: the published bits
+        heading_error = th1 - tth
+        if not -PI < heading_error <= PI:
+            heading_error = wrap_angle(heading_error)
+        return error, heading_error, distance
 
     def _propagate(self, speeds: np.ndarray) -> None:
         """One step of the covariance (compiled, ``covariance_kernel``) with the wheel
@@ -289,8 +320,60 @@ def _record_kernel(state, log, row, measured, commanded, pose, t, collision):  #
     return float(x), float(y), float(th1), float(tx), float(ty), float(tth)
 
 
+def _step_kernel(
+    state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision
+):  # pragma: no cover - compiled
+    """``_record_kernel`` with the rest of a step's arithmetic: the true path length (kept in
+    ``state``), the position and heading errors. Returns the position error, the heading error
+    and the path length."""
+    if state[7]:
+        w_l, w_r = c_l, c_r
+    else:
+        w_l, w_r = m_l, m_r
+    x, y, th1 = pose_step(
+        state[0], state[1], state[2], w_l, w_r, state[3], state[4], state[5], int(state[6])
+    )
+    state[0], state[1], state[2] = x, y, th1
+    distance = state[_DISTANCE] + pyhypot.hypot(tx - state[_LAST_X], ty - state[_LAST_Y])
+    state[_LAST_X], state[_LAST_Y], state[_DISTANCE] = tx, ty, distance
+    record = log[row]
+    record[0], record[1], record[2], record[3] = t, tx, ty, tth
+    record[4], record[5], record[6] = x, y, th1
+    record[7], record[8], record[9], record[10] = m_l, m_r, c_l, c_r
+    record[11] = collision
+    heading_error = th1 - tth
+    if not -PI < heading_error <= PI:
+        heading_error = wrap_heading(heading_error)
+    error = pyhypot.hypot(x - tx, y - ty)
+    # Python floats also where the kernel runs uncompiled (NUMBA_DISABLE_JIT)
+    return float(error), float(heading_error), float(distance)
+
+
 try:
     import numba
 except ImportError:  # pragma: no cover - numba is a dependency; the Python runs the same math
     numba = None
 _record = _record_kernel if numba is None else numba.njit(cache=True, nogil=True)(_record_kernel)
+_STEP_SIGNATURE = (
+    "UniTuple(float64, 3)(float64[::1], float64[:, ::1], int64, float64, float64, float64, "
+    "float64, float64, float64, float64, float64, boolean)"
+)
+
+
+_step_entry: Callable | None = None  # the compiled step, once _compiled_step has run
+
+
+@lru_cache(maxsize=1)
+def _compiled_step() -> bool:
+    """Whether ``_step_kernel`` runs compiled here, for the wrapper's own arrays (C-contiguous
+    float64: the state and the step records) and Python floats, at its entry point
+    (``_step_entry``): numba's dispatcher would type the arguments on every call, a
+    microsecond of a step. Not without numba, nor where ``deduction.pyhypot`` does not
+    reproduce this Python's ``math.hypot``: ``DeadReckoning._python_step`` runs there."""
+    global _step_entry
+    if numba is None or not pyhypot.matches_python():
+        return False
+    kernel = numba.njit(cache=True, nogil=True)(_step_kernel)
+    # with NUMBA_DISABLE_JIT the kernel is the Python function itself
+    _step_entry = kernel.compile(_STEP_SIGNATURE) if hasattr(kernel, "compile") else kernel
+    return True

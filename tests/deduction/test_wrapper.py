@@ -187,6 +187,70 @@ def test_speeds_that_are_not_an_array_are_refused_with_what_is_needed():
         env.reset(seed=0)
 
 
+class _BadAfterReset(gym.Wrapper):
+    """Gives the env's ``info`` at reset, then ``wheel_speeds`` converted by ``convert``."""
+
+    def __init__(self, env, convert):
+        super().__init__(env)
+        self.convert = convert
+
+    def step(self, action):
+        *out, info = self.env.step(action)
+        info["wheel_speeds"] = self.convert(info["wheel_speeds"])
+        return (*out, info)
+
+
+@pytest.mark.parametrize(
+    "convert", [lambda w: w.tolist(), lambda w: w[:1], lambda w: w[None]], ids=["list", "1", "1x2"]
+)
+def test_speeds_that_turn_bad_mid_episode_are_refused_with_what_is_needed(convert):
+    env = DeadReckoning(_BadAfterReset(gym.make("DiffDrive-v0"), convert))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"info\['wheel_speeds'\] as a float32 or float64 array"):
+        env.step([0.5, 0.5])
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"method": m} for m in ("paper", "euler", "midpoint", "exact")]
+    + [{"source": "commanded", "error_model": "default"}],
+    ids=lambda kw: "-".join(map(str, kw.values())),
+)
+def test_the_compiled_step_equals_the_python_step_to_the_bit(monkeypatch, kwargs):
+    """The compiled step (deduction.wrapper._step_kernel) against the Python one it replaces
+    where numba or deduction.pyhypot cannot run, over episodes with collisions and resets."""
+    import deduction.wrapper as wrapper
+
+    if not wrapper._compiled_step():
+        pytest.skip("the compiled step does not run here")
+    compiled = DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"), **kwargs)
+    python = DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"), **kwargs)
+    seen = []
+    for env, runs_compiled in ((compiled, True), (python, False)):
+        rng = np.random.default_rng(4)
+        env.reset(seed=2)
+        env._compiled = runs_compiled
+        infos = []
+        for k in range(600):
+            *_, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2))
+            infos.append(info["odometry"])
+            if terminated or truncated or k == 400:
+                infos.append(env.trajectory())
+                env.reset(seed=k)
+                env._compiled = runs_compiled
+        seen.append((infos, env.trajectory()))
+    for a, b in zip(seen[0][0], seen[1][0], strict=True):
+        if isinstance(a, dict):
+            assert a.keys() == b.keys()
+            for key in a:
+                assert type(a[key]) is type(b[key])
+                np.testing.assert_array_equal(a[key], b[key], strict=True)
+        else:
+            for field in ("t", "true", "deduced", "wheel_speeds", "wheel_speeds_cmd", "collision"):
+                np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    assert any(info["position_error"] > 0 for info in seen[0][0] if isinstance(info, dict))
+
+
 def test_reset_passes_seed_and_options_through():
     env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty"))
     _, info = env.reset(seed=3, options={"start_pose": [1.0, 1.0, 1.0]})
