@@ -25,6 +25,7 @@ from deduction.trajectory import Trajectory
 SOURCES = ("measured", "commanded")
 PI = math.pi
 _LAST_X, _LAST_Y, _DISTANCE = 8, 9, 10  # in the state array (see reset)
+_STATE = 11  # its length
 # a step record: t, true x y theta, deduced x y theta, measured L R, commanded L R, collision
 _RECORD = 12
 _FIRST_ROWS = 256  # the step records' first allocation (rows)
@@ -100,8 +101,23 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        if self._log is not None:  # a copy's view of its own state, not of the original's
-            self._deduced = self._state[:3]
+        if self._log is not None:
+            # Arrays of its own, writeable and C-contiguous float64 as the compiled step
+            # assumes (a pickle's out-of-band buffers come back read-only and shared); a
+            # wrapper pickled before the state kept the true path, with it appended.
+            saved = np.asarray(self._state, dtype=np.float64)
+            if saved.shape == (_STATE - 3,):
+                saved = np.concatenate((saved, (self._tx, self._ty, self._distance)))
+                for old in ("_tx", "_ty", "_distance"):
+                    self.__dict__.pop(old)
+            if saved.shape != (_STATE,):
+                raise ValueError(
+                    f"this DeadReckoning's state has shape {saved.shape}, not ({_STATE},): "
+                    "it was pickled by another version"
+                )
+            self._state = np.array(saved, dtype=np.float64, order="C")
+            self._log = np.array(self._log, dtype=np.float64, order="C")
+            self._deduced = self._state[:3]  # a view of its own state, not of the original's
             self._compiled = _compiled_step()  # unpickled in a process that has not compiled it
 
     @property
@@ -132,8 +148,8 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._start = (info["t"], start)
         self._cov = np.zeros((5, 5))  # pose and the encoders' residuals (deduction.covariance)
         self._prev = (0.0, 0.0)  # the last step's wheel travels [m]: at rest before the start
-        # deduced pose, then what _record reads: k_left, k_right, 1/track, method, commanded;
-        # then the true position at the last step and the true path length so far [m]
+        # deduced pose, then what the step kernels read: k_left, k_right, 1/track, method,
+        # commanded; then the true position at the last step and the true path length [m]
         self._state = np.array(
             (*start, self._k_left, self._k_right, self._inv_track, self._method_code,
              self._commanded, x, y, 0.0), dtype=np.float64,
@@ -141,7 +157,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._compiled = _compiled_step()
         # The step records, _RECORD float64 a row, grown by doubling: a list of Python floats
         # (four times the memory) made the env's own step measurably slower.
-        self._deduced = self._state[:3]  # a view: _record writes the deduced pose there
+        self._deduced = self._state[:3]  # a view: the step writes the deduced pose there
         self._log = np.empty((_FIRST_ROWS, _RECORD))
         self._rows = 0
         return obs, self._add_odometry(info)
@@ -158,17 +174,21 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if row == len(log):
             log = self._log = np.concatenate((log, np.empty_like(log)))
         if self._compiled:
+            t, collision = info["t"], info["collision"]
+            if type(t) is not float or type(collision) is not bool:
+                t, collision = _time_and_collision(t, collision)
             try:
                 m_l, m_r = info["wheel_speeds"].tolist()
                 c_l, c_r = info["wheel_speeds_cmd"].tolist()
                 tx, ty, tth = info["pose"].tolist()
-            except (AttributeError, TypeError, ValueError):
+                if type(m_l) is not float or type(c_l) is not float or type(tx) is not float:
+                    raise TypeError("not float arrays")  # the entry point would parse a str
+                error, heading_error, distance = _step_entry(
+                    self._state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision
+                )
+            except (AttributeError, KeyError, TypeError, ValueError):
                 _check_inputs(info)  # says what is wrong
                 raise
-            error, heading_error, distance = _step_entry(
-                self._state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, info["t"],
-                info["collision"],
-            )  # fmt: skip
         else:
             error, heading_error, distance = self._python_step(info)
         self._rows = row + 1
@@ -278,6 +298,15 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 DEDUCED_TRAIL_COLOR,
             )
         return self.env.render()
+
+
+def _time_and_collision(t: Any, collision: Any) -> tuple[float, bool]:
+    """``info["t"]`` and ``info["collision"]`` as a float and a bool, or a ``ValueError``."""
+    if not isinstance(t, (int, float, np.integer, np.floating)) or isinstance(t, bool):
+        raise ValueError(f"DeadReckoning needs info['t'] as a number of seconds, got {t!r}")
+    if not isinstance(collision, (bool, np.bool_)):
+        raise ValueError(f"DeadReckoning needs info['collision'] as a bool, got {collision!r}")
+    return float(t), bool(collision)
 
 
 def _check_inputs(info: dict[str, Any]) -> None:

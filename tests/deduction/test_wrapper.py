@@ -1,6 +1,7 @@
 """DeadReckoning: info contract, transparency, drift in ideal and pinned cases, vector envs."""
 
 import copy
+import math
 import pickle
 
 import gymnasium as gym
@@ -210,36 +211,23 @@ def test_speeds_that_turn_bad_mid_episode_are_refused_with_what_is_needed(conver
         env.step([0.5, 0.5])
 
 
-@pytest.mark.parametrize(
-    "kwargs",
-    [{"method": m} for m in ("paper", "euler", "midpoint", "exact")]
-    + [{"source": "commanded", "error_model": "default"}],
-    ids=lambda kw: "-".join(map(str, kw.values())),
-)
-def test_the_compiled_step_equals_the_python_step_to_the_bit(monkeypatch, kwargs):
-    """The compiled step (deduction.wrapper._step_kernel) against the Python one it replaces
-    where numba or deduction.pyhypot cannot run, over episodes with collisions and resets."""
-    import deduction.wrapper as wrapper
+def _runs(env, runs_compiled: bool, actions, seed: int = 2) -> list:
+    """Every step's odometry and each episode's trajectory, with the compiled step or not."""
+    env.reset(seed=seed)
+    env._compiled = runs_compiled
+    out = []
+    for k, action in enumerate(actions):
+        *_, terminated, truncated, info = env.step(action)
+        out.append(info["odometry"])
+        if terminated or truncated or k == len(actions) * 2 // 3:
+            out.append(env.trajectory())
+            env.reset(seed=k)
+            env._compiled = runs_compiled
+    return [*out, env.trajectory()]
 
-    if not wrapper._compiled_step():
-        pytest.skip("the compiled step does not run here")
-    compiled = DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"), **kwargs)
-    python = DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"), **kwargs)
-    seen = []
-    for env, runs_compiled in ((compiled, True), (python, False)):
-        rng = np.random.default_rng(4)
-        env.reset(seed=2)
-        env._compiled = runs_compiled
-        infos = []
-        for k in range(600):
-            *_, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2))
-            infos.append(info["odometry"])
-            if terminated or truncated or k == 400:
-                infos.append(env.trajectory())
-                env.reset(seed=k)
-                env._compiled = runs_compiled
-        seen.append((infos, env.trajectory()))
-    for a, b in zip(seen[0][0], seen[1][0], strict=True):
+
+def _assert_same(a_runs: list, b_runs: list) -> None:
+    for a, b in zip(a_runs, b_runs, strict=True):
         if isinstance(a, dict):
             assert a.keys() == b.keys()
             for key in a:
@@ -247,8 +235,123 @@ def test_the_compiled_step_equals_the_python_step_to_the_bit(monkeypatch, kwargs
                 np.testing.assert_array_equal(a[key], b[key], strict=True)
         else:
             for field in ("t", "true", "deduced", "wheel_speeds", "wheel_speeds_cmd", "collision"):
-                np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
-    assert any(info["position_error"] > 0 for info in seen[0][0] if isinstance(info, dict))
+                np.testing.assert_array_equal(getattr(a, field), getattr(b, field), strict=True)
+
+
+@pytest.fixture
+def wrapper_module():
+    import deduction.wrapper as wrapper
+
+    if not wrapper._compiled_step():
+        pytest.skip("the compiled step does not run here")
+    return wrapper
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"method": m} for m in ("paper", "euler", "midpoint", "exact")]
+    + [{"source": "commanded", "error_model": "default"}],
+    ids=lambda kw: "-".join(map(str, kw.values())),
+)
+def test_the_compiled_step_equals_the_python_step_to_the_bit(wrapper_module, kwargs):
+    """The compiled step (deduction.wrapper._step_kernel) against the Python one it replaces
+    where numba or deduction.pyhypot cannot run, over episodes with collisions and resets."""
+    actions = np.random.default_rng(4).uniform(-0.2, 1.0, (600, 2))  # mostly ahead: walls
+    runs = [
+        _runs(DeadReckoning(gym.make("DiffDrive-v0", scene="clutter"), **kwargs), c, actions)
+        for c in (True, False)
+    ]
+    _assert_same(*runs)
+    trajectories = [r for r in runs[0] if not isinstance(r, dict)]
+    assert len(trajectories) >= 2 and any(t.collision.any() for t in trajectories)
+    assert any(r["position_error"] > 0 for r in runs[0] if isinstance(r, dict))
+
+
+def test_a_creep_by_subnormal_distances_from_the_origin(wrapper_module):
+    """A command of 1e-310 (inside the action space) moves the robot by subnormal distances,
+    where CPython's hypot takes its last branch: the distance stays finite and equal."""
+    actions = [[1e-310, 1e-310]] + [[0.5, 0.5]] * 50
+    runs = []
+    for runs_compiled in (True, False):
+        env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty"))
+        env.reset(seed=0, options={"start_pose": [0.0, 0.0, 0.0]})
+        env._compiled = runs_compiled
+        runs.append([env.step(a)[4]["odometry"] for a in actions])
+    _assert_same(*runs)
+    assert all(np.isfinite(r["distance"]) and np.isfinite(r["position_error"]) for r in runs[0])
+    assert runs[0][-1]["distance"] > 0.5
+
+
+class _TurnedAround(gym.Env):
+    """At rest at the origin, then reported turned to heading pi: a heading error of -pi."""
+
+    observation_space = action_space = gym.spaces.Box(-1.0, 1.0, (2,))
+
+    class robot:  # what DeadReckoning reads of the robot
+        wheel_radius, track_width = 0.05, 0.2
+
+    def reset(self, *, seed=None, options=None):
+        return np.zeros(2), self._info(0.0, 0.0)
+
+    def step(self, action):
+        return np.zeros(2), 0.0, False, False, self._info(0.05, math.pi)
+
+    def _info(self, t, heading):
+        zeros = np.zeros(2)
+        pose = np.array([0.0, 0.0, heading])
+        return {"wheel_speeds": zeros, "wheel_speeds_cmd": zeros.copy(), "pose": pose, "t": t,
+                "collision": False, "dt": 0.05}  # fmt: skip
+
+
+@pytest.mark.parametrize("runs_compiled", [True, False])
+def test_a_heading_error_of_minus_pi_is_wrapped_to_pi(wrapper_module, runs_compiled):
+    env = DeadReckoning(_TurnedAround())
+    env.reset()
+    env._compiled = runs_compiled
+    assert env.step([0.0, 0.0])[4]["odometry"]["heading_error"] == math.pi
+
+
+def test_copies_get_writeable_arrays_of_their_own_and_a_fresh_process_compiles(
+    wrapper_module, monkeypatch
+):
+    """A pickle with out-of-band buffers (protocol 5, as Ray's object store passes them) comes
+    back with read-only arrays shared between loads; unpickled in a process that has not
+    compiled the step yet, the wrapper compiles it."""
+    env = DeadReckoning(gym.make("DiffDrive-v0"))
+    env.reset(seed=1)
+    for _ in range(30):
+        env.step([0.6, 0.5])
+    buffers = []
+    blob = pickle.dumps(env, protocol=5, buffer_callback=buffers.append)
+    monkeypatch.setattr(wrapper_module, "_step_entry", None)
+    wrapper_module._compiled_step.cache_clear()
+    a = pickle.loads(blob, buffers=buffers)
+    b = pickle.loads(blob, buffers=buffers)
+    for copy_ in (a, b):
+        assert copy_._state.flags.writeable and copy_._log.flags.writeable
+    assert not np.shares_memory(a._state, b._state)
+    expected = env.step([0.3, 0.7])[4]["odometry"]
+    for copy_ in (a, b):
+        assert copy_.step([0.3, 0.7])[4]["odometry"]["distance"] == expected["distance"]
+
+
+def test_a_pickle_of_the_state_before_the_path_length_moved_into_it_goes_on():
+    """Version 0.3's wrapper kept the true path's last point and length as attributes."""
+    env = DeadReckoning(gym.make("DiffDrive-v0"))
+    env.reset(seed=1)
+    for _ in range(30):
+        env.step([0.6, 0.5])
+    state = copy.deepcopy(env.__dict__)
+    last_x, last_y, distance = state["_state"][8:].tolist()
+    state["_state"] = state["_state"][:8].copy()
+    state.update(_tx=last_x, _ty=last_y, _distance=distance)
+    old = DeadReckoning.__new__(DeadReckoning)
+    old.__setstate__(state)
+    assert old._state.shape == (11,) and not hasattr(old, "_distance")
+    _assert_same([env.step([0.3, 0.7])[4]["odometry"]], [old.step([0.3, 0.7])[4]["odometry"]])
+    state["_state"] = state["_state"][:5]
+    with pytest.raises(ValueError, match="pickled by another version"):
+        DeadReckoning.__new__(DeadReckoning).__setstate__(state)
 
 
 def test_reset_passes_seed_and_options_through():
