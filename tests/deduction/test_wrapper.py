@@ -336,7 +336,8 @@ def test_copies_get_writeable_arrays_of_their_own_and_a_fresh_process_compiles(
 
 
 def test_a_pickle_of_the_state_before_the_path_length_moved_into_it_goes_on():
-    """Version 0.3's wrapper kept the true path's last point and length as attributes."""
+    """The wrapper once kept the true path's last point and length as attributes: a pickle of
+    it goes on where it stopped."""
     env = DeadReckoning(gym.make("DiffDrive-v0"))
     env.reset(seed=1)
     for _ in range(30):
