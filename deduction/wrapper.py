@@ -205,7 +205,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["drift_m"] = error
         return obs, reward, terminated, truncated, info
 
-    def _python_step(self, info: dict[str, Any]) -> tuple[float, ...]:
+    def _python_step(self, info: dict[str, Any]) -> tuple[float, float, float]:
         """``step``'s deduction where the compiled one does not run (``_compiled_step``): the
         same numbers, with Python's ``math.hypot``. Returns the position error, the heading
         error and the path length."""
