@@ -63,6 +63,16 @@ PARTS = {
     "write info['odometry'] only": ContractOutputs,
 }
 
+# Every env the benchmarks of this wrapper run (also benchmarks.instruction_count's): the
+# references and the wrapped env, then the partial wrappers of --breakdown.
+MAKERS = {
+    "CartPole-v1": lambda: gym.make("CartPole-v1"),
+    "DiffDrive-v0": lambda: gym.make("DiffDrive-v0"),
+    "DeadReckoning(DiffDrive-v0)": lambda: DeadReckoning(gym.make("DiffDrive-v0")),
+    **{name: (lambda cls=cls: cls(gym.make("DiffDrive-v0"))) for name, cls in PARTS.items()},
+}
+BASIC = ("CartPole-v1", "DiffDrive-v0", "DeadReckoning(DiffDrive-v0)")
+
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
@@ -79,14 +89,7 @@ def main(argv: list[str] | None = None) -> None:
         "--breakdown", action="store_true", help="also time wrappers that do only parts of the job"
     )
     args = parser.parse_args(argv)
-    makers = {
-        "CartPole-v1": lambda: gym.make("CartPole-v1"),
-        "DiffDrive-v0": lambda: gym.make("DiffDrive-v0"),
-        "DeadReckoning(DiffDrive-v0)": lambda: DeadReckoning(gym.make("DiffDrive-v0")),
-    }
-    if args.breakdown:
-        for name, cls in PARTS.items():
-            makers[name] = lambda cls=cls: cls(gym.make("DiffDrive-v0"))
+    makers = dict(MAKERS) if args.breakdown else {name: MAKERS[name] for name in BASIC}
     rates = compare(makers, args.steps, args.rounds)
     print(f"{args.rounds} rounds x {args.steps} steps")
     print(report(rates, "CartPole-v1"))

@@ -28,17 +28,9 @@ import tempfile
 import gymnasium as gym
 import numpy as np
 
-from benchmarks.deduction_bench import PARTS
-from deduction.wrapper import DeadReckoning
+from benchmarks.deduction_bench import BASIC, MAKERS
 from diffdrive_env.cli_types import positive_int
 
-MAKERS = {
-    "CartPole-v1": lambda: gym.make("CartPole-v1"),
-    "DiffDrive-v0": lambda: gym.make("DiffDrive-v0"),
-    "DeadReckoning(DiffDrive-v0)": lambda: DeadReckoning(gym.make("DiffDrive-v0")),
-    **{name: (lambda cls=cls: cls(gym.make("DiffDrive-v0"))) for name, cls in PARTS.items()},
-}
-BASIC = ("CartPole-v1", "DiffDrive-v0", "DeadReckoning(DiffDrive-v0)")
 WARM_UP = 300  # steps before the counted ones
 _TOTAL = re.compile(r"I\s+refs:\s+([\d,]+)")
 

@@ -173,24 +173,23 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         row = self._rows
         if row == len(log):
             log = self._log = np.concatenate((log, np.empty_like(log)))
-        if self._compiled:
-            t, collision = info["t"], info["collision"]
-            if type(t) is not float or type(collision) is not bool:
-                t, collision = _time_and_collision(t, collision)
-            try:
-                m_l, m_r = info["wheel_speeds"].tolist()
-                c_l, c_r = info["wheel_speeds_cmd"].tolist()
-                tx, ty, tth = info["pose"].tolist()
-                if type(m_l) is not float or type(c_l) is not float or type(tx) is not float:
-                    raise TypeError("not float arrays")  # the entry point would parse a str
-                error, heading_error, distance = _step_entry(
-                    self._state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision
-                )
-            except (AttributeError, KeyError, TypeError, ValueError):
-                _check_inputs(info)  # says what is wrong
-                raise
-        else:
-            error, heading_error, distance = self._python_step(info)
+        t, collision = info["t"], info["collision"]
+        if type(t) is not float or type(collision) is not bool:
+            t, collision = _time_and_collision(t, collision)
+        try:
+            m_l, m_r = info["wheel_speeds"].tolist()
+            c_l, c_r = info["wheel_speeds_cmd"].tolist()
+            tx, ty, tth = info["pose"].tolist()
+            if type(m_l) is not float or type(c_l) is not float or type(tx) is not float:
+                raise TypeError("not float arrays")  # the entry point would parse a str
+            inputs = (m_l, m_r, c_l, c_r, tx, ty, tth, t, collision)
+            if self._compiled:
+                error, heading_error, distance = _step_entry(self._state, log, row, *inputs)
+            else:
+                error, heading_error, distance = self._python_step(row, inputs)
+        except (AttributeError, KeyError, TypeError, ValueError):
+            _check_inputs(info)  # says what is wrong
+            raise
         self._rows = row + 1
         odometry = {
             "pose": self._deduced.copy(),
@@ -205,18 +204,15 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["drift_m"] = error
         return obs, reward, terminated, truncated, info
 
-    def _python_step(self, info: dict[str, Any]) -> tuple[float, float, float]:
-        """``step``'s deduction where the compiled one does not run (``_compiled_step``): the
-        same numbers, with Python's ``math.hypot``. Returns the position error, the heading
-        error and the path length."""
+    def _python_step(self, row: int, inputs: tuple) -> tuple[float, float, float]:
+        """``_step_kernel`` where it does not run compiled (``_compiled_step``): the same
+        numbers, with Python's ``math.hypot``. Returns the position error, the heading error
+        and the path length."""
         state = self._state
-        x, y, th1, tx, ty, tth = _record(
-            state, self._log, self._rows, info["wheel_speeds"], info["wheel_speeds_cmd"],
-            info["pose"], info["t"], info["collision"],
-        )  # fmt: skip
-        distance = state[_DISTANCE] + hypot(tx - state[_LAST_X], ty - state[_LAST_Y])
+        x, y, th1 = _record(state, self._log, row, *inputs)
+        tx, ty, tth = inputs[4:7]
+        distance = float(state[_DISTANCE] + hypot(tx - state[_LAST_X], ty - state[_LAST_Y]))
         state[_LAST_X], state[_LAST_Y], state[_DISTANCE] = tx, ty, distance
-        distance = float(distance)
         error = hypot(x - tx, y - ty)  # CPython's hypot, not the C library's: the published bits
         heading_error = th1 - tth
         if not -PI < heading_error <= PI:
@@ -326,35 +322,12 @@ def _check_inputs(info: dict[str, Any]) -> None:
             )
 
 
-def _record_kernel(state, log, row, measured, commanded, pose, t, collision):  # pragma: no cover
-    """One step of ``DeadReckoning``: the deduced pose ``state[:3]`` advanced by ``pose_step``
-    with the measured or commanded wheel speeds (``state[7]``), and the step's record written
-    to ``log[row]``. Returns the deduced pose and the true one."""
-    if state[7]:  # the values, not the arrays: the two may differ in dtype
-        w_l, w_r = commanded[0], commanded[1]
-    else:
-        w_l, w_r = measured[0], measured[1]
-    x, y, th1 = pose_step(
-        state[0], state[1], state[2], w_l, w_r, state[3], state[4], state[5], int(state[6])
-    )
-    state[0], state[1], state[2] = x, y, th1
-    tx, ty, tth = pose[0], pose[1], pose[2]
-    record = log[row]
-    record[0], record[1], record[2], record[3] = t, tx, ty, tth
-    record[4], record[5], record[6] = x, y, th1
-    record[7], record[8] = measured[0], measured[1]
-    record[9], record[10] = commanded[0], commanded[1]
-    record[11] = collision
-    # Python floats also where the kernel runs uncompiled (NUMBA_DISABLE_JIT)
-    return float(x), float(y), float(th1), float(tx), float(ty), float(tth)
-
-
-def _step_kernel(
+def _record_kernel(
     state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision
 ):  # pragma: no cover - compiled
-    """``_record_kernel`` with the rest of a step's arithmetic: the true path length (kept in
-    ``state``), the position and heading errors. Returns the position error, the heading error
-    and the path length."""
+    """One step of ``DeadReckoning``: the deduced pose ``state[:3]`` advanced by ``pose_step``
+    with the measured or commanded wheel speeds (``state[7]``), and the step's record written
+    to ``log[row]``. Returns the deduced pose."""
     if state[7]:
         w_l, w_r = c_l, c_r
     else:
@@ -363,13 +336,24 @@ def _step_kernel(
         state[0], state[1], state[2], w_l, w_r, state[3], state[4], state[5], int(state[6])
     )
     state[0], state[1], state[2] = x, y, th1
-    distance = state[_DISTANCE] + pyhypot.hypot(tx - state[_LAST_X], ty - state[_LAST_Y])
-    state[_LAST_X], state[_LAST_Y], state[_DISTANCE] = tx, ty, distance
     record = log[row]
     record[0], record[1], record[2], record[3] = t, tx, ty, tth
     record[4], record[5], record[6] = x, y, th1
     record[7], record[8], record[9], record[10] = m_l, m_r, c_l, c_r
     record[11] = collision
+    # Python floats also where the kernel runs uncompiled (NUMBA_DISABLE_JIT)
+    return float(x), float(y), float(th1)
+
+
+def _step_kernel(
+    state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision
+):  # pragma: no cover - compiled
+    """``_record_kernel`` and the rest of a step's arithmetic: the true path length (kept in
+    ``state``), the position and heading errors. Returns the position error, the heading error
+    and the path length."""
+    x, y, th1 = _record(state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision)
+    distance = state[_DISTANCE] + pyhypot.hypot(tx - state[_LAST_X], ty - state[_LAST_Y])
+    state[_LAST_X], state[_LAST_Y], state[_DISTANCE] = tx, ty, distance
     heading_error = th1 - tth
     if not -PI < heading_error <= PI:
         heading_error = wrap_heading(heading_error)

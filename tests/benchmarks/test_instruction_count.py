@@ -9,23 +9,28 @@ from benchmarks import instruction_count as ic
 
 @pytest.mark.parametrize("name", list(ic.MAKERS))
 def test_the_child_steps_every_env_through_an_episode_end(name, monkeypatch):
-    steps = []
+    steps, resets = [], []
     real = ic.MAKERS[name]
 
     def counting():
         env = real()
-        step = env.step
+        step, reset = env.step, env.reset
 
         def counted(action):
             steps.append(action)
             return step(action)
 
-        env.step = counted
+        def counted_reset(**kwargs):
+            resets.append(kwargs)
+            return reset(**kwargs)
+
+        env.step, env.reset = counted, counted_reset
         return env
 
     monkeypatch.setitem(ic.MAKERS, name, counting)
     ic.run_steps(name, 1200)
     assert len(steps) == ic.WARM_UP + 1200
+    assert len(resets) > 2  # the two seeded ones, and at least one where an episode ended
 
 
 def test_the_report_charges_each_wrapper_over_the_bare_step():
