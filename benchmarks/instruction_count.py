@@ -5,8 +5,11 @@ does not move, beside ``benchmarks.deduction_bench``'s timing::
     python -m benchmarks.instruction_count --breakdown  # also deduction_bench's partial wrappers
 
 Each env runs in a child process under ``valgrind --tool=callgrind``, which counts only inside
-``sorted(range(steps), key=step)`` (``--collect-atstart=no --toggle-collect=builtin_sorted``):
-imports, compiling and the warm-up stay outside. The child fixes ``PYTHONHASHSEED`` and freezes
+``math.fsum(map(step, range(steps)))`` (``--collect-atstart=no --toggle-collect=math_fsum``):
+imports, compiling and the warm-up stay outside. The toggle counts inside every call of the C
+function it names, so it names one that nothing but the child calls (``sorted`` would not do:
+imports call it, for more instructions than the steps on some machines), and the parent refuses
+a count whose output records any other call of it. The child fixes ``PYTHONHASHSEED`` and freezes
 the garbage collector's heap before the counted steps, so that what ran before them (a compile
 or a cache load) does not change how often a collection walks it: counts of the same code move
 by a few hundred instructions a step between runs (memory addresses differ at every start),
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import math
 import os
 import re
 import shutil
@@ -33,10 +37,27 @@ from diffdrive_env.cli_types import positive_int
 
 WARM_UP = 300  # steps before the counted ones
 _TOTAL = re.compile(r"I\s+refs:\s+([\d,]+)")
+_TOGGLE = "math_fsum"  # the C function whose calls callgrind counts inside
+
+
+def calls_of(function: str, callgrind_out: str) -> int:
+    """How many calls of C function ``function`` a callgrind output file records."""
+    names: dict[str, str] = {}  # callgrind's compressed names: "(id) name" once, then "(id)"
+    callee, calls = None, 0
+    with open(callgrind_out) as lines:
+        for line in lines:
+            if line.startswith(("fn=", "cfn=")):
+                ident, _, name = line.rstrip("\n").partition("=")[2].partition(" ")
+                names.setdefault(ident, name)
+                if line.startswith("cfn="):
+                    callee = names[ident]
+            elif line.startswith("calls=") and callee == function:
+                calls += int(line[len("calls=") :].split()[0])
+    return calls
 
 
 def run_steps(name: str, steps: int) -> None:
-    """The child's work: ``steps`` steps of env ``name`` inside ``sorted`` (what callgrind
+    """The child's work: ``steps`` steps of env ``name`` inside ``math.fsum`` (what callgrind
     counts), after a warm-up, on seeded random actions, resetting where an episode ends."""
     env = MAKERS[name]()
     rng = np.random.default_rng(0)
@@ -51,14 +72,14 @@ def run_steps(name: str, steps: int) -> None:
     env.reset(seed=0)
     counted = actions[WARM_UP:]
 
-    def step(k: int) -> int:
+    def step(k: int) -> float:
         if any(env.step(counted[k])[2:4]):
             env.reset()
-        return 0
+        return 0.0
 
     gc.collect()
     gc.freeze()
-    sorted(range(steps), key=step)
+    math.fsum(map(step, range(steps)))
 
 
 def count(name: str, steps: int, valgrind: str) -> int:
@@ -71,13 +92,19 @@ def count(name: str, steps: int, valgrind: str) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = subprocess.run(
             [valgrind, "--tool=callgrind", "--collect-atstart=no",
-             "--toggle-collect=builtin_sorted", f"--callgrind-out-file={tmp}/callgrind.out",
+             f"--toggle-collect={_TOGGLE}", f"--callgrind-out-file={tmp}/callgrind.out",
              *command, "--steps", str(steps)],
             env=env, capture_output=True, text=True,
         )  # fmt: skip
-    found = _TOTAL.search(out.stderr)
-    if out.returncode != 0 or found is None:
-        raise RuntimeError(f"callgrind failed on {name} (exit {out.returncode}):\n{out.stderr}")
+        found = _TOTAL.search(out.stderr)
+        if out.returncode != 0 or found is None:
+            raise RuntimeError(f"callgrind failed on {name} (exit {out.returncode}):\n{out.stderr}")
+        toggles = calls_of(_TOGGLE, f"{tmp}/callgrind.out")
+    if toggles != 1:
+        raise RuntimeError(
+            f"{_TOGGLE} was called {toggles} times in the child of {name}, not once: something "
+            "besides the counted steps calls it, so the count would include that too"
+        )
     return int(found.group(1).replace(",", ""))
 
 

@@ -1,6 +1,7 @@
 """The instruction count: its child steps every env, and callgrind's counts order the wrappers."""
 
 import shutil
+import subprocess
 
 import pytest
 
@@ -37,6 +38,33 @@ def test_the_report_charges_each_wrapper_over_the_bare_step():
     out = ic.report({"CartPole-v1": 60e3, "DiffDrive-v0": 250e3, "pass-through wrapper": 250.5e3})
     assert "+500  (+0.2 % of DiffDrive-v0)" in out
     assert "CartPole-v1" in out.splitlines()[0] and "%" not in out.splitlines()[0]
+
+
+def test_the_toggled_function_is_counted_over_callgrinds_compressed_names(tmp_path):
+    out = tmp_path / "callgrind.out"
+    out.write_text(
+        "fn=(1) main\ncfn=(2) math_fsum\ncalls=1 10\n* 500\n"
+        "fn=(3) import_something\ncfn=(2)\ncalls=2 7\n* 40\ncfn=(4) other\ncalls=5 1\n* 9\n"
+    )
+    assert ic.calls_of("math_fsum", str(out)) == 3
+    assert ic.calls_of("other", str(out)) == 5
+    assert ic.calls_of("main", str(out)) == 0  # defined, never called
+
+
+def test_a_count_whose_toggle_was_called_elsewhere_too_is_refused(monkeypatch):
+    """Callgrind counts inside every call of the toggled function: a second caller (an import
+    calling it) would be counted as steps, so the count is refused rather than returned."""
+
+    def fake_run(command, **kwargs):
+        if "--tool=callgrind" in command:
+            path = next(a for a in command if a.startswith("--callgrind-out-file="))
+            with open(path.partition("=")[2], "w") as f:
+                f.write("fn=(1) a\ncfn=(2) math_fsum\ncalls=1 1\nfn=(3) b\ncfn=(2)\ncalls=1 1\n")
+        return subprocess.CompletedProcess(command, 0, "", "==1== I   refs:      1,000\n")
+
+    monkeypatch.setattr(ic.subprocess, "run", fake_run)
+    with pytest.raises(RuntimeError, match="math_fsum was called 2 times"):
+        ic.count("DiffDrive-v0", 10, "valgrind")
 
 
 @pytest.mark.slow
