@@ -100,6 +100,12 @@ def count(name: str, steps: int, valgrind: str) -> int:
         if out.returncode != 0 or found is None:
             raise RuntimeError(f"callgrind failed on {name} (exit {out.returncode}):\n{out.stderr}")
         toggles = calls_of(_TOGGLE, f"{tmp}/callgrind.out")
+    if toggles == 0:
+        raise RuntimeError(
+            f"callgrind saw no call of {_TOGGLE} in the child of {name}: this Python's "
+            "libpython has no symbol for it (a stripped build); run with one built with "
+            "symbols, such as pyenv's or python.org's"
+        )
     if toggles != 1:
         raise RuntimeError(
             f"{_TOGGLE} was called {toggles} times in the child of {name}, not once: something "

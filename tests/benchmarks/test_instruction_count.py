@@ -51,27 +51,46 @@ def test_the_toggled_function_is_counted_over_callgrinds_compressed_names(tmp_pa
     assert ic.calls_of("main", str(out)) == 0  # defined, never called
 
 
-def test_a_count_whose_toggle_was_called_elsewhere_too_is_refused(monkeypatch):
-    """Callgrind counts inside every call of the toggled function: a second caller (an import
-    calling it) would be counted as steps, so the count is refused rather than returned."""
+def _fake_callgrind(monkeypatch, out: str) -> None:
+    """``subprocess.run`` as ``count`` uses it, with callgrind writing ``out`` and reporting
+    1,000 instructions."""
 
     def fake_run(command, **kwargs):
         if "--tool=callgrind" in command:
             path = next(a for a in command if a.startswith("--callgrind-out-file="))
             with open(path.partition("=")[2], "w") as f:
-                f.write("fn=(1) a\ncfn=(2) math_fsum\ncalls=1 1\nfn=(3) b\ncfn=(2)\ncalls=1 1\n")
+                f.write(out)
         return subprocess.CompletedProcess(command, 0, "", "==1== I   refs:      1,000\n")
 
     monkeypatch.setattr(ic.subprocess, "run", fake_run)
+
+
+def test_a_count_whose_toggle_was_called_once_is_returned(monkeypatch):
+    _fake_callgrind(monkeypatch, "fn=(1) a\ncfn=(2) math_fsum\ncalls=1 1\n* 1000\n")
+    assert ic.count("DiffDrive-v0", 10, "valgrind") == 1_000
+
+
+def test_a_count_whose_toggle_was_called_elsewhere_too_is_refused(monkeypatch):
+    """Callgrind counts inside every call of the toggled function: a second caller (an import
+    calling it) would be counted as steps, so the count is refused rather than returned."""
+    _fake_callgrind(
+        monkeypatch, "fn=(1) a\ncfn=(2) math_fsum\ncalls=1 1\nfn=(3) b\ncfn=(2)\ncalls=1 1\n"
+    )
     with pytest.raises(RuntimeError, match="math_fsum was called 2 times"):
+        ic.count("DiffDrive-v0", 10, "valgrind")
+
+
+def test_a_count_that_never_saw_the_toggle_says_the_python_lacks_its_symbol(monkeypatch):
+    _fake_callgrind(monkeypatch, "fn=(1) a\ncfn=(2) other\ncalls=1 1\n")
+    with pytest.raises(RuntimeError, match="no call of math_fsum.*no symbol"):
         ic.count("DiffDrive-v0", 10, "valgrind")
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
 def test_callgrind_counts_what_dead_reckoning_adds_to_a_step():
-    """Two counts (about a minute: valgrind's start-up is most of it): the wrapper adds
-    instructions, and fewer than a step of the env it wraps has."""
+    """Two counts (two to three minutes: valgrind's start-up and the imports under it are
+    most of it): the wrapper adds instructions, and fewer than a step of the env it wraps has."""
     valgrind = shutil.which("valgrind")
     bare = ic.count("DiffDrive-v0", 100, valgrind)
     wrapped = ic.count("DeadReckoning(DiffDrive-v0)", 100, valgrind)
