@@ -182,11 +182,14 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
             tx, ty, tth = info["pose"].tolist()
             if type(m_l) is not float or type(c_l) is not float or type(tx) is not float:
                 raise TypeError("not float arrays")  # the entry point would parse a str
-            inputs = (m_l, m_r, c_l, c_r, tx, ty, tth, t, collision)
-            if self._compiled:
-                error, heading_error, distance = _step_entry(self._state, log, row, *inputs)
+            if self._compiled:  # the arguments as they are: no tuple built and unpacked
+                error, heading_error, distance = _step_entry(
+                    self._state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision
+                )
             else:
-                error, heading_error, distance = self._python_step(row, inputs)
+                error, heading_error, distance = self._python_step(
+                    row, (m_l, m_r, c_l, c_r, tx, ty, tth, t, collision)
+                )
         except (AttributeError, KeyError, TypeError, ValueError):
             _check_inputs(info)  # says what is wrong
             raise
