@@ -43,6 +43,8 @@ MAX_CORNER_TRAVEL = 0.03
 # times the slowest real base controller we found (see diffdrive_env.sim.fleet); longer, a
 # closed loop over the observations has little left to control.
 MAX_COMMAND_DELAY = 20
+TRACTION_MODELS = ("pivot", "split")  # SimConfig.traction_model, see diffdrive_env.sim.robot
+SPLIT_SOLVER_TOLERANCE = 5e-6  # [-] what solver_iterations leaves of the split model's error
 
 
 def _real(obj: Any, name: str, *, allow_inf: bool = False) -> float:
@@ -318,14 +320,23 @@ class RangeSensorConfig:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Time stepping."""
+    """Time stepping and the traction model."""
 
     dt: float = 0.05  # [s] control period
     substeps: int = 4  # [-] physics steps per control period (12.5 ms at the defaults)
+    # "pivot": each tyre's friction circle is one 2-D joint to a wheel body held sideways by
+    # the ground; "split": a lengthwise and a sideways joint with the circle's limits set per
+    # substep, which Chipmunk solves in half the iterations (diffdrive_env.sim.robot)
+    traction_model: str = "split"
 
     def __post_init__(self) -> None:
         _positive(self, "dt")
         _integer(self, "substeps", *SUBSTEPS_RANGE)
+        if not isinstance(self.traction_model, str) or self.traction_model not in TRACTION_MODELS:
+            raise ValueError(
+                f"traction_model must be one of {list(TRACTION_MODELS)}, got "
+                f"{self.traction_model!r}"
+            )
         if self.dt / self.substeps > 0.02:
             raise ValueError(
                 f"physics step dt/substeps = {self.dt / self.substeps:.4f} s is too coarse: "
@@ -463,6 +474,26 @@ FLEET_FIELDS = (
     "encoder_noise_std",
     "command_delay",
 )
+
+
+def solver_iterations(cfg: EnvConfig) -> int:
+    """The Gauss-Seidel iterations of Chipmunk's solve for ``cfg``'s traction model and robot.
+
+    ``"pivot"``: 20. ``"split"``: enough that the lengthwise chain (chassis, traction, wheels,
+    motors) converges to ``SPLIT_SOLVER_TOLERANCE``, and at least 10. A wall that stops the
+    chassis must stop the wheels through the traction, and each iteration leaves
+    ``2 rho / (1 + 2 rho)`` of the wheels' error, ``rho`` a wheel's mass at the tyre
+    (``wheel_inertia / wheel_radius**2``) over the chassis mass: 10 iterations at the default
+    0.2, 31 at the heaviest wheels accepted (1.0), where fewer let a hard impact gain energy.
+    """
+    if cfg.sim.traction_model == "pivot":
+        return 20
+    robot = cfg.robot
+    rho = robot.wheel_inertia / robot.wheel_radius**2 / robot.mass
+    left_per_iteration = 2 * rho / (1 + 2 * rho)
+    return max(10, math.ceil(math.log(SPLIT_SOLVER_TOLERANCE) / math.log(left_per_iteration)))
+
+
 FIELD_GROUP = {f.name: g for g, cls in _GROUP_CLASSES.items() for f in fields(cls)}
 
 PRESETS: dict[str, dict[str, Any]] = {

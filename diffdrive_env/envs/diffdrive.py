@@ -113,7 +113,9 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     |               |             | ``friction``, ``wheel_radius_error=(e_L, e_R)``,            |
     |               |             | ``track_width_error``, ``ticks_per_rev``, ``num_rays``,     |
     |               |             | ``dt``, ``substeps``, ``terminate_on_collision``,           |
-    |               |             | ``command_delay`` (control periods, see below)              |
+    |               |             | ``command_delay`` (control periods, see below),             |
+    |               |             | ``traction_model`` (``"split"``; ``"pivot"``: protocols     |
+    |               |             | v0-v2's physics)                                            |
 
     ## Info
 

@@ -41,7 +41,9 @@ body_set_velocity = _lib.cpBodySetVelocity
 body_set_angle = _lib.cpBodySetAngle
 body_set_position = _lib.cpBodySetPosition
 constraint_set_max_force = _lib.cpConstraintSetMaxForce
+constraint_get_impulse = _lib.cpConstraintGetImpulse
 pivot_joint_set_anchor_b = _lib.cpPivotJointSetAnchorB
+groove_joint_set_anchor_b = _lib.cpGrooveJointSetAnchorB
 space_step = _lib.cpSpaceStep
 
 

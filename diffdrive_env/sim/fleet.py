@@ -34,7 +34,7 @@ at the control rate is assumed to lie in the same range (an assumption, not a me
 leaves: 4.8 m, shrunk by 20 % while a run touches a wall) on robots 0-9 of the realistic
 preset (``robot_seed=0..9``, each with its drawn command delay) gives E_max,syst
 without floor patches: 0.25-1.59 m (median 0.62 m), robot 0: 0.25 m, on 3.84 m squares
-(robot 7: 4.8 m); with 3 floor patches: 0.25-1.15 m (median 0.55 m), on 3.07-4.8 m squares.
+(robot 7: 4.8 m); with 3 floor patches: 0.25-1.14 m (median 0.54 m), on 3.07-4.8 m squares.
 (With patches each run has another floor, so the runs disagree and ``umbmark``'s (E_d, E_b) fit
 refuses half the robots; the test measures E_max,syst as ``umbmark`` does, without the fit.)
 With patches the figures are no larger, but on smaller squares: scattered runs touch walls.

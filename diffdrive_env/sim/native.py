@@ -51,9 +51,12 @@ FUNCTIONS = (
     "cpConstraintSetMaxForce",
     "cpPivotJointSetAnchorB",
     "cpSpaceStep",
+    "cpConstraintGetImpulse",
+    "cpGrooveJointSetAnchorB",
 )
 GET_POSITION, GET_ANGLE, GET_SPIN, GET_VELOCITY = 0, 1, 2, 3
 SET_POSITION, SET_ANGLE, SET_VELOCITY, SET_MAX_FORCE, SET_ANCHOR_B, SPACE_STEP = 4, 5, 6, 7, 8, 9
+GET_IMPULSE, SET_GROOVE_ANCHOR_B = 10, 11
 # The C conventions named in the module docstring: a cpVect in two floating-point registers.
 _ABIS = {("linux", "x86_64"), ("linux", "aarch64"), ("darwin", "x86_64"), ("darwin", "arm64")}
 
@@ -123,9 +126,11 @@ if numba is not None:
         return sig, codegen
 
     @numba.njit(cache=True)
-    def _probe(fn, space, body, joint):  # pragma: no cover - compiled
+    def _probe(fn, space, body, joint, groove):  # pragma: no cover - compiled
         _set_f64(fn[SPACE_STEP], space, 0.5)
         turned = _get_f64(fn[GET_ANGLE], body)
+        impulse = _get_f64(fn[GET_IMPULSE], groove)
+        _set_vect(fn[SET_GROOVE_ANCHOR_B], groove, -0.625, 0.875)
         _set_vect(fn[SET_VELOCITY], body, 0.5, -1.25)
         _set_f64(fn[SET_ANGLE], body, 0.25)
         _set_vect(fn[SET_POSITION], body, 2.0, -3.0)
@@ -133,7 +138,8 @@ if numba is not None:
         _set_f64(fn[SET_MAX_FORCE], joint, 7.0)
         x, y = _get_vect(fn[GET_POSITION], body)
         vx, vy = _get_vect(fn[GET_VELOCITY], body)
-        return turned, x, y, vx, vy, _get_f64(fn[GET_ANGLE], body), _get_f64(fn[GET_SPIN], body)
+        angle, spin = _get_f64(fn[GET_ANGLE], body), _get_f64(fn[GET_SPIN], body)
+        return turned, impulse, x, y, vx, vy, angle, spin
 
 
 def _self_check() -> bool:
@@ -146,18 +152,25 @@ def _self_check() -> bool:
     body.angular_velocity = 0.75
     joint = pymunk.PivotJoint(body, space.static_body, (0, 0))
     joint.max_force = 0.0
-    space.add(body, joint)
+    # A groove that holds the body still sideways: the step gives it an impulse to read back.
+    groove = pymunk.GrooveJoint(space.static_body, body, (-1, 0), (1, 0), (0, 0))
+    groove.max_bias = 0.0
+    body.velocity = (0.0, 0.5)
+    space.add(body, joint, groove)
     got = _probe(
         functions(),
         cp.handle_address(cp.space_handle(space)),
         cp.handle_address(cp.body_handle(body)),
         cp.handle_address(cp.constraint_handle(joint)),
+        cp.handle_address(cp.constraint_handle(groove)),
     )
     seen = (*body.position, *body.velocity, body.angle, body.angular_velocity)
     return (
-        got == (0.375, *seen)
+        got == (0.375, groove.impulse, *seen)
+        and groove.impulse > 0.0
         and seen == (2.0, -3.0, 0.5, -1.25, 0.25, 0.75)
         and tuple(joint.anchor_b) == (0.125, -0.375)
+        and tuple(groove.anchor_b) == (-0.625, 0.875)
         and joint.max_force == 7.0
     )
 
@@ -245,6 +258,173 @@ def _drive_one(fn, ptr, geom, state, cmd_l, cmd_r, h, substeps):  # pragma: no c
     state[4], state[5], state[6], state[7] = rolling, last_spin, force_l, force_r
 
 
+# -- the split traction model's friction circle ------------------------------------------------
+# Here and not in a module of its own: numba's cache notices changes to this file only, and the
+# compiled loops below build this function in.
+STICK_SPEED = 1e-4  # [m/s] slower slip counts as sticking
+_REACHED = 0.999  # an impulse at this share of its limit had reached it (the solve clamped it)
+
+
+def friction_limits(
+    limit: float,
+    slip_lon: float,
+    slip_lat: float,
+    impulse_lon: float,
+    impulse_lat: float,
+    last_lon: float,
+    last_lat: float,
+    drive: float,
+    h: float,
+) -> tuple[float, float]:
+    """The (lengthwise, sideways) force limits [N] of one tyre for the next substep of the split
+    traction model.
+
+    There (``diffdrive_env.sim.robot``) a tyre's traction is two one-dimensional constraints on
+    the chassis' contact point, lengthwise to the wheel body and sideways to the ground, each
+    clamped by Chipmunk to a limit of its own. Coulomb's circle ``|f| <= mu N = F`` becomes a box
+    chosen before each substep from the slip at its start and the forces ``(fa, fb)`` of the
+    substep before:
+
+    - A contact **slides** where its slip is faster than ``STICK_SPEED`` and a force reached
+      the limit it had: the box's corner on the circle points along the slip's unit vector
+      (Coulomb's direction, against the slip) plus four times the last force over ``F``, so that
+      the force turns about a fifth of the way to Coulomb's direction each substep. A step all the
+      way would swing the whole force sideways on a slip that is mostly solver residual across,
+      and back the next substep; a force held where it was would keep a wheel that spins
+      lengthwise gripping sideways, which Coulomb's law does not (a robot wedged in a corner
+      stayed wedged).
+    - Otherwise the contact **sticks**: the box whose corner on the circle leaves
+      both axes the same margin over what they are expected to carry, sideways its last force
+      and lengthwise the larger of its last force and the motor's force limit for the substep
+      (a motor that starts to push is what a wheel's traction must carry next): with ``d`` the
+      difference of the two, ``(sqrt(2 F^2 - d^2) + d, sqrt(2 F^2 - d^2) - d) / 2``; with no
+      force yet, ``F / sqrt(2)`` each way.
+
+    Every box has its corner on the circle, so friction never exceeds ``mu N``; the cost is a
+    substep of under-grip where a sticking contact's force turns faster than the box follows.
+    The arithmetic is ``+ - * /``, ``abs`` and ``sqrt`` only, which Python and the compiled
+    loops round alike.
+
+    Args:
+        limit: ``mu N`` [N], the friction circle's radius (finite, positive).
+        slip_lon, slip_lat: the contact point's velocity over the tyre's surface [m/s], along
+            and across the rolling direction, as the solve will see it.
+        impulse_lon, impulse_lat: the magnitudes of the two constraints' impulses in the last
+            substep [N s].
+        last_lon, last_lat: the limits they had in it [N] (0, 0 before the first).
+        drive: the force limit of the wheel's motor in the coming substep [N].
+        h: the physics step [s].
+    """
+    fa = impulse_lon / h
+    fb = impulse_lat / h
+    slip2 = slip_lon * slip_lon + slip_lat * slip_lat
+    reached = impulse_lon >= _REACHED * last_lon * h or impulse_lat >= _REACHED * last_lat * h
+    if slip2 > STICK_SPEED * STICK_SPEED and reached:
+        # Sliding: toward Coulomb's direction, against the slip, a fifth of the way from the
+        # last force's each substep (see above).
+        slip = math.sqrt(slip2)
+        lon = abs(slip_lon) / slip + 4.0 * fa / limit
+        lat = abs(slip_lat) / slip + 4.0 * fb / limit
+        norm = math.sqrt(lon * lon + lat * lat)
+        return limit * lon / norm, limit * lat / norm
+    # Sticking: the box whose corner on the circle leaves both axes the same margin over what
+    # they are expected to carry, lengthwise at least what the motor may push this substep.
+    need_lon = drive if drive > fa else fa
+    if need_lon > limit:
+        need_lon = limit
+    need_lat = fb if fb < limit else limit
+    d = need_lon - need_lat
+    root = math.sqrt(2.0 * limit * limit - d * d)
+    return 0.5 * (root + d), 0.5 * (root - d)
+
+
+def _split_substep(fn, ptr, geom, state, cmd_l, cmd_r, h, limits):  # pragma: no cover - compiled
+    """One robot's work before a substep of the split traction model (``Robot.drive``'s
+    ``_drive_split_in_python``, in its order): ``ptr`` (chassis, wheel l/r, ground l/r, along
+    l/r, motor l/r, across l/r), ``geom`` and ``state`` as ``_drive_one``'s with the split
+    model's entries (``state[8:12]`` the last friction limits, ``state[12:14]`` mu N per wheel).
+    Returns the rolling direction's (cos, sin)."""
+    chassis, wheel_l, wheel_r, ground_l, ground_r = ptr[0], ptr[1], ptr[2], ptr[3], ptr[4]
+    along_l, along_r, motor_l, motor_r = ptr[5], ptr[6], ptr[7], ptr[8]
+    across_l, across_r = ptr[9], ptr[10]
+    rl, rr, half_track = geom[0], geom[1], geom[2]
+    wl, wr = state[0], state[1]
+    state[2] += wl * h
+    state[3] += wr * h
+    torque = abs(geom[3] * (cmd_l - wl))
+    tmax = geom[4]
+    force = (tmax if torque > tmax else torque) / rl
+    if force != state[6]:
+        _set_f64(fn[SET_MAX_FORCE], motor_l, force)
+        state[6] = force
+    torque = abs(geom[5] * (cmd_r - wr))
+    tmax = geom[6]
+    force = (tmax if torque > tmax else torque) / rr
+    if force != state[7]:
+        _set_f64(fn[SET_MAX_FORCE], motor_r, force)
+        state[7] = force
+    spin = _get_f64(fn[GET_SPIN], chassis)
+    ahead = (spin - 0.5 * state[5]) * h
+    state[5] = spin
+    rolling = _get_f64(fn[GET_ANGLE], chassis) + spin * h + ahead
+    state[4] = rolling
+    c, s = math.cos(rolling), math.sin(rolling)
+    ca, sa = math.cos(ahead), math.sin(ahead)
+    ax, ay = -sa * half_track, ca * half_track
+    _set_vect(fn[SET_GROOVE_ANCHOR_B], along_l, ax, ay)
+    _set_vect(fn[SET_GROOVE_ANCHOR_B], across_l, ax, ay)
+    _set_vect(fn[SET_GROOVE_ANCHOR_B], along_r, -ax, -ay)
+    _set_vect(fn[SET_GROOVE_ANCHOR_B], across_r, -ax, -ay)
+    if limits:
+        vx, vy = _get_vect(fn[GET_VELOCITY], chassis)
+        along = vx * c + vy * s
+        across = vy * c - vx * s
+        lon, lat = _friction_limits(
+            state[12], along - spin * half_track - wl * rl, across,
+            _get_f64(fn[GET_IMPULSE], along_l), _get_f64(fn[GET_IMPULSE], across_l),
+            state[8], state[9], state[6], h,
+        )  # fmt: skip
+        state[8], state[9] = lon, lat
+        lon, lat = _friction_limits(
+            state[13], along + spin * half_track - wr * rr, across,
+            _get_f64(fn[GET_IMPULSE], along_r), _get_f64(fn[GET_IMPULSE], across_r),
+            state[10], state[11], state[7], h,
+        )  # fmt: skip
+        state[10], state[11] = lon, lat
+        _set_f64(fn[SET_MAX_FORCE], along_l, state[8])
+        _set_f64(fn[SET_MAX_FORCE], across_l, state[9])
+        _set_f64(fn[SET_MAX_FORCE], along_r, state[10])
+        _set_f64(fn[SET_MAX_FORCE], across_r, state[11])
+    for k in (3, 4, 1, 2):  # ground l/r, wheel l/r
+        _set_f64(fn[SET_ANGLE], ptr[k], rolling)
+    vl, vr = cmd_l * rl, cmd_r * rr
+    _set_vect(fn[SET_VELOCITY], ground_l, vl * c, vl * s)
+    _set_vect(fn[SET_VELOCITY], ground_r, vr * c, vr * s)
+    _set_vect(fn[SET_VELOCITY], wheel_l, wl * rl * c, wl * rl * s)
+    _set_vect(fn[SET_VELOCITY], wheel_r, wr * rr * c, wr * rr * s)
+    return c, s
+
+
+def _drive_one_split(fn, ptr, geom, state, cmd_l, cmd_r, h, substeps):  # pragma: no cover
+    """``_drive_one`` for the split traction model: ``ptr`` adds the sideways traction l/r,
+    ``state`` has 14 entries (see ``_split_substep``)."""
+    robot = np.empty(11, dtype=np.uint64)
+    robot[0] = ptr[0]
+    robot[1:] = ptr[2:]
+    space = ptr[1]
+    x, y = _get_vect(fn[GET_POSITION], ptr[0])
+    for k in range(1, 5):
+        _set_vect(fn[SET_POSITION], robot[k], x, y)
+    limits = state[12] < math.inf
+    for _ in range(substeps):
+        c, s = _split_substep(fn, robot, geom, state, cmd_l, cmd_r, h, limits)
+        _set_f64(fn[SPACE_STEP], space, h)
+        vx, vy = _get_vect(fn[GET_VELOCITY], robot[1])
+        state[0] = (vx * c + vy * s) / geom[0]
+        vx, vy = _get_vect(fn[GET_VELOCITY], robot[2])
+        state[1] = (vx * c + vy * s) / geom[1]
+
+
 def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, offsets, poses):  # pragma: no cover
     """``BatchWorld.step``'s loop for N robots in one space: ``ptr`` (N, 9) each robot's handles
     (chassis, wheel l/r, ground l/r, traction l/r, motor l/r), ``geom`` (N, 7) as
@@ -291,7 +471,39 @@ def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, offsets, poses):
             state[i, 0] = (vx * c[i] + vy * s[i]) / geom[i, 0]
             vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 2])
             state[i, 1] = (vx * c[i] + vy * s[i]) / geom[i, 1]
+    _poses(fn, ptr, offsets, poses)
+
+
+def _drive_batch_split(  # pragma: no cover - compiled
+    fn, space, ptr, geom, state, cmd, h, substeps, offsets, poses
+):
+    """``_drive_batch`` for the split traction model: ``ptr`` (N, 11) adds each robot's
+    sideways traction l/r, ``state`` (N, 14) as ``_split_substep``'s."""
+    n = ptr.shape[0]
+    c = np.empty(n)
+    s = np.empty(n)
     for i in range(n):
+        x, y = _get_vect(fn[GET_POSITION], ptr[i, 0])
+        for k in range(1, 5):
+            _set_vect(fn[SET_POSITION], ptr[i, k], x, y)
+    for _ in range(substeps):
+        for i in range(n):
+            limits = state[i, 12] < math.inf
+            c[i], s[i] = _split_substep(
+                fn, ptr[i], geom[i], state[i], cmd[i, 0], cmd[i, 1], h, limits
+            )
+        _set_f64(fn[SPACE_STEP], space, h)
+        for i in range(n):
+            vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 1])
+            state[i, 0] = (vx * c[i] + vy * s[i]) / geom[i, 0]
+            vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 2])
+            state[i, 1] = (vx * c[i] + vy * s[i]) / geom[i, 1]
+    _poses(fn, ptr, offsets, poses)
+
+
+def _poses(fn, ptr, offsets, poses):  # pragma: no cover - compiled
+    """Each robot's [x, y, theta] in its room's frame, theta wrapped as ``wrap_angle``."""
+    for i in range(ptr.shape[0]):
         x, y = _get_vect(fn[GET_POSITION], ptr[i, 0])
         poses[i, 0], poses[i, 1] = x - offsets[i, 0], y - offsets[i, 1]
         a = np.fmod(_get_f64(fn[GET_ANGLE], ptr[i, 0]) + math.pi, 2 * math.pi)
@@ -301,5 +513,10 @@ def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, offsets, poses):
 
 
 if numba is not None:
+    _friction_limits = numba.njit(cache=True, inline="always")(friction_limits)
+    _poses = numba.njit(cache=True)(_poses)
+    _split_substep = numba.njit(cache=True, inline="always")(_split_substep)
     drive_one = numba.njit(cache=True)(_drive_one)
     drive_batch = numba.njit(cache=True)(_drive_batch)
+    drive_one_split = numba.njit(cache=True)(_drive_one_split)
+    drive_batch_split = numba.njit(cache=True)(_drive_batch_split)

@@ -29,6 +29,24 @@ Physics model (top-down, pymunk), everything solved together in Chipmunk's C sol
   those velocities. The wheels' rolling direction (the ground frame) is aimed at the heading
   half-way through the substep that the solved velocity moves the chassis in, so that the
   integration is time-centred (second order) rather than lagging.
+
+That is the ``"pivot"`` traction model (``SimConfig.traction_model``). Its wheel body sits in the
+chain chassis - traction - wheel - groove - ground, and Chipmunk's Gauss-Seidel solve shrinks an
+error along that chain by only ``1 / (1 + m_wheel / m_chassis)`` per iteration, so it needs 20
+iterations. The ``"split"`` model takes the light body out of the sideways chain:
+
+- each tyre's traction is two constraints on the chassis' contact point: **lengthwise** a groove
+  on the wheel body (turned to the rolling direction every substep), **sideways** a groove on the
+  kinematic ground frame, which has no sideways give at all;
+- the wheel keeps no sideways joint: every substep its velocity is turned to the new rolling
+  direction at the same speed (a turning wheel keeps its spin energy);
+- Coulomb's circle becomes the two constraints' force limits, chosen per substep from the slip
+  and the last forces so that the force stays on or inside it (``native.friction_limits``).
+
+The motor is the same in both. Chipmunk solves the split model in 10 iterations at the default
+wheels (``config.solver_iterations``: more for heavy wheels, whose lengthwise chain converges
+slowly), and both models pass the same fidelity tests. ``"split"`` is the default; protocols
+v0-v2 pin ``"pivot"``.
 """
 
 from __future__ import annotations
@@ -42,6 +60,7 @@ from diffdrive_env.config import GRAVITY, RobotConfig
 from diffdrive_env.sim import chipmunk as cp
 from diffdrive_env.sim import native
 from diffdrive_env.sim.fleet import FloorPatch, friction_at
+from diffdrive_env.sim.native import friction_limits
 
 ROBOT_COLLISION_TYPE = 1
 ROBOT_CATEGORY = 0b10
@@ -62,9 +81,12 @@ class Robot:
         cfg: RobotConfig,
         pose: tuple[float, float, float],
         floor: tuple[FloorPatch, ...] = (),
+        traction_model: str = "pivot",
     ):
         self.cfg = cfg
         self.floor = floor
+        self.traction_model = traction_model
+        self._split = traction_model == "split"
         self.wheel_radius = cfg.wheel_radius
         self.track_width = cfg.track_width
         self.max_wheel_speed = cfg.max_wheel_speed
@@ -77,11 +99,13 @@ class Robot:
         self.max_friction_force = cfg.friction * self.wheel_load
         self.wheels: list[pymunk.Body] = []
         self.grounds: list[pymunk.Body] = []
-        self.traction: list[pymunk.PivotJoint] = []
+        self.traction: list[pymunk.Constraint] = []  # per wheel: the pivot, or lengthwise
+        self.lateral: list[pymunk.GrooveJoint] = []  # split: per wheel, sideways
         self.motors: list[pymunk.GrooveJoint] = []
         self.constraints: list[pymunk.Constraint] = []  # in the order added (the solver's)
+        add_wheel = self._add_split_wheel if self._split else self._add_wheel
         for radius, side in ((self.radius_l, 1.0), (self.radius_r, -1.0)):
-            self._add_wheel(space, radius, side)
+            add_wheel(space, radius, side)
         space.step(0.0)  # lets pymunk validate the bodies once; later steps go straight to C
         self._space_ptr = cp.space_handle(space)
         self._chassis_ptr = cp.body_handle(self.chassis)
@@ -89,18 +113,20 @@ class Robot:
         self._ground_ptrs = tuple(cp.body_handle(g) for g in self.grounds)
         self._traction_ptrs = tuple(cp.constraint_handle(j) for j in self.traction)
         self._motor_ptrs = tuple(cp.constraint_handle(j) for j in self.motors)
+        self._lateral_ptrs = tuple(cp.constraint_handle(j) for j in self.lateral)
         # What drive() unpacks on every call, in one tuple: the handles and the actual geometry.
         # (The cffi handles also keep a copied Robot from reusing these C objects' addresses:
         # cffi refuses to copy them.)
         self._drive_args = (
             self._chassis_ptr, self._space_ptr, *self._wheel_ptrs, *self._ground_ptrs,
-            *self._traction_ptrs, *self._motor_ptrs,
+            *self._traction_ptrs, *self._motor_ptrs, *self._lateral_ptrs,
             self.radius_l, self.radius_r, self.actual_track / 2,
         )  # fmt: skip
         self._native = native.available()
         # The same handles as C addresses, for the compiled loops (chassis, space, wheels,
-        # grounds, traction, motors), or None where they do not run.
-        self.addresses = native.handles(self._drive_args[:10]) if self._native else None
+        # grounds, traction, motors, and split's sideways traction), or None where they do not
+        # run.
+        self.addresses = native.handles(self._drive_args[:-3]) if self._native else None
 
         m = cfg.mass
         r = (self.radius_l + self.radius_r) / 2
@@ -112,9 +138,12 @@ class Robot:
         # What the substeps carry over, in and out of drive(): actual wheel speeds [rad/s],
         # wheel angles [rad] (what the encoders count), the direction the wheels rolled in at
         # the last solve [rad], the chassis spin before it [rad/s], and the motors' force
-        # limits as Chipmunk holds them [N].
-        self._state = np.zeros(8)
+        # limits as Chipmunk holds them [N]; for the split model then the (lengthwise, sideways)
+        # friction limits of the last substep [N] per wheel (left, right), and each wheel's
+        # friction circle mu N [N] (update_traction sets it from the floor).
+        self._state = np.zeros(14)
         self._state[4] = pose[2]
+        self._state[12:14] = self.max_friction_force
         self._angles = self._state[None, 2:4]
         self._angles.flags.writeable = False
 
@@ -194,6 +223,29 @@ class Robot:
         self.traction.append(friction)
         self.motors.append(motor)
 
+    def _add_split_wheel(self, space: pymunk.Space, radius: float, side: float) -> None:
+        """``_add_wheel`` for the split traction model: the motor, then lengthwise and sideways
+        traction at the contact point (limits set per substep), in the solver's order."""
+        wheel = pymunk.Body(self.cfg.wheel_inertia / radius**2, math.inf)
+        ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        for body in (wheel, ground):
+            body.position = self.chassis.position
+            body.angle = self.chassis.angle
+        contact = (0.0, side * self.actual_track / 2)
+        motor = pymunk.GrooveJoint(ground, wheel, (0, -_GROOVE), (0, _GROOVE), (0, 0))
+        lengthwise = pymunk.GrooveJoint(wheel, self.chassis, (0, -_GROOVE), (0, _GROOVE), contact)
+        sideways = pymunk.GrooveJoint(ground, self.chassis, (-_GROOVE, 0), (_GROOVE, 0), contact)
+        for joint in (motor, lengthwise, sideways):
+            joint.max_bias = 0.0
+        motor.max_force = 0.0
+        space.add(wheel, ground, motor, lengthwise, sideways)
+        self.constraints += [motor, lengthwise, sideways]
+        self.wheels.append(wheel)
+        self.grounds.append(ground)
+        self.traction.append(lengthwise)
+        self.lateral.append(sideways)
+        self.motors.append(motor)
+
     def motor_loops(self, h: float) -> tuple[tuple[float, float], tuple[float, float]]:
         """(gain [N m s/rad], torque limit [N m]) of the (left, right) speed loops for physics
         steps of ``h`` seconds.
@@ -208,6 +260,14 @@ class Robot:
         tmax = self.cfg.motor_max_torque
         return (gain * (1 + g_l), tmax * (1 + g_l)), (gain * (1 + g_r), tmax * (1 + g_r))
 
+    def set_physics_step(self, h: float) -> None:
+        """Set the motors' speed loops (and the compiled loops' geometry) for steps of ``h``
+        seconds; ``drive`` does it when ``h`` changes."""
+        self._motors, self._step = self.motor_loops(h), h
+        (gain_l, tmax_l), (gain_r, tmax_r) = self._motors
+        rl, rr, half_track = self._drive_args[-3:]
+        self._geometry[:] = (rl, rr, half_track, gain_l, tmax_l, gain_r, tmax_r)
+
     def drive(self, cmd_l: float, cmd_r: float, h: float, substeps: int) -> None:
         """Run ``substeps`` physics steps of ``h`` seconds with wheel speed commands [rad/s].
 
@@ -220,17 +280,17 @@ class Robot:
         the same bits (a documented choice, see the README's Performance section).
         """
         if h != self._step:
-            self._motors, self._step = self.motor_loops(h), h
-            (gain_l, tmax_l), (gain_r, tmax_r) = self._motors
-            rl, rr, half_track = self._drive_args[10:]
-            self._geometry[:] = (rl, rr, half_track, gain_l, tmax_l, gain_r, tmax_r)
+            self.set_physics_step(h)
         if self.floor:
             self.update_traction()
         if self._native:
-            native.drive_one(
+            drive = native.drive_one_split if self._split else native.drive_one
+            drive(
                 native.functions(), self.addresses, self._geometry, self._state,
                 cmd_l, cmd_r, h, substeps,
             )  # fmt: skip
+        elif self._split:
+            self._drive_split_in_python(cmd_l, cmd_r, h, substeps)
         else:
             self._drive_in_python(cmd_l, cmd_r, h, substeps)
 
@@ -241,7 +301,7 @@ class Robot:
             traction_l, traction_r, motor_l, motor_r, rl, rr, half_track,
         ) = self._drive_args  # fmt: skip
         (gain_l, tmax_l), (gain_r, tmax_r) = self._motors
-        wl, wr, al, ar, rolling, last_spin, force_l, force_r = self._state.tolist()
+        wl, wr, al, ar, rolling, last_spin, force_l, force_r = self._state[:8].tolist()
         cos, sin = math.cos, math.sin
         get_angle, get_spin = cp.body_get_angle, cp.body_get_angular_velocity
         get_velocity, set_velocity = cp.body_get_velocity, cp.body_set_velocity
@@ -293,7 +353,96 @@ class Robot:
             wl = (vel.x * c + vel.y * s) / rl
             vel = get_velocity(wheel_r)
             wr = (vel.x * c + vel.y * s) / rr
-        self._state[:] = (wl, wr, al, ar, rolling, last_spin, force_l, force_r)
+        self._state[:8] = (wl, wr, al, ar, rolling, last_spin, force_l, force_r)
+
+    def _drive_split_in_python(self, cmd_l: float, cmd_r: float, h: float, substeps: int) -> None:
+        """``_drive_in_python`` for the split traction model (``native.drive_one_split``
+        compiles it)."""
+        space, wheel_l, wheel_r = self._drive_args[1:4]
+        rl, rr = self._drive_args[-3:-1]
+        get_velocity, space_step = cp.body_get_velocity, cp.space_step
+        state = self._state.tolist()
+        self.recentre()
+        for _ in range(substeps):
+            c, s = self.split_substep(state, cmd_l, cmd_r, h)
+            space_step(space, h)
+            vel = get_velocity(wheel_l)
+            state[0] = (vel.x * c + vel.y * s) / rl
+            vel = get_velocity(wheel_r)
+            state[1] = (vel.x * c + vel.y * s) / rr
+        self._state[:] = state
+
+    def recentre(self) -> None:
+        """Put the force-free bodies (wheels and ground frames) on the chassis (once a period,
+        so that their grooves never run out however long the wheels slip)."""
+        centre = cp.body_get_position(self._chassis_ptr)
+        for body in (*self._wheel_ptrs, *self._ground_ptrs):
+            cp.body_set_position(body, centre)
+
+    def split_substep(self, state: list, cmd_l: float, cmd_r: float, h: float) -> tuple:
+        """The split model's work before one substep (``native._split_substep`` compiles it):
+        advance the wheel angles, set the motors' and both tyres' force limits, aim the rolling
+        direction and turn the wheels' velocities to it. ``state``: ``self._state`` as a list,
+        changed in place. Returns the rolling direction's (cos, sin)."""
+        (
+            chassis, _, wheel_l, wheel_r, ground_l, ground_r, along_l, along_r,
+            motor_l, motor_r, across_l, across_r, rl, rr, half_track,
+        ) = self._drive_args  # fmt: skip
+        (gain_l, tmax_l), (gain_r, tmax_r) = self._motors
+        set_max_force, set_anchor = cp.constraint_set_max_force, cp.groove_joint_set_anchor_b
+        set_angle, set_velocity = cp.body_set_angle, cp.body_set_velocity
+        get_impulse, cos, sin = cp.constraint_get_impulse, math.cos, math.sin
+        wl, wr = state[0], state[1]
+        state[2] += wl * h
+        state[3] += wr * h
+        torque = abs(gain_l * (cmd_l - wl))
+        force = (tmax_l if torque > tmax_l else torque) / rl
+        if force != state[6]:
+            set_max_force(motor_l, force)
+            state[6] = force
+        torque = abs(gain_r * (cmd_r - wr))
+        force = (tmax_r if torque > tmax_r else torque) / rr
+        if force != state[7]:
+            set_max_force(motor_r, force)
+            state[7] = force
+        spin = cp.body_get_angular_velocity(chassis)
+        ahead = (spin - 0.5 * state[5]) * h
+        state[5] = spin
+        rolling = cp.body_get_angle(chassis) + spin * h + ahead
+        state[4] = rolling
+        c, s = cos(rolling), sin(rolling)
+        ca, sa = cos(ahead), sin(ahead)
+        ax, ay = -sa * half_track, ca * half_track  # the left contact; the right is -(ax, ay)
+        set_anchor(along_l, (ax, ay))
+        set_anchor(across_l, (ax, ay))
+        set_anchor(along_r, (-ax, -ay))
+        set_anchor(across_r, (-ax, -ay))
+        if state[12] < math.inf:  # friction=inf: rigid traction, no limits to set
+            # Each contact point's slip over its tyre as the solve will see it: the contacts
+            # lie across the rolling direction, so the spin moves them along it only.
+            v = cp.body_get_velocity(chassis)
+            along = v.x * c + v.y * s
+            across = v.y * c - v.x * s
+            state[8], state[9] = friction_limits(
+                state[12], along - spin * half_track - wl * rl, across,
+                get_impulse(along_l), get_impulse(across_l), state[8], state[9], state[6], h,
+            )  # fmt: skip
+            state[10], state[11] = friction_limits(
+                state[13], along + spin * half_track - wr * rr, across,
+                get_impulse(along_r), get_impulse(across_r), state[10], state[11], state[7], h,
+            )  # fmt: skip
+            set_max_force(along_l, state[8])
+            set_max_force(across_l, state[9])
+            set_max_force(along_r, state[10])
+            set_max_force(across_r, state[11])
+        for body in (ground_l, ground_r, wheel_l, wheel_r):
+            set_angle(body, rolling)
+        vl, vr = cmd_l * rl, cmd_r * rr
+        set_velocity(ground_l, (vl * c, vl * s))
+        set_velocity(ground_r, (vr * c, vr * s))
+        set_velocity(wheel_l, (wl * rl * c, wl * rl * s))
+        set_velocity(wheel_r, (wr * rr * c, wr * rr * s))
+        return c, s
 
     def update_traction(self, offset: tuple[float, float] = (0.0, 0.0)) -> None:
         """Each wheel's friction limit from the floor patch under its contact point (once a
@@ -302,13 +451,16 @@ class Robot:
         centre = cp.body_get_position(self._chassis_ptr)
         x, y = centre.x - offset[0], centre.y - offset[1]
         angle = cp.body_get_angle(self._chassis_ptr)
-        half_track = self._drive_args[12]
+        half_track = self._drive_args[-1]
         c, s = math.cos(angle), math.sin(angle)
-        for joint, side in zip(self._traction_ptrs, (1.0, -1.0)):
+        for k, (joint, side) in enumerate(zip(self._traction_ptrs, (1.0, -1.0))):
             mu = friction_at(
                 self.floor, self.cfg.friction, x - side * half_track * s, y + side * half_track * c
             )
-            cp.constraint_set_max_force(joint, mu * self.wheel_load)
+            if self._split:  # the substeps set both constraints' limits from it
+                self._state[12 + k] = mu * self.wheel_load
+            else:
+                cp.constraint_set_max_force(joint, mu * self.wheel_load)
 
     def friction_under_wheels(self) -> tuple[float, float]:
         """The friction coefficients under the (left, right) contact points now."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pymunk
 
-from diffdrive_env.config import EnvConfig
+from diffdrive_env.config import EnvConfig, solver_iterations
 from diffdrive_env.sim.chipmunk import release_at_end, unlink_handlers
 from diffdrive_env.sim.fleet import FloorPatch
 from diffdrive_env.sim.robot import ROBOT_COLLISION_TYPE, Robot
@@ -19,8 +19,9 @@ SENSOR_SETBACK = 0.02  # [m] range sensor behind the front bumper
 HASH_CELL = 2.0  # [m] cell of the spatial hash of a many-room space (see hash_buckets)
 
 
-def make_space(hash_buckets: int = 0) -> pymunk.Space:
-    """An empty space with the solver settings every world uses.
+def make_space(hash_buckets: int = 0, iterations: int = 20) -> pymunk.Space:
+    """An empty space with the solver settings every world uses, and ``iterations`` of
+    Chipmunk's solver (``config.solver_iterations``).
 
     ``hash_buckets > 0`` replaces Chipmunk's default broad phase (a tree) by a spatial hash with
     that many buckets, for a space that holds many rooms (``diffdrive_env.vector``). Where a
@@ -29,7 +30,7 @@ def make_space(hash_buckets: int = 0) -> pymunk.Space:
     rooms hold and whenever they are rebuilt, the tree does not.
     """
     space = pymunk.Space()
-    space.iterations = 20
+    space.iterations = iterations
     # pymunk's defaults are for pixels: 0.1 units of allowed overlap would be 10 cm here.
     space.collision_slop = 0.0005  # [m]
     if hash_buckets:
@@ -90,11 +91,11 @@ class World:
         self.cfg = cfg
         self.scene = scene
         self.floor = floor
-        self.space = make_space()
+        self.space = make_space(iterations=solver_iterations(cfg))
         self.walls = wall_boxes()
         add_static(self.space, [*self.walls, *scene.obstacles])
 
-        self.robot = Robot(self.space, cfg.robot, start_pose, floor)
+        self.robot = Robot(self.space, cfg.robot, start_pose, floor, cfg.sim.traction_model)
         self._check_start(start_pose)
         edges = arena_edges(ARENA_BOUNDS)
         if scene.obstacles:

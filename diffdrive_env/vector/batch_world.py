@@ -123,10 +123,22 @@ class BatchWorld:
         count: number of rooms.
         dt: control period [s].
         substeps: physics steps per control period.
+        traction_model: ``SimConfig.traction_model``, the same for every room.
+        iterations: of Chipmunk's solve (``config.solver_iterations``), the same for every room.
     """
 
-    def __init__(self, count: int, dt: float, substeps: int):
+    def __init__(
+        self,
+        count: int,
+        dt: float,
+        substeps: int,
+        traction_model: str = "pivot",
+        iterations: int = 20,
+    ):
         self.count = count
+        self.traction_model = traction_model
+        self.iterations = iterations
+        self._split = traction_model == "split"
         self.h = dt / substeps
         self.substeps = substeps
         self.offsets = room_offsets(count)
@@ -146,9 +158,11 @@ class BatchWorld:
         # One write buffer per field set, bound once to its own array (a read into a buffer bound
         # to a numpy array would realloc numpy's memory, so reads and writes never share one).
         self._writers: dict[pbatch.BodyFields, tuple[pbatch.Buffer, np.ndarray]] = {}
-        # What the substeps carry over, one row per robot (native.drive_batch's state): wheel
-        # speeds [rad/s] and angles [rad] (left, right), rolling angle and last spin.
-        self._state = np.zeros((count, 6))
+        # What the substeps carry over, one row per robot: its Robot's state (wheel speeds
+        # [rad/s] and angles [rad] (left, right), rolling angle, last spin, then the motor and
+        # friction limits the split traction model carries; native.drive_batch reads the first
+        # six).
+        self._state = np.zeros((count, 14))
         self.omega = self._state[:, 0:2]  # [rad/s] wheel speeds
         self.wheel_angle = self._state[:, 2:4]  # [rad] what the encoders count
         self._rolling = self._state[:, 4]
@@ -163,7 +177,7 @@ class BatchWorld:
 
     # -- building rooms ----------------------------------------------------------------------
     def _new_space(self) -> None:
-        self.space = make_space(hash_buckets(self.count))
+        self.space = make_space(hash_buckets(self.count), self.iterations)
         self.space.on_collision(
             ROBOT_COLLISION_TYPE,
             OBSTACLE_COLLISION_TYPE,
@@ -208,15 +222,14 @@ class BatchWorld:
             else:
                 shapes = add_static(self.space, list(scene.obstacles), (ox, oy))
             # The robot's floor patches stay in its room's frame: traction looks them up there.
-            robot = Robot(self.space, cfg.robot, (start[0] + ox, start[1] + oy, start[2]), floor)
+            pose = (start[0] + ox, start[1] + oy, start[2])
+            robot = Robot(self.space, cfg.robot, pose, floor, self.traction_model)
+            robot.set_physics_step(self.h)
             self._slot_of_shape[robot.shape] = slot
             edges = arena_edges_with(scene)
             self.rooms[slot] = Room(cfg, scene, floor, robot, shapes, edges)
             self.contacts[slot] = 0
-            self.omega[slot] = 0.0
-            self.wheel_angle[slot] = 0.0
-            self._rolling[slot] = start[2]
-            self._last_spin[slot] = 0.0
+            self._state[slot] = robot._state  # at rest, rolling along the start heading
             self._radius[slot] = (robot.radius_l, robot.radius_r)
             self._half_track[slot] = robot.actual_track / 2
             (gl, tl), (gr, tr) = robot.motor_loops(self.h)
@@ -280,7 +293,7 @@ class BatchWorld:
         self._native = None
         if native.available() and all(r.addresses is not None for r in robots):
             self._space_address = cp.handle_address(cp.space_handle(self.space))
-            pointers = np.stack([r.addresses[[0, *range(2, 10)]] for r in robots])
+            pointers = np.stack([r.addresses[[0, *range(2, len(r.addresses))]] for r in robots])
             geometry = np.column_stack(
                 [self._radius, self._half_track, self._gain[:, 0], self._tmax[:, 0]]
                 + [self._gain[:, 1], self._tmax[:, 1]]
@@ -330,17 +343,54 @@ class BatchWorld:
             raise ValueError(f"cmd must have shape ({self.count}, 2), got {np.shape(cmd)}")
         self._touched[:] = self.contacts > 0
         if self._native is None:
-            self._step_in_numpy(cmd)
+            if self._split:
+                self._step_split_in_python(np.asarray(cmd, dtype=np.float64))
+            else:
+                self._step_in_numpy(cmd)
         else:
-            for slot in self._patch_slots:
-                self.rooms[slot].robot.update_traction(tuple(self.offsets[slot]))
+            self._update_traction()
             pointers, geometry = self._native
-            native.drive_batch(
+            drive = native.drive_batch_split if self._split else native.drive_batch
+            drive(
                 native.functions(), self._space_address, pointers, geometry, self._state,
                 np.ascontiguousarray(cmd, dtype=np.float64), self.h, self.substeps,
                 self.offsets, self._last_poses,
             )  # fmt: skip
         return self._touched | (self.contacts > 0)
+
+    def _update_traction(self) -> None:
+        """The friction limits of the robots on floor patches, from the patches under them."""
+        for slot in self._patch_slots:
+            robot = self.rooms[slot].robot
+            robot.update_traction(tuple(self.offsets[slot]))
+            if self._split:  # the split model's substeps read them from the state
+                self._state[slot, 12:14] = robot._state[12:14]
+
+    def _step_split_in_python(self, cmd: np.ndarray) -> None:
+        """``step``'s substeps for the split traction model without the compiled loop: each
+        robot's ``Robot.split_substep`` (the single robot's arithmetic), one solve for all."""
+        h = self.h
+        robots = [room.robot for room in self.rooms]
+        self._update_traction()
+        states = self._state.tolist()
+        cmds = cmd.tolist()
+        get_velocity, space_ptr = cp.body_get_velocity, cp.space_handle(self.space)
+        for robot in robots:
+            robot.recentre()
+        for _ in range(self.substeps):
+            rolls = [
+                robot.split_substep(state, cl, cr, h)
+                for robot, state, (cl, cr) in zip(robots, states, cmds)
+            ]
+            cp.space_step(space_ptr, h)
+            for robot, state, (c, s) in zip(robots, states, rolls):
+                wheel_l, wheel_r = robot._wheel_ptrs
+                vel = get_velocity(wheel_l)
+                state[0] = (vel.x * c + vel.y * s) / robot.radius_l
+                vel = get_velocity(wheel_r)
+                state[1] = (vel.x * c + vel.y * s) / robot.radius_r
+        self._state[:] = states
+        self._last_poses = self.poses()
 
     def _step_in_numpy(self, cmd: np.ndarray) -> None:
         """``step``'s substeps in numpy over all robots, with bulk reads and writes through
@@ -368,8 +418,7 @@ class BatchWorld:
         rec[wri, 1:3] = centre
         rec[gli, 1:3] = centre
         rec[gri, 1:3] = centre
-        for slot in self._patch_slots:
-            self.rooms[slot].robot.update_traction(tuple(self.offsets[slot]))
+        self._update_traction()
         vl, vr = cmd_l * rl, cmd_r * rr
         rolling = self._rolling
         for k in range(self.substeps):

@@ -12,7 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from deduction.checks import integer
-from diffdrive_env.config import EnvConfig, make_config
+from diffdrive_env.config import EnvConfig, make_config, solver_iterations
 from diffdrive_env.envs.checks import InputTypeError, check_actions
 from diffdrive_env.envs.core import (
     CommandDelay,
@@ -148,7 +148,9 @@ class DiffDriveVectorEnv(VectorEnv):
         N = self.num_envs
         self._dt = cfg.sim.dt
         self._max_speed = cfg.robot.max_wheel_speed
-        self._world = BatchWorld(N, cfg.sim.dt, cfg.sim.substeps)
+        self._world = BatchWorld(
+            N, cfg.sim.dt, cfg.sim.substeps, cfg.sim.traction_model, solver_iterations(cfg)
+        )
         angles = fan_angles(cfg.sensor)
         self._rays = (np.cos(angles), np.sin(angles))
         self._table = EdgeTable(N, 4)

@@ -59,8 +59,15 @@ def test_each_episode_is_the_single_envs_from_its_seed_and_every_run_repeats_the
                 obs, reward, terminated, truncated, info = env.step(actor.predict(obs)[0])
                 total, steps, done = total + reward, steps + 1, terminated or truncated
             expected.append((total, steps, info.get("goals_hit")))
-    # sums of the same rewards, one in numpy (E,) rows and one in Python floats: equal to 1e-9
-    np.testing.assert_allclose(result.returns, [e[0] for e in expected], rtol=0, atol=1e-9)
+    # A group of one is gym.make bit for bit: sums of the same rewards, one in numpy (E,) rows
+    # and one in Python floats, equal to 1e-9. In a group of more, each episode is the same
+    # physics in a shifted room with a spatial hash ordering its contacts
+    # (docs/environments/batched.md), which drifts apart in contact: the same return to 0.1 %
+    # (another seed's episode differs by far more).
+    exact = [g.episodes == 1 for g in groups for _ in range(g.episodes)]
+    want = np.array([e[0] for e in expected])
+    np.testing.assert_allclose(result.returns[exact], want[exact], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.returns, want, rtol=1e-3)
     assert result.lengths.tolist() == [e[1] for e in expected]
     if env_id == "DiffDriveNav-v0":
         assert result.goals.tolist() == [e[2] for e in expected]

@@ -229,8 +229,11 @@ def test_vec_env_normalize(env_id, tmp_path):
     seen = np.concatenate(raw).astype(np.float64)
     # RunningMeanStd starts from one pseudo-count at mean 0 (epsilon=1e-4)
     expected = seen.sum(axis=0) / (len(seen) + 1e-4)
-    # to the rounding of RunningMeanStd's batch-by-batch (Chan) update, 41 batches
-    np.testing.assert_allclose(norm.obs_rms.mean, expected, rtol=1e-7, atol=0)
+    # to the rounding of RunningMeanStd's batch-by-batch (Chan) update, 41 batches of float32
+    # observations: float32's precision of the magnitudes summed (a column of both signs can
+    # average near 0, where a tolerance relative to the mean alone fails on rounding)
+    scale = np.abs(seen).max(axis=0)
+    assert np.all(np.abs(norm.obs_rms.mean - expected) <= 1e-7 * (scale + np.abs(expected)))
     norm.save(tmp_path / "vec_normalize.pkl")
     loaded = VecNormalize.load(tmp_path / "vec_normalize.pkl", venv=_venv(env_id))
     np.testing.assert_array_equal(loaded.obs_rms.mean, norm.obs_rms.mean)

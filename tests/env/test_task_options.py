@@ -51,6 +51,7 @@ CHANGED = {
     "num_bins": 10,
     "dt": 0.04,
     "substeps": 6,
+    "traction_model": "pivot",
     "progress_weight": 3.0,
     "collision_penalty": 4.0,
     "spin_penalty": 0.7,

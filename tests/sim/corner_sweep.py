@@ -2,7 +2,8 @@
 README's physics claims rest on: top speed in free space, overlap with a wall or an obstacle
 driven into at full speed, kinetic energy against the motors' work.
 
-A *corner* sets each swept parameter to an end of its accepted range (``diffdrive_env.config``);
+A *corner* sets each swept parameter to an end of its accepted range (``diffdrive_env.config``),
+and the traction model to one of the models;
 the ends of a parameter that another one bounds (the torque by the stall force, the track width
 by the chassis width, the top wheel speed by the travel per physics step) are taken at the other
 parameters' values, so that every corner is a configuration ``make`` accepts.
@@ -33,6 +34,7 @@ from diffdrive_env.config import (
     MOTOR_TORQUE_RANGE,
     SUBSTEPS_RANGE,
     TRACK_WIDTH_RANGE,
+    TRACTION_MODELS,
     WHEEL_MASS_RATIO_RANGE,
     WHEEL_RADIUS_RANGE,
     RobotConfig,
@@ -44,8 +46,8 @@ from tests.sim.physics_probe import drive_substeps, overlap, translate_robot
 SPEED_LIMIT = 1.02  # [-] of the commanded top speed, chassis and wheel surface
 OVERLAP_LIMIT = 0.01  # [m]
 # Overlap bounds (tests/sim/test_corners.py): driven into a wall, as multiples of the travel per
-# physics step at top speed (measured worst: 1.12, the shortest chassis at 45 degrees);
-# spinning beside one, of its corners' travel (measured worst: 0.56, a 1 m wide chassis).
+# physics step at top speed (measured worst: 1.17, the shortest chassis at 45 degrees);
+# spinning beside one, of its corners' travel (measured worst: 0.58, a 1 m wide chassis).
 OVERLAP_PER_TRAVEL = 1.5
 SPIN_OVERLAP_PER_TRAVEL = 0.75
 
@@ -67,9 +69,12 @@ PARAMETERS = (
     "wheel_radius",
     "max_wheel_speed",
     "drive_load_fraction",
+    "traction_model",
 )
 ENDS = {name: ("low", "high") for name in PARAMETERS}
 ENDS["friction"] = ("low", "high", "inf")
+ENDS["traction_model"] = TRACTION_MODELS  # not a range: each model is a corner
+RANGES = PARAMETERS[:-1]  # the parameters with a range
 
 
 def _default(name: str) -> float:
@@ -155,6 +160,7 @@ def resolve(ends: dict[str, str | float]) -> dict[str, Any]:
         "wheel_inertia": ratio * v["mass"] * v["wheel_radius"] ** 2,
         "max_wheel_speed": speed,
         "substeps": substeps,
+        "traction_model": ends.get("traction_model", _SIM.traction_model),
     }
 
 
@@ -175,13 +181,14 @@ def random_corners(count: int, seed: int) -> list[dict[str, str]]:
 
 def random_configs(count: int, seed: int) -> list[dict[str, str | float]]:
     """``count`` configurations with every parameter drawn inside its range (log-uniform;
-    friction infinite one time in seven), seeded."""
+    friction infinite one time in seven) and a traction model, seeded."""
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(count):
-        ends: dict[str, str | float] = {p: round(float(rng.random()), 4) for p in PARAMETERS}
+        ends: dict[str, str | float] = {p: round(float(rng.random()), 4) for p in RANGES}
         if rng.random() < 1 / 7:
             ends["friction"] = "inf"
+        ends["traction_model"] = str(rng.choice(TRACTION_MODELS))
         out.append(ends)
     return out
 

@@ -211,9 +211,10 @@ def test_top_speed_and_spin_rate_are_the_published_ones(name):
     robot = env.unwrapped.robot
     ws = run["wheel_speeds"][-10:]  # a spin: the kinematics of the measured wheel speeds
     assert rate == pytest.approx((ws[:, 1] - ws[:, 0]) * robot.wheel_radius / robot.track_width)
-    # A spinning chassis holds its wheels about 1 % under the command (the default robot too)
+    # A spinning chassis holds its wheels at the command (to rounding) with the split traction
+    # model, and about 1 % under it with the pivot model (the default robot too)
     top_rate = 2 * spec["top_speed"] / robot.track_width
-    assert 0.98 * top_rate < rate.mean() <= top_rate
+    assert 0.98 * top_rate < rate.mean() <= top_rate * (1 + 1e-12)
     if spec["spin_rate"] is not None:  # the published maximum rotational velocity, to 4 %
         assert rate.mean() == pytest.approx(spec["spin_rate"], rel=0.04)
     chassis, wheel = cs.top_speed_ratios({"robot": name})  # the default preset, with slip

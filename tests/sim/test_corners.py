@@ -107,7 +107,7 @@ def test_impacts_stay_out_and_add_no_energy_at_every_corner_pair(pair):
 # chassis at 45 degrees, with all of the weight on the wheels or with the lightest wheels: its
 # far corner swings into the wall); the deepest at the travel limit (top speed, fastest motor).
 # Each with the band its worst overlap over the points of contact falls in, as multiples of its
-# travel per physics step (measured: 0.99, 1.09, 1.12 and 0.91; OVERLAP_PER_TRAVEL above all).
+# travel per physics step (measured: 0.99, 1.17, 1.07 and 0.91; OVERLAP_PER_TRAVEL above all).
 PHASE_CASES = {
     "default": ({}, 0.9),
     "short-loaded": ({"chassis_length": "low", "drive_load_fraction": "high"}, 1.0),
@@ -147,9 +147,8 @@ def _corner_travel(overrides) -> float:
 
 # Spinning in place at full command beside a wall, each with the band its worst overlap falls
 # in, as multiples of its corners' travel per physics step (the test's 6 x 6 set-downs find
-# 0.35, 0.56 (1.68 cm: a 1 m wide chassis at the corner limit) and 0.37; finer set-downs find
-# up to 0.52 for the default robot and 0.56 for the wide one; SPIN_OVERLAP_PER_TRAVEL above
-# all).
+# 0.35, 0.58 (1.73 cm: a 1 m wide chassis at the corner limit) and 0.47; SPIN_OVERLAP_PER_TRAVEL
+# above all).
 SPIN_CASES = {
     "default": ({}, 0.3),
     "wide": ({"chassis_width": "high", "friction": "high"}, 0.4),

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import diffdrive_env  # noqa: F401  (registers the ids)
+from diffdrive_env.config import TRACTION_MODELS
 from diffdrive_env.sim import native
 from tests.env.test_vector import assert_same, held_actions
 
@@ -56,12 +57,13 @@ def test_the_compiled_loops_run_here():
 
 
 @pytest.mark.skipif(not native.available(), reason="no compiled loops here")
+@pytest.mark.parametrize("model", TRACTION_MODELS)
 @pytest.mark.parametrize("overrides", CORNERS, ids=lambda o: ",".join(o) or "default")
-def test_the_single_env_steps_the_same_bits_compiled_and_in_python(overrides):
+def test_the_single_env_steps_the_same_bits_compiled_and_in_python(overrides, model):
     actions = held_actions(np.random.default_rng(3), 600, 1, hold=25)[:, 0]
 
     def make():
-        return gym.make("DiffDrive-v0", **overrides)
+        return gym.make("DiffDrive-v0", traction_model=model, **overrides)
 
     compiled = _rollout(make, actions, seed=11)
     with native.switched_off():
@@ -72,12 +74,14 @@ def test_the_single_env_steps_the_same_bits_compiled_and_in_python(overrides):
 
 
 @pytest.mark.skipif(not native.available(), reason="no compiled loops here")
+@pytest.mark.parametrize("model", TRACTION_MODELS)
 @pytest.mark.parametrize("env_id", ["DiffDrive-v0", "DiffDriveNav-v0"])
 @pytest.mark.parametrize("n", [1, 6])
-def test_the_batched_env_steps_the_same_bits_compiled_and_in_numpy(env_id, n):
+def test_the_batched_env_steps_the_same_bits_compiled_and_in_numpy(env_id, n, model):
     """Over autoresets too (episodes of 120 steps): rebuilt rooms get fresh C addresses."""
     actions = held_actions(np.random.default_rng(5), 500, n, hold=30)
     kwargs = {"preset": "realistic", "scene": "clutter"} if env_id == "DiffDrive-v0" else {}
+    kwargs["traction_model"] = model
 
     def make():
         return gym.make_vec(
