@@ -1,8 +1,8 @@
-"""Measure protocol v2's fixed references and the seed count its intervals need.
+"""Measure the fixed references of protocol v2 or v3 and the seed count their intervals need.
 
-    python -m benchmarks.v2_references --episodes 10 --workers 2 [--quick]
+    python -m benchmarks.v2_references --episodes 10 --workers 2 [--quick] [--protocol v3]
 
-Runs ``random``, ``scripted`` and ``ppo`` over the v2 dev split with ``--episodes`` per scene
+Runs ``random``, ``scripted`` and ``ppo`` over the dev split with ``--episodes`` per scene
 and prints, per table, the mean raw episode score of ``random`` and ``scripted`` (the
 normalisation's 0 and 100, which protocol.py fixes as constants for the version), then the
 episodes per scene that would make each shipped controller's overall IQM interval at most
@@ -22,7 +22,7 @@ import numpy as np
 
 from baselines.benchmark import runner, stats
 from baselines.benchmark.leaderboard_v2 import SCORERS, normalised_scores
-from baselines.benchmark.protocol import PROTOCOL_V2, PROTOCOL_V2_QUICK, episode_tasks
+from baselines.benchmark.protocol import PROTOCOLS, episode_tasks
 from baselines.benchmark.records import ProtocolV2
 from diffdrive_env.cli_types import positive_int
 
@@ -82,10 +82,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=positive_int, default=10, help="episodes per scene")
     parser.add_argument("--workers", type=positive_int, default=2, help="worker processes")
     parser.add_argument("--quick", action="store_true", help="the quick protocol's episodes")
+    parser.add_argument(
+        "--protocol", choices=("v2", "v3"), default="v2", help="the protocol (default: v2)"
+    )
     parser.add_argument("--target", type=float, default=5.0, help="interval half-width [points]")
     parser.add_argument("--out", type=Path, default=Path("v2-references.json"), help="raw scores")
     args = parser.parse_args(argv)
-    base = PROTOCOL_V2_QUICK if args.quick else PROTOCOL_V2
+    base = PROTOCOLS[args.protocol][1 if args.quick else 0]
     protocol = replace(base, episodes_per_scene=args.episodes)
     tasks = episode_tasks(list(CONTROLLERS), protocol)
     started = time.perf_counter()

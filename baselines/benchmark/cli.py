@@ -17,6 +17,7 @@ from baselines.benchmark.paper import PAPER_STEPS, paper_lines, run_paper
 from baselines.benchmark.protocol import (
     BUILTIN_PAIRS,
     DANI_PAIRS,
+    DEFAULT_PROTOCOL,
     PROTOCOLS,
     ROBOT_BUILTINS,
     SENSORS,
@@ -27,7 +28,7 @@ from baselines.benchmark.protocol import (
     with_sensor,
 )
 from baselines.benchmark.ray_backend import ClusterError, RayCluster, RayUnavailable
-from baselines.benchmark.records import Protocol
+from baselines.benchmark.records import SPLIT_VERSIONS, Protocol
 from baselines.benchmark.run import (
     DEFAULT_EPISODE_TIMEOUT,
     OutputFolderError,
@@ -49,9 +50,10 @@ from diffdrive_env.robots import ROBOT_NAMES
 
 DESCRIPTION = (
     "Rank controllers on motor-control quality, judged by trajectory deduction: each controller "
-    "runs the fixed protocol (v2, the default: the roam track on DiffDrive-v0 and the nav track "
+    "runs the fixed protocol (v3, the default: the roam track on DiffDrive-v0 and the nav track "
     "on DiffDriveNav-v0, each on default and realistic robots, scenes paper and clutter, on the "
-    "public dev split or the secret test split; v1 and v0 stay reproducible), every episode's "
+    "public dev split or the secret test split; v2, v1 and v0 stay reproducible), every "
+    "episode's "
     "controller in a fresh confined process of its own, and the leaderboard (leaderboard.md, "
     "leaderboard.json, a true-vs-deduced picture per controller) is written to --out."
 )
@@ -66,7 +68,7 @@ controllers:
   your trained policy:
     diffdrive-bench --controller "baselines.ppo:NumpyPolicy.load(path='runs/ppo/policy.npz')"
 
-splits (v2):
+splits (v2, v3):
   dev   public seeds 10,000,000 + k: development, tests, the README's figures
   test  seeds derived from a secret key that controllers cannot read: set
         DIFFDRIVE_BENCH_KEY=<hex> or DIFFDRIVE_BENCH_KEY_FILE=<path> (never an argument: every
@@ -146,10 +148,11 @@ def _protocol_options(parser: argparse.ArgumentParser) -> None:
         "--protocol",
         choices=list(PROTOCOLS),
         default=None,
-        help="v2: tracks roam and nav on default and realistic robots, scores normalised "
-        "(random 0, scripted 100) with 95%% intervals, the dev or test split; v1: the same "
-        "tracks as version 0.3 ranked them; v0: the roam track of version 0.1 (default: v2; "
-        "with --robot: v0)",
+        help="v3: tracks roam and nav on default and realistic robots, scores normalised "
+        "(random 0, scripted 100) with 95%% intervals, the dev or test split; v2: the same on "
+        "the pivot traction model (v3's physics is the split model); v1: the same tracks as "
+        "version 0.3 ranked them; v0: the roam track of version 0.1 (default: v3; with "
+        "--robot: v0)",
     )
     parser.add_argument(
         "--robot",
@@ -164,19 +167,19 @@ def _protocol_options(parser: argparse.ArgumentParser) -> None:
         "--split",
         choices=list(SPLITS),
         default=None,
-        help="v2 only: dev (public seeds) or test (secret seeds from a key, see below) "
+        help="v2 and v3: dev (public seeds) or test (secret seeds from a key, see below) "
         "(default: dev)",
     )
     parser.add_argument(
         "--track",
         choices=[*TRACKS, "all"],
         default="all",
-        help="run one track only (v1, v2; v0 has roam only) (default: all)",
+        help="run one track only (v1-v3; v0 has roam only) (default: all)",
     )
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="3 episodes per scene and shorter episodes (v2 with the builtins on two cores: 83 s "
+        help="3 episodes per scene and shorter episodes (v3 with the builtins on two cores: 83 s "
         "with one worker, 46 s with --workers 2)",
     )
 
@@ -235,7 +238,7 @@ def _run_options(parser: argparse.ArgumentParser) -> None:
         "--sensor",
         choices=SENSORS,
         default="fan",
-        help="v1, v2: the robot's range sensor; dani runs the tracks on DiffDrive-DaNI-v0 and "
+        help="v1 to v3: the robot's range sensor; dani runs the tracks on DiffDrive-DaNI-v0 and "
         "DiffDriveNav-DaNI-v0 (DaNI's swept ultrasonic ranger), builtins scripted and random "
         "(default: fan)",
     )
@@ -245,10 +248,10 @@ def _robot_and_protocol(args: argparse.Namespace, parser: argparse.ArgumentParse
     """The controller specs and the protocol, for the default robot or a catalogue one."""
     robot = args.robot != "dani"
     if args.protocol is None:
-        args.protocol = "v0" if robot else "v2"
+        args.protocol = "v0" if robot else DEFAULT_PROTOCOL
     elif robot and args.protocol != "v0":
         parser.error(
-            f"--robot {args.robot} runs protocol v0 (its roam table); v1 and v2 rank the default "
+            f"--robot {args.robot} runs protocol v0 (its roam table); v1 to v3 rank the default "
             "robot, against references measured on it"
         )
     if robot and args.sensor != "fan":
@@ -320,7 +323,7 @@ def bench_main(argv: list[str]) -> int:
     print(markdown(board))
     print(
         f"wrote {args.out}/leaderboard.md, leaderboard.json"
-        + (", leaderboard.html" if args.protocol == "v2" else "")
+        + (", leaderboard.html" if args.protocol in SPLIT_VERSIONS else "")
         + " and per-controller pictures "
         f"in {time.perf_counter() - start:.0f} s{startup}"
     )
@@ -338,12 +341,12 @@ def bench_main(argv: list[str]) -> int:
 def _split(args: argparse.Namespace, parser: argparse.ArgumentParser) -> SplitKey | None:
     """The v2 split and its key, read now, before any controller process exists, and removed
     from this process's environment so that no worker inherits it."""
-    if not args.protocol.startswith("v2"):
+    if args.protocol not in SPLIT_VERSIONS:
         if args.split is not None:
-            parser.error("--split is for protocol v2 (v0 and v1 have fixed public seeds)")
+            parser.error("--split is for protocols v2 and v3 (v0 and v1 have fixed public seeds)")
         given = [name for name in (KEY_ENV, KEY_FILE_ENV) if os.environ.pop(name, None)]
         if given:  # dropped all the same: no worker may inherit a key
-            parser.error(f"{given[0]} is for protocol v2's --split test (v0 and v1 have no key)")
+            parser.error(f"{given[0]} is for the --split test of v2 and v3 (v0 and v1 have no key)")
         return None
     split = read_split_key(args.split or "dev")
     if split.split == "test" and args.backend == "ray":

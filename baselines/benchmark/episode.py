@@ -15,7 +15,7 @@ import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
 from baselines.benchmark.controllers import load_controller
-from baselines.benchmark.records import EpisodeResult, EpisodeTask
+from baselines.benchmark.records import SPLIT_VERSIONS, EpisodeResult, EpisodeTask
 from baselines.metrics import (
     episode_metrics,
     episode_metrics_v2,
@@ -86,7 +86,7 @@ class Episode:
             raise TypeError(f"task must be an EpisodeTask, got {type(task).__name__}")
         self.task = task
         self.nav = task.nav
-        self.v2 = task.version == "v2"  # v0 and v1 are measured exactly as they were
+        self.v2 = task.version in SPLIT_VERSIONS  # v0 and v1 are measured exactly as they were
         kwargs = {"goal_frame": task.goal_frame} if self.nav else {}
         kwargs.update(task.env_options)  # what the protocol pins of a fleet robot
         if task.robot != "dani":  # a catalogue robot; the default one's calls stay as they were

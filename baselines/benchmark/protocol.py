@@ -10,16 +10,19 @@ and v1 hand it the episode seed, as they always did, so that their results stay 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Any
 
 from baselines.benchmark.records import (
+    SPLIT_VERSIONS,
+    TRACTION_MODELS,
     Deduction,
     EpisodeTask,
     Protocol,
     ProtocolV0,
     ProtocolV1,
     ProtocolV2,
+    ProtocolV3,
     Track,
 )
 from baselines.benchmark.splits import EVAL_SEED_BASE, SplitKey
@@ -92,11 +95,46 @@ PROTOCOL_V2_QUICK = replace(
         ("nav/realistic", -14.279, 56.462),
     ),
 )
+
+
+def _fields(protocol: ProtocolV2) -> dict[str, Any]:
+    """A v2 protocol's fields but its references (what v3 copies)."""
+    return {f.name: getattr(protocol, f.name) for f in fields(protocol) if f.name != "references"}
+
+
+# v3's normalisation, as v2's: python -m benchmarks.v2_references --protocol v3 --episodes 20
+V3_REFERENCES = (
+    ("roam/default", -73.69, 5.451),
+    ("roam/realistic", -66.716, 11.418),
+    ("nav/default", -59.624, 85.68),
+    ("nav/realistic", -45.002, 48.327),
+)
+# python -m benchmarks.v2_references --protocol v3 --quick --episodes 3
+V3_QUICK_REFERENCES = (
+    ("roam/default", -52.317, -9.056),
+    ("roam/realistic", -37.543, 7.327),
+    ("nav/default", -42.235, 71.495),
+    ("nav/realistic", -14.232, 53.203),
+)
+
+
+# v3: v2's episodes on the split traction model (records.TRACTION_MODELS), with its own
+# references.
+PROTOCOL_V3 = ProtocolV3(
+    **{**_fields(PROTOCOL_V2), "name": "v3"},
+    references=V3_REFERENCES,
+)
+PROTOCOL_V3_QUICK = ProtocolV3(
+    **{**_fields(PROTOCOL_V2_QUICK), "name": "v3-quick"},
+    references=V3_QUICK_REFERENCES,
+)
 PROTOCOLS: dict[str, tuple[Protocol, Protocol]] = {
     "v0": (PROTOCOL_V0, PROTOCOL_V0_QUICK),
     "v1": (PROTOCOL_V1, PROTOCOL_V1_QUICK),
     "v2": (PROTOCOL_V2, PROTOCOL_V2_QUICK),
+    "v3": (PROTOCOL_V3, PROTOCOL_V3_QUICK),
 }
+DEFAULT_PROTOCOL = "v3"
 TRACKS = ("roam", "nav")
 
 # Protocol v1 runs a controller on both tracks: each builtin is a pair of specs (roam, nav); a
@@ -170,7 +208,7 @@ def builtin_pair(name: str, protocol: Protocol) -> tuple[str, str]:
     """The (roam, nav) specs a controller name runs in a protocol with tracks."""
     if is_dani(protocol):
         return DANI_PAIRS.get(name, (name, name))
-    pairs = BUILTIN_PAIRS_V2 if protocol.version == "v2" else BUILTIN_PAIRS
+    pairs = BUILTIN_PAIRS_V2 if protocol.version in SPLIT_VERSIONS else BUILTIN_PAIRS
     return pairs.get(name, (name, name))
 
 
@@ -216,11 +254,12 @@ def _v2_text(p: ProtocolV2, split: SplitKey) -> str:
         seeds = f"dev split: public seeds {EVAL_SEED_BASE}..{EVAL_SEED_BASE + n - 1}"
     else:
         seeds = f"test split: secret seeds from the key with SHA-256 {split.commitment[:16]}..."
+    physics = "" if p.version == "v2" else f", {TRACTION_MODELS[p.version]} traction"
     return (
         f"DiffDrive benchmark protocol {p.name}: track{'s' * (len(tracks) > 1)} "
         f"{' and '.join(tracks)}, robots {' and '.join(p.robots)}, scenes "
         f"{', '.join(p.scenes)}, {n} episodes per scene ({seeds}), "
-        f"{_deduction_text(p.deduction)}"
+        f"{_deduction_text(p.deduction)}{physics}"
     )
 
 

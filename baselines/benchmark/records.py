@@ -19,11 +19,16 @@ from typing import Any, ClassVar, Literal
 
 from diffdrive_env.config import PRESETS
 
-VERSIONS = ("v0", "v1", "v2")
+VERSIONS = ("v0", "v1", "v2", "v3")
 # The fleet's draws that came after protocols v0-v2 (``EpisodeTask.env_options``): no command
 # latency (``command_delay_range=(0, 0)`` draws nothing, so every other draw is unchanged).
 PINNED_FLEET_OPTIONS = (("command_delay_range", (0, 0)),)
-Version = Literal["v0", "v1", "v2"]
+# The versions with dev and test splits, controller seeds of their own and normalised scores.
+SPLIT_VERSIONS = ("v2", "v3")
+# The physics each version was published with (``SimConfig.traction_model``): v0-v2 keep the
+# pivot traction model they were measured on, v3 is v2's episodes on the split model.
+TRACTION_MODELS = {"v0": "pivot", "v1": "pivot", "v2": "pivot", "v3": "split"}
+Version = Literal["v0", "v1", "v2", "v3"]
 
 
 def version_of(name: str) -> Version:
@@ -301,14 +306,18 @@ class ProtocolV2(_Tracked):
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ProtocolV2:
         keys = {"version", "tracks", "robots", "scenes", "episodes_per_scene", "deduction"}
-        _checked_keys("protocol v2", data, keys | {"representative_episode", "references"})
+        _checked_keys(
+            f"protocol {cls.version}", data, keys | {"representative_episode", "references"}
+        )
         rep = data["representative_episode"]
-        _checked_keys("protocol v2 representative_episode", rep, {"scene", "episode"})
+        _checked_keys(f"protocol {cls.version} representative_episode", rep, {"scene", "episode"})
         refs = data["references"]
         if not isinstance(refs, dict):
-            raise ValueError("protocol v2 references must be a JSON object")
+            raise ValueError(f"protocol {cls.version} references must be a JSON object")
         for table, ref in refs.items():
-            _checked_keys(f"protocol v2 references {table!r}", ref, {"random", "scripted"})
+            _checked_keys(
+                f"protocol {cls.version} references {table!r}", ref, {"random", "scripted"}
+            )
         return cls(
             data["version"],
             _tracks_from_json(data["tracks"]),
@@ -322,8 +331,21 @@ class ProtocolV2(_Tracked):
         )
 
 
+@dataclass(frozen=True)
+class ProtocolV3(ProtocolV2):
+    """Protocol v3: v2's tracks, robots, splits and scoring on the split traction model
+    (``TRACTION_MODELS``), with references of its own."""
+
+    version: ClassVar[Version] = "v3"
+
+
 Protocol = ProtocolV0 | ProtocolV1 | ProtocolV2
-PROTOCOL_CLASSES: dict[str, type] = {"v0": ProtocolV0, "v1": ProtocolV1, "v2": ProtocolV2}
+PROTOCOL_CLASSES: dict[str, type] = {
+    "v0": ProtocolV0,
+    "v1": ProtocolV1,
+    "v2": ProtocolV2,
+    "v3": ProtocolV3,
+}
 
 
 def protocol_from_json(data: dict[str, Any]) -> Protocol:
@@ -382,8 +404,10 @@ class EpisodeTask:
             raise ValueError(f"a v0 task has no track (v1 and v2 do), got {self.track!r}")
         if self.version != "v0" and self.track is None:
             raise ValueError(f"a {self.version} task needs its track (roam or nav)")
-        if (self.split is None) != (self.version != "v2"):
-            raise ValueError(f"split is v2's (dev or test), got {self.split!r} in {self.version}")
+        if (self.split is None) != (self.version not in SPLIT_VERSIONS):
+            raise ValueError(
+                f"split is v2's and v3's (dev or test), got {self.split!r} in {self.version}"
+            )
 
     @property
     def nav(self) -> bool:
@@ -396,11 +420,14 @@ class EpisodeTask:
 
     @property
     def env_options(self) -> dict[str, Any]:
-        """The env options every protocol fixes beyond the id, scene, preset and robot: a fleet
-        robot's draws added to the realistic preset after the protocols were published are
-        pinned off (``PINNED_FLEET_OPTIONS``), so that each episode is the one its tables were
-        made with."""
-        return dict(PINNED_FLEET_OPTIONS) if PRESETS.get(self.preset, {}).get("fleet") else {}
+        """The env options every protocol fixes beyond the id, scene, preset and robot: its
+        physics (``TRACTION_MODELS``), and a fleet robot's draws added to the realistic preset
+        after the protocols were published pinned off (``PINNED_FLEET_OPTIONS``), so that each
+        episode is the one its tables were made with."""
+        options: dict[str, Any] = {"traction_model": TRACTION_MODELS[self.version]}
+        if PRESETS.get(self.preset, {}).get("fleet"):
+            options.update(PINNED_FLEET_OPTIONS)
+        return options
 
     def to_json(self) -> dict[str, Any]:
         out = {f.name: getattr(self, f.name) for f in fields(self)}

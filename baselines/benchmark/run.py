@@ -16,6 +16,7 @@ from baselines.benchmark import confine, runner
 from baselines.benchmark.controllers import ControllerSpecError, folder_name
 from baselines.benchmark.protocol import episode_tasks, protocol_text, protocol_tracks, task_specs
 from baselines.benchmark.records import (
+    SPLIT_VERSIONS,
     EpisodeResult,
     EpisodeTask,
     Protocol,
@@ -407,7 +408,7 @@ def markdown(board: dict[str, Any]) -> str:
     """The leaderboard's Markdown for a record of any protocol version (its protocol's
     ``"version"`` says which)."""
     version = version_of(board["protocol"]["version"])
-    if version == "v2":
+    if version in SPLIT_VERSIONS:
         from baselines.benchmark.leaderboard_v2 import render_markdown_v2
 
         return render_markdown_v2(board)

@@ -324,9 +324,9 @@ def _assert_board_is_published(protocol: str, out: Path, published: str) -> None
 @pytest.mark.slow
 def test_full_benchmark_and_paper_replication_reproduce_the_readme(tmp_path, capsys):
     published = _published_text()
-    _assert_board_is_published("v2", tmp_path / "v2", published)
-    v2 = (tmp_path / "v2" / "leaderboard.md").read_text()
-    assert "| systematic [%] | slip [%] | contact [%] | charged drift [%] |" in v2
+    _assert_board_is_published("v3", tmp_path / "v3", published)
+    v3 = (tmp_path / "v3" / "leaderboard.md").read_text()
+    assert "| systematic [%] | slip [%] | contact [%] | charged drift [%] |" in v3
     capsys.readouterr()
     main(["paper", "--out", str(tmp_path / "paper"), "--no-progress"])
     printed = capsys.readouterr().out.splitlines()
@@ -339,7 +339,7 @@ def test_full_benchmark_and_paper_replication_reproduce_the_readme(tmp_path, cap
 
 @pytest.mark.slow
 @pytest.mark.archive
-@pytest.mark.parametrize("protocol", ["v1", "v0"])
+@pytest.mark.parametrize("protocol", ["v2", "v1", "v0"])
 def test_earlier_protocols_reproduce_their_published_tables(tmp_path, protocol):
     _assert_board_is_published(protocol, tmp_path / protocol, _published_text())
 

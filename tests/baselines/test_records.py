@@ -14,6 +14,7 @@ from baselines.benchmark.records import (
     ProtocolV0,
     ProtocolV1,
     ProtocolV2,
+    ProtocolV3,
     protocol_from_json,
     version_of,
 )
@@ -73,13 +74,16 @@ def test_a_v0_record_is_recognised_by_its_version_field_not_by_its_keys():
         protocol_from_json({**v1, "version": "v0-custom"})
     assert isinstance(protocol_from_json(v1), ProtocolV1)
     assert isinstance(protocol_from_json(PROTOCOLS["v2"][1].to_json()), ProtocolV2)
+    v3 = protocol_from_json(PROTOCOLS["v3"][0].to_json())  # v2's fields, its own version
+    assert isinstance(v3, ProtocolV3) and v3 == PROTOCOLS["v3"][0]
+    assert v3.references != PROTOCOLS["v2"][0].references
     # tasks carry the version too: a v0 task has no track, v1 and v2 tasks have one
     (v0_task, *_) = episode_tasks(["scripted"], PROTOCOLS["v0"][1])
     assert v0_task.version == "v0" and v0_task.track is None
     assert v0_task.to_json()["version"] == "v0" and "track" not in v0_task.to_json()
 
 
-@pytest.mark.parametrize("version", ["v3", "tiny", "", "V2", "v2x", 2])
+@pytest.mark.parametrize("version", ["v4", "tiny", "", "V2", "v2x", 2])
 def test_an_unknown_version_is_refused_naming_it(version):
     data = {**PROTOCOLS["v2"][0].to_json(), "version": version}
     with pytest.raises(ValueError, match="protocol version .* expected v0, v1, v2|must be a str"):

@@ -7,15 +7,15 @@ from dataclasses import replace
 import pytest
 
 from baselines.benchmark import run_benchmark
-from baselines.benchmark.protocol import PROTOCOL_V2_QUICK
+from baselines.benchmark.protocol import PROTOCOL_V3_QUICK
 from baselines.benchmark.splits import SplitKey
 
 STEPS = 300
 NAV_ONLY = replace(
-    PROTOCOL_V2_QUICK,
-    name="v2-test",
+    PROTOCOL_V3_QUICK,
+    name="v3-test",
     tracks=(
-        replace(PROTOCOL_V2_QUICK.track("nav"), episode_steps=STEPS, goal_frames=("odometry",)),
+        replace(PROTOCOL_V3_QUICK.track("nav"), episode_steps=STEPS, goal_frames=("odometry",)),
     ),
     robots=("realistic",),
     scenes=("paper",),

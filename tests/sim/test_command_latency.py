@@ -11,7 +11,7 @@ import pytest
 
 import diffdrive_env  # noqa: F401  (registers the ids)
 from baselines.benchmark.episode import Episode
-from baselines.benchmark.protocol import PROTOCOL_V2, episode_tasks
+from baselines.benchmark.protocol import PROTOCOL_V2, PROTOCOL_V3, episode_tasks
 from diffdrive_env.config import MAX_COMMAND_DELAY, make_config
 from diffdrive_env.envs.core import CommandDelay
 from diffdrive_env.sim import fleet
@@ -242,7 +242,7 @@ def test_protocol_episodes_draw_no_delay_and_stay_as_published():
     picked[(nav.track, nav.seed)] = nav
     assert set(picked) == set(V2_REALISTIC_GOLDEN)
     for key, task in picked.items():
-        assert task.env_options == {"command_delay_range": (0, 0)}
+        assert task.env_options == {"command_delay_range": (0, 0), "traction_model": "pivot"}
         episode = Episode(task)
         digest = _episode_digest(episode)
         cfg = episode.env.unwrapped.episode_config
@@ -258,7 +258,10 @@ def test_protocol_episodes_draw_no_delay_and_stay_as_published():
         assert episode.env.unwrapped.episode_config.robot.command_delay == 0
         episode.env.close()
     default = [t for t in episode_tasks(["scripted"], PROTOCOL_V2) if t.preset == "default"]
-    assert default[0].env_options == {}
+    assert default[0].env_options == {"traction_model": "pivot"}  # v2's physics, pinned too
+    v3 = [t for t in episode_tasks(["scripted"], PROTOCOL_V3) if t.preset == "realistic"]
+    assert v3[0].seed == tasks[0].seed  # v3 runs v2's episodes, on the split model
+    assert v3[0].env_options == {"command_delay_range": (0, 0), "traction_model": "split"}
 
 
 @pytest.mark.parametrize(
