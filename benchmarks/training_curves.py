@@ -9,7 +9,8 @@ evaluation (``evaluations`` in ``policy.json``: the mean return of its determini
 10 for roam and 40 for nav, the same episodes at every evaluation). The table score is computed
 here: every checkpoint of the run
 (``checkpoints/ppo_*_steps.zip``, and ``final_model.zip`` at the run's last step) is exported to
-numpy and run through the benchmark's protocol v2 episodes of the run's track (taken from the
+numpy and run through the benchmark's protocol v2 episodes (the pivot traction model, which the
+published runs trained on) of the run's track (taken from the
 record: roam or nav; nav in the odometry frame, as its table ranks) on one robot, each episode
 scored as the leaderboard scores it and normalised against the protocol's fixed references of
 that table (random = 0, scripted = 100), then averaged over the episodes as the table does. The

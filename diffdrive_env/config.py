@@ -483,13 +483,16 @@ def solver_iterations(cfg: EnvConfig) -> int:
     motors) converges to ``SPLIT_SOLVER_TOLERANCE``, and at least 10. A wall that stops the
     chassis must stop the wheels through the traction, and each iteration leaves
     ``2 rho / (1 + 2 rho)`` of the wheels' error, ``rho`` a wheel's mass at the tyre
-    (``wheel_inertia / wheel_radius**2``) over the chassis mass: 10 iterations at the default
-    0.2, 31 at the heaviest wheels accepted (1.0), where fewer let a hard impact gain energy.
+    (``wheel_inertia / r**2``, ``r`` the smaller actual radius of ``cfg``'s robot) over the
+    chassis mass: 10 iterations at the default 0.2, 31 at the heaviest wheels accepted (1.0),
+    where fewer let a hard impact gain energy. An env takes the count from its own config, not
+    from an episode's drawn robot (a fleet's radius errors), so that every episode of an env,
+    and every env of a batch, solves alike.
     """
     if cfg.sim.traction_model == "pivot":
         return 20
     robot = cfg.robot
-    rho = robot.wheel_inertia / robot.wheel_radius**2 / robot.mass
+    rho = robot.wheel_inertia / min(robot.actual_wheel_radii) ** 2 / robot.mass
     left_per_iteration = 2 * rho / (1 + 2 * rho)
     return max(10, math.ceil(math.log(SPLIT_SOLVER_TOLERANCE) / math.log(left_per_iteration)))
 

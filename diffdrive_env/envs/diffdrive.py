@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from diffdrive_env.config import EnvConfig, make_config
+from diffdrive_env.config import EnvConfig, make_config, solver_iterations
 from diffdrive_env.envs.checks import check_actions
 from diffdrive_env.envs.core import (
     CommandDelay,
@@ -243,7 +243,8 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
             self.config, self.scene_name, self.np_random, options.get("start_pose")
         )
         self.episode_config = cfg
-        self._world = World(cfg, scene, start, floor)
+        # the solver's iterations from the env's config, not the episode's drawn robot
+        self._world = World(cfg, scene, start, floor, solver_iterations(self.config))
         self._encoders = Encoders(cfg.encoder)
         self._command_delay = CommandDelay(1)  # a new, empty queue (a refused reset keeps the old)
         self._command_delay.reset(0, cfg.robot.command_delay)

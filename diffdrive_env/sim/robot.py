@@ -81,7 +81,7 @@ class Robot:
         cfg: RobotConfig,
         pose: tuple[float, float, float],
         floor: tuple[FloorPatch, ...] = (),
-        traction_model: str = "pivot",
+        traction_model: str = "split",
     ):
         self.cfg = cfg
         self.floor = floor

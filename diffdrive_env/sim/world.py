@@ -19,7 +19,7 @@ SENSOR_SETBACK = 0.02  # [m] range sensor behind the front bumper
 HASH_CELL = 2.0  # [m] cell of the spatial hash of a many-room space (see hash_buckets)
 
 
-def make_space(hash_buckets: int = 0, iterations: int = 20) -> pymunk.Space:
+def make_space(hash_buckets: int, iterations: int) -> pymunk.Space:
     """An empty space with the solver settings every world uses, and ``iterations`` of
     Chipmunk's solver (``config.solver_iterations``).
 
@@ -77,6 +77,9 @@ class ContactCounter:
 class World:
     """Arena walls, the scene's obstacles and the robot, stepped one control period at a time.
 
+    ``iterations``: of Chipmunk's solve, ``config.solver_iterations(cfg)`` unless given (an env
+    gives its own config's, which an episode's drawn robot does not change).
+
     Raises:
         ValueError: if the start pose puts the robot outside the arena or into an obstacle.
     """
@@ -87,11 +90,14 @@ class World:
         scene: Scene,
         start_pose: tuple[float, float, float],
         floor: tuple[FloorPatch, ...] = (),
+        iterations: int | None = None,
     ):
         self.cfg = cfg
         self.scene = scene
         self.floor = floor
-        self.space = make_space(iterations=solver_iterations(cfg))
+        if iterations is None:
+            iterations = solver_iterations(cfg)
+        self.space = make_space(0, iterations)
         self.walls = wall_boxes()
         add_static(self.space, [*self.walls, *scene.obstacles])
 

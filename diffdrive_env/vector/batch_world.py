@@ -3,10 +3,13 @@
 Room ``i`` sits at its own offset on a grid, far enough from the others that nothing of one
 room can touch another; robots never collide with robots (collision categories). All robots
 share one Chipmunk solve per substep, and the per-substep work of the single ``Robot.drive``
-(motor force limits, rolling directions, wheel speeds) is one compiled loop over all robots
-(``native.drive_batch``). Where that cannot run, the same is done as numpy over all robots,
-with body state read and written in bulk through ``pymunk.batch`` and the four constraint
-parameters a robot's motors and traction need per substep set one call at a time.
+(motor force limits, rolling directions, wheel speeds, and the split traction model's friction
+limits) is one compiled loop over all robots (``native.drive_batch_split``, or
+``native.drive_batch`` for the pivot model). Where that cannot run, the same is done without
+it: for the split model each robot's ``Robot.split_substep`` in turn (the single robot's Python
+loop); for the pivot model as numpy over all robots, with body state read and written in bulk
+through ``pymunk.batch`` and the four constraint parameters a robot's motors and traction need
+per substep set one call at a time.
 
 Bit for bit per room. The arithmetic is the single robot's, in the same order (numpy float64
 ``+ - * /``, ``minimum``, ``abs``, ``cos`` and ``sin`` give the same bits as Python's floats and
@@ -132,8 +135,8 @@ class BatchWorld:
         count: int,
         dt: float,
         substeps: int,
-        traction_model: str = "pivot",
-        iterations: int = 20,
+        traction_model: str,
+        iterations: int,
     ):
         self.count = count
         self.traction_model = traction_model
@@ -331,8 +334,9 @@ class BatchWorld:
         """One control period with wheel speed commands ``cmd`` (N, 2) [rad/s].
 
         Returns (N,) bool: whether each robot touched anything during the period. The same
-        substeps as ``Robot.drive``, for all robots at once: compiled
-        (``native.drive_batch``) where ``native.available()``, else in numpy (the same bits).
+        substeps as ``Robot.drive``, for all robots at once: compiled (``native.drive_batch_split``
+        or ``native.drive_batch``) where ``native.available()``, else in Python and numpy (the
+        same bits).
         """
         if not self._indexed:
             raise RuntimeError(

@@ -126,3 +126,21 @@ def test_solver_iterations_follow_the_wheels_weight():
         solver_iterations(make_config(wheel_inertia=f * heaviest)) for f in (0.1, 0.3, 0.5, 1.0)
     ]
     assert counts == sorted(counts) and counts[0] == 10
+    # smaller actual wheels are heavier at the tyre: more iterations (0.41 x the mass: 16)
+    assert solver_iterations(make_config(wheel_radius_error=(-0.3, -0.3))) == 16
+
+
+def test_an_episodes_drawn_robot_does_not_change_the_solver():
+    """A fleet draws each episode's wheel radii; the env's own config sets the iterations, so
+    that every episode of an env and every env of a batch solves alike. Wheels just under the
+    ratio where 10 iterations become 11: some drawn robots, slightly smaller-wheeled, would
+    need 11 on their own."""
+    rho = 0.2088  # 2 rho / (1 + 2 rho) = SPLIT_SOLVER_TOLERANCE ** (1 / 10) at about 0.20885
+    env = gym.make("DiffDrive-v0", preset="realistic", wheel_inertia=rho * 4.0 * 0.05**2)
+    used, own = set(), set()
+    for seed in range(12):
+        env.reset(seed=seed)
+        used.add(env.unwrapped.world.space.iterations)
+        own.add(solver_iterations(env.unwrapped.episode_config))
+    assert used == {solver_iterations(env.unwrapped.config)} == {10}
+    assert own == {10, 11}  # the draws straddle the boundary: the test can tell the two apart
