@@ -179,8 +179,8 @@ def _protocol_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="3 episodes per scene and shorter episodes (v3 with the builtins on two cores: 83 s "
-        "with one worker, 46 s with --workers 2)",
+        help="3 episodes per scene and shorter episodes (v3 with the builtins on two cores: "
+        "about 80 s with one worker, 44 s with --workers 2)",
     )
 
 
