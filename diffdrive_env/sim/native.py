@@ -434,10 +434,7 @@ def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, offsets, poses):
     n = ptr.shape[0]
     c = np.empty(n)
     s = np.empty(n)
-    for i in range(n):
-        x, y = _get_vect(fn[GET_POSITION], ptr[i, 0])
-        for k in range(1, 5):
-            _set_vect(fn[SET_POSITION], ptr[i, k], x, y)
+    _recentre(fn, ptr)
     for _ in range(substeps):
         for i in range(n):
             rl, rr, half_track = geom[i, 0], geom[i, 1], geom[i, 2]
@@ -466,11 +463,7 @@ def _drive_batch(fn, space, ptr, geom, state, cmd, h, substeps, offsets, poses):
             _set_vect(fn[SET_VELOCITY], ptr[i, 3], vl * c[i], vl * s[i])
             _set_vect(fn[SET_VELOCITY], ptr[i, 4], vr * c[i], vr * s[i])
         _set_f64(fn[SPACE_STEP], space, h)
-        for i in range(n):
-            vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 1])
-            state[i, 0] = (vx * c[i] + vy * s[i]) / geom[i, 0]
-            vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 2])
-            state[i, 1] = (vx * c[i] + vy * s[i]) / geom[i, 1]
+        _read_wheels(fn, ptr, geom, state, c, s)
     _poses(fn, ptr, offsets, poses)
 
 
@@ -482,10 +475,7 @@ def _drive_batch_split(  # pragma: no cover - compiled
     n = ptr.shape[0]
     c = np.empty(n)
     s = np.empty(n)
-    for i in range(n):
-        x, y = _get_vect(fn[GET_POSITION], ptr[i, 0])
-        for k in range(1, 5):
-            _set_vect(fn[SET_POSITION], ptr[i, k], x, y)
+    _recentre(fn, ptr)
     for _ in range(substeps):
         for i in range(n):
             limits = state[i, 12] < math.inf
@@ -493,12 +483,26 @@ def _drive_batch_split(  # pragma: no cover - compiled
                 fn, ptr[i], geom[i], state[i], cmd[i, 0], cmd[i, 1], h, limits
             )
         _set_f64(fn[SPACE_STEP], space, h)
-        for i in range(n):
-            vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 1])
-            state[i, 0] = (vx * c[i] + vy * s[i]) / geom[i, 0]
-            vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 2])
-            state[i, 1] = (vx * c[i] + vy * s[i]) / geom[i, 1]
+        _read_wheels(fn, ptr, geom, state, c, s)
     _poses(fn, ptr, offsets, poses)
+
+
+def _recentre(fn, ptr):  # pragma: no cover - compiled
+    """Each robot's wheels and ground frames (``ptr[i, 1:5]``) onto its chassis, once a period."""
+    for i in range(ptr.shape[0]):
+        x, y = _get_vect(fn[GET_POSITION], ptr[i, 0])
+        for k in range(1, 5):
+            _set_vect(fn[SET_POSITION], ptr[i, k], x, y)
+
+
+def _read_wheels(fn, ptr, geom, state, c, s):  # pragma: no cover - compiled
+    """Each robot's wheel speeds after a solve, from its wheels' velocities along the rolling
+    direction ``(c, s)`` it was solved with."""
+    for i in range(ptr.shape[0]):
+        vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 1])
+        state[i, 0] = (vx * c[i] + vy * s[i]) / geom[i, 0]
+        vx, vy = _get_vect(fn[GET_VELOCITY], ptr[i, 2])
+        state[i, 1] = (vx * c[i] + vy * s[i]) / geom[i, 1]
 
 
 def _poses(fn, ptr, offsets, poses):  # pragma: no cover - compiled
@@ -515,6 +519,8 @@ def _poses(fn, ptr, offsets, poses):  # pragma: no cover - compiled
 if numba is not None:
     _friction_limits = numba.njit(cache=True, inline="always")(friction_limits)
     _poses = numba.njit(cache=True)(_poses)
+    _recentre = numba.njit(cache=True)(_recentre)
+    _read_wheels = numba.njit(cache=True)(_read_wheels)
     _split_substep = numba.njit(cache=True, inline="always")(_split_substep)
     drive_one = numba.njit(cache=True)(_drive_one)
     drive_batch = numba.njit(cache=True)(_drive_batch)

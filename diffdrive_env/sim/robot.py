@@ -195,11 +195,7 @@ class Robot:
     def _add_wheel(self, space: pymunk.Space, radius: float, side: float) -> None:
         """One wheel (``side`` +1 left, -1 right): its body, its ground frame, and the rolling,
         motor and traction constraints, added to ``space`` in the solver's order."""
-        wheel = pymunk.Body(self.cfg.wheel_inertia / radius**2, math.inf)
-        ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        for body in (wheel, ground):
-            body.position = self.chassis.position
-            body.angle = self.chassis.angle
+        wheel, ground = self._wheel_bodies(radius)
         contact = (0.0, side * self.actual_track / 2)
         friction = pymunk.PivotJoint(wheel, self.chassis, (0, 0), contact)
         friction.max_bias = 0.0
@@ -216,21 +212,12 @@ class Robot:
         # traction joint last, so that a wheel and the chassis leave every solve coupled (no
         # slip the friction limit does not allow) even where a light wheel meets a heavy
         # chassis and the motor's push has not fully spread through them yet.
-        space.add(wheel, ground, rolls, motor, friction)
-        self.constraints += [rolls, motor, friction]
-        self.wheels.append(wheel)
-        self.grounds.append(ground)
-        self.traction.append(friction)
-        self.motors.append(motor)
+        self._keep(space, wheel, ground, [rolls, motor, friction], friction, motor)
 
     def _add_split_wheel(self, space: pymunk.Space, radius: float, side: float) -> None:
         """``_add_wheel`` for the split traction model: the motor, then lengthwise and sideways
         traction at the contact point (limits set per substep), in the solver's order."""
-        wheel = pymunk.Body(self.cfg.wheel_inertia / radius**2, math.inf)
-        ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        for body in (wheel, ground):
-            body.position = self.chassis.position
-            body.angle = self.chassis.angle
+        wheel, ground = self._wheel_bodies(radius)
         contact = (0.0, side * self.actual_track / 2)
         motor = pymunk.GrooveJoint(ground, wheel, (0, -_GROOVE), (0, _GROOVE), (0, 0))
         lengthwise = pymunk.GrooveJoint(wheel, self.chassis, (0, -_GROOVE), (0, _GROOVE), contact)
@@ -238,12 +225,27 @@ class Robot:
         for joint in (motor, lengthwise, sideways):
             joint.max_bias = 0.0
         motor.max_force = 0.0
-        space.add(wheel, ground, motor, lengthwise, sideways)
-        self.constraints += [motor, lengthwise, sideways]
+        self._keep(space, wheel, ground, [motor, lengthwise, sideways], lengthwise, motor)
+        self.lateral.append(sideways)
+
+    def _wheel_bodies(self, radius: float) -> tuple[pymunk.Body, pymunk.Body]:
+        """A wheel (its inertia at the tyre as mass) and its kinematic ground frame, both on
+        the chassis."""
+        wheel = pymunk.Body(self.cfg.wheel_inertia / radius**2, math.inf)
+        ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        for body in (wheel, ground):
+            body.position = self.chassis.position
+            body.angle = self.chassis.angle
+        return wheel, ground
+
+    def _keep(self, space, wheel, ground, constraints, traction, motor) -> None:
+        """Add a wheel's bodies and ``constraints`` to ``space`` in that (the solver's) order,
+        and remember them."""
+        space.add(wheel, ground, *constraints)
+        self.constraints += constraints
         self.wheels.append(wheel)
         self.grounds.append(ground)
-        self.traction.append(lengthwise)
-        self.lateral.append(sideways)
+        self.traction.append(traction)
         self.motors.append(motor)
 
     def motor_loops(self, h: float) -> tuple[tuple[float, float], tuple[float, float]]:
