@@ -75,6 +75,7 @@ class RLlibConfig:
     net_arch: tuple[int, ...] = (64, 64)
     activation: str = "tanh"
     extra: dict[str, Any] = field(default_factory=dict)  # more PPOConfig.training() keywords
+    traction_model: str = "split"  # the physics of every env (SimConfig.traction_model)
 
     def iterations(self, timesteps: int) -> int:
         """Training iterations (whole train batches) that cover ``timesteps``."""
@@ -260,6 +261,7 @@ def make_env(ctx: dict) -> gym.Env | gym.vector.VectorEnv:
                 scene=scene,
                 preset=ctx["presets"][0],
                 random_start=scene == "paper",
+                traction_model=ctx.get("traction_model", "split"),
             )
             for scene, run in itertools.groupby(scenes)
         ]
@@ -269,7 +271,9 @@ def make_env(ctx: dict) -> gym.Env | gym.vector.VectorEnv:
     index = max(worker - 1, 0) * per_runner + next(_ENVS_MADE) % per_runner
     scene = ctx["scenes"][index % len(ctx["scenes"])]
     preset = ctx["presets"][index % len(ctx["presets"])]
-    env = gym.make(ctx["env_id"], scene=scene, preset=preset)
+    env = gym.make(
+        ctx["env_id"], scene=scene, preset=preset, traction_model=ctx.get("traction_model", "split")
+    )
     if scene == "paper":
         # As in SB3 training: the paper room from random start poses, not its fixed start.
         env = RandomStartPose(env)
@@ -298,6 +302,7 @@ def train_config(cfg: RLlibConfig, seed: int, env_id: str = "DiffDrive-v0", pres
         "scenes": list(cfg.scenes),
         "presets": list(presets),
         "envs_per_runner": cfg.envs_per_runner,
+        "traction_model": cfg.traction_model,
     }
     return (
         RLlibPPOConfig()
@@ -642,6 +647,7 @@ def _rllib_config(args: argparse.Namespace, prog: str) -> RLlibConfig:
         epochs=args.epochs,
         learning_rate=args.lr,
         batched=args.batched,
+        traction_model=args.traction_model,
     )
     if cfg.batched and args.task != "roam":
         print(f"{prog}: --batched is for --task roam (the RLlib nav set-up runs single envs)")

@@ -72,6 +72,7 @@ from baselines.train_common import (  # noqa: F401  (re-exported: train's public
 from baselines.train_eval import MAX_EVAL_EPISODES
 from deduction.checks import real_number
 from diffdrive_env.cli_types import positive_int
+from diffdrive_env.config import TRACTION_MODELS
 
 INSTALL = 'pip install -e ".[train]"'
 
@@ -121,8 +122,17 @@ class PPOConfig:
     # project's figures are measured on (2 threads: about 30 % more steps/s of learn than 1,
     # train_bench --profile 64,512,10,1 64,512,10,2)
     torch_threads: int = 2
+    # The physics of every env the run makes (SimConfig.traction_model): training, evaluation,
+    # the warm start's demonstrations and the final scores; "pivot" is the model the shipped
+    # policies were trained on (protocols v0-v2).
+    traction_model: str = "split"
 
     def __post_init__(self) -> None:
+        if self.traction_model not in TRACTION_MODELS:
+            raise ValueError(
+                f"traction_model must be one of {list(TRACTION_MODELS)}, got "
+                f"{self.traction_model!r}"
+            )
         if not self.eval_presets or not set(self.eval_presets) <= {"default", "realistic"}:
             raise ValueError(
                 f"eval_presets must be a non-empty tuple of 'default' and 'realistic', got "
@@ -248,7 +258,13 @@ def _actor_mean(policy: Any, x: Any) -> Any:
 
 
 def _navigator_rollouts(
-    policy: Any, envs, seed: int, steps: int, noise: float, rng: Any
+    policy: Any,
+    envs,
+    seed: int,
+    steps: int,
+    noise: float,
+    rng: Any,
+    traction_model: str = "split",
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """``steps`` observations split over ``envs``, (scene, preset) pairs (env i seeded
     ``seed + i``), and GoToGoal's
@@ -261,7 +277,7 @@ def _navigator_rollouts(
 
     observations, labels = [], []
     for i, (scene, preset) in enumerate(envs):
-        env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset)
+        env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset, traction_model=traction_model)
         expert = GoToGoal()
         obs, _ = env.reset(seed=seed + i)
         for _ in range(steps // len(envs)):
@@ -306,6 +322,7 @@ def warm_start(
     rounds: int = WARM_START_DAGGER_ROUNDS,
     envs=WARM_START_ENVS,
     keep_samples: bool = False,
+    traction_model: str = "split",
 ) -> dict[str, Any]:
     """Behaviour cloning for the navigation task: PPO's actor starts as a copy of the scripted
     GoToGoal, so that PPO fine-tunes a policy that already reaches goals instead of
@@ -316,20 +333,22 @@ def warm_start(
     expert's states alone drifts into states the expert never showed it). ``envs`` are
     (scene, preset) pairs; round r's env i is seeded ``seed + len(envs) r + i``. With
     ``keep_samples`` the record also holds every round's samples, ``observations`` and
-    ``labels`` (float32 arrays, not JSON: for a caller that keeps training on them)."""
+    ``labels`` (float32 arrays, not JSON: for a caller that keeps training on them). The
+    demonstrations run on the physics of ``traction_model``."""
     import torch
 
     rng = np.random.default_rng(seed)
     policy = model.policy
     observations, labels = _navigator_rollouts(
-        None, envs, seed, WARM_START_STEPS, WARM_START_NOISE, rng
+        None, envs, seed, WARM_START_STEPS, WARM_START_NOISE, rng, traction_model
     )
     rms = _fit_actor(policy, observations, labels, seed)
     for r in range(1, rounds + 1):
         seeds = seed + len(envs) * r
         more = _navigator_rollouts(
-            policy, envs, seeds, WARM_START_DAGGER_STEPS, WARM_START_DAGGER_NOISE, rng
-        )
+            policy, envs, seeds, WARM_START_DAGGER_STEPS, WARM_START_DAGGER_NOISE, rng,
+            traction_model,
+        )  # fmt: skip
         observations += more[0]
         labels += more[1]
         rms = _fit_actor(policy, observations, labels, seed + r)
@@ -431,7 +450,11 @@ def training_envs(
     (experiments change the training envs' reward options with them); the batched nav envs
     split every scene's share evenly over ``nav_presets``' robots (the first takes the
     remainder)."""
-    env_kwargs = {**dict(cfg.training_reward), **(env_kwargs or {})}
+    env_kwargs = {
+        "traction_model": cfg.traction_model,
+        **dict(cfg.training_reward),
+        **(env_kwargs or {}),
+    }
     env_id = TASKS[task]["env_id"]
     if vec_env == "native":
         from baselines.sb3_vec import VectorEnvAdapter
@@ -489,7 +512,7 @@ def evaluation_envs(cfg: PPOConfig, env_id: str, seed: int) -> Any:
     from baselines.train_eval import FixedEpisodes, evaluation_groups
 
     groups = evaluation_groups(cfg.eval_presets, cfg.eval_episodes, seed)
-    return FixedEpisodes(env_id, groups)
+    return FixedEpisodes(env_id, groups, traction_model=cfg.traction_model)
 
 
 def make_ppo(cfg: PPOConfig, venv: Any, seed: int) -> Any:
@@ -589,6 +612,15 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
         help="native: the batched env in one process (baselines.sb3_vec; for nav half of each "
         "scene's robots are realistic ones); dummy: SB3's DummyVecEnv of single envs (the set-up "
         "of version 0.3's navigation policy) (default: native)",
+    )
+    parser.add_argument(
+        "--traction-model",
+        choices=list(TRACTION_MODELS),
+        default="split",
+        help="the physics of every env of the run (SimConfig.traction_model): split, the "
+        "env's default (protocol v3), or pivot, the model of protocols v0-v2 that the shipped "
+        "policies were trained on (the README's commands with --traction-model pivot give them "
+        "to the bit)",
     )
     parser.add_argument(
         "--ship",
@@ -724,7 +756,7 @@ def _sb3_config(args: argparse.Namespace, prog: str) -> tuple[PPOConfig, str]:
             file=sys.stderr,
         )
         raise SystemExit(2)
-    cfg = replace(cfg, batch_size=batch)
+    cfg = replace(cfg, batch_size=batch, traction_model=args.traction_model)
     return replace(cfg, torch_threads=args.torch_threads or cfg.torch_threads), vec_env
 
 
@@ -798,7 +830,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     warm = None
     if args.task == "nav":
         warm_seed = training_seed(args.seed, WARM_START_OFFSET)
-        warm = warm_start(model, warm_seed)
+        warm = warm_start(model, warm_seed, traction_model=cfg.traction_model)
         print(
             f"warm start: behaviour cloning of GoToGoal on {warm['samples']:,} steps "
             f"({warm['dagger_rounds']} DAgger rounds), action RMS error {warm['rms_error']:.3f}"

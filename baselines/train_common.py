@@ -120,12 +120,15 @@ class RandomStartPose(gym.Wrapper):
         return self.env.reset(seed=seed, options={**(options or {}), "start_pose": start})
 
 
-def nav_scores(actor, seeds) -> dict[str, dict[str, float]]:
-    """Goals hit per episode (mean over seeds) of the exported navigation policy."""
+def nav_scores(actor, seeds, traction_model: str = "split") -> dict[str, dict[str, float]]:
+    """Goals hit per episode (mean over seeds) of the exported navigation policy, on the
+    physics of ``traction_model``."""
     scores = {}
     for preset in ("default", "realistic"):
         for scene in ("paper", "clutter"):
-            env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset)
+            env = gym.make(
+                "DiffDriveNav-v0", scene=scene, preset=preset, traction_model=traction_model
+            )
             hits = []
             for seed in seeds:
                 obs, _ = env.reset(seed=seed)
@@ -153,17 +156,22 @@ def scores_line(scene: str, scores: dict[str, dict[str, float]]) -> str:
     return " ".join(parts).rstrip(",")
 
 
-def final_scores(actor, task: str) -> dict[str, dict[str, Any]]:
+def final_scores(actor, task: str, traction_model: str = "split") -> dict[str, dict[str, Any]]:
     """The final scores of an exported policy, on FINAL_SCORE_SEEDS (never a training seed):
     goals hit per episode for ``nav``, the benchmark's median metrics of ``FINAL_SCORE_STEPS``
-    control periods in each scene for ``roam``."""
+    control periods in each scene for ``roam``; on the physics of ``traction_model``."""
     if task == "nav":
-        return nav_scores(actor, seeds=FINAL_SCORE_SEEDS)
+        return nav_scores(actor, seeds=FINAL_SCORE_SEEDS, traction_model=traction_model)
     from baselines.benchmark import evaluate_controller
 
     return {
         scene: evaluate_controller(
-            actor, scene=scene, seeds=FINAL_SCORE_SEEDS, steps=FINAL_SCORE_STEPS, name="ppo"
+            actor,
+            scene=scene,
+            seeds=FINAL_SCORE_SEEDS,
+            steps=FINAL_SCORE_STEPS,
+            name="ppo",
+            traction_model=traction_model,
         )
         for scene in ("paper", "clutter")
     }
@@ -198,7 +206,7 @@ def finish_run(
     ``record`` with the final scores before its versions), print ``headline``, the scores and
     ``files`` (lines naming what the run wrote), copy the policy over the shipped one with
     --ship, and print the command that ranks it. Returns the record."""
-    scores = final_scores(actor, args.task)
+    scores = final_scores(actor, args.task, args.traction_model)
     versions = record.pop("versions", None)
     full = {
         "command": " ".join([prog, *(argv if argv is not None else sys.argv[1:])]),

@@ -85,7 +85,7 @@ class FixedEpisodes:
     ``EvalResult`` in the groups' order.
     """
 
-    def __init__(self, env_id: str, groups: list[EvalGroup]):
+    def __init__(self, env_id: str, groups: list[EvalGroup], traction_model: str = "split"):
         self.groups = groups
         self.envs = [
             gym.make_vec(
@@ -95,6 +95,7 @@ class FixedEpisodes:
                 scene=g.scene,
                 preset=g.preset,
                 random_start=g.scene == "paper",
+                traction_model=traction_model,
             )
             for g in groups
         ]

@@ -9,8 +9,9 @@ evaluation (``evaluations`` in ``policy.json``: the mean return of its determini
 10 for roam and 40 for nav, the same episodes at every evaluation). The table score is computed
 here: every checkpoint of the run
 (``checkpoints/ppo_*_steps.zip``, and ``final_model.zip`` at the run's last step) is exported to
-numpy and run through the benchmark's protocol v2 episodes (the pivot traction model, which the
-published runs trained on) of the run's track (taken from the
+numpy and run through the benchmark's episodes of the protocol whose physics the run trained on
+(the record's ``traction_model``: v3 for the split model, v2 for the pivot model, which a
+record that names none trained on) of the run's track (taken from the
 record: roam or nav; nav in the odometry frame, as its table ranks) on one robot, each episode
 scored as the leaderboard scores it and normalised against the protocol's fixed references of
 that table (random = 0, scripted = 100), then averaged over the episodes as the table does. The
@@ -35,11 +36,13 @@ import numpy as np
 
 from baselines.benchmark.episode import run_episode
 from baselines.benchmark.leaderboard_v2 import normalised_scores
-from baselines.benchmark.protocol import PROTOCOL_V2, episode_tasks, protocol_tracks
+from baselines.benchmark.protocol import PROTOCOL_V2, PROTOCOL_V3, episode_tasks, protocol_tracks
 from baselines.train_common import FINAL_SCORE_SEEDS, RECORD, TASKS
 from diffdrive_env.cli_types import positive_int
 
 CHECKPOINT = re.compile(r"ppo_(\d+)_steps\.zip")
+# The protocol that scores a run, by the physics it trained on (PPOConfig.traction_model)
+PROTOCOL_OF_PHYSICS = {"split": PROTOCOL_V3, "pivot": PROTOCOL_V2}
 SPREAD = "min-max over runs"
 
 
@@ -53,6 +56,16 @@ def run_task(record: dict[str, Any]) -> str:
     if task not in TASKS:
         raise ValueError(f"the record's task {task!r} is not one of {', '.join(TASKS)}")
     return task
+
+
+def run_protocol(record: dict[str, Any]) -> Any:
+    """The protocol that scores a run: the one of the traction model its record's configuration
+    names (a record from before the option trained on the pivot model: protocol v2)."""
+    physics = record.get("config", {}).get("traction_model", "pivot")
+    if physics not in PROTOCOL_OF_PHYSICS:
+        raise ValueError(f"the record's traction_model {physics!r} is not one of "
+                         f"{', '.join(PROTOCOL_OF_PHYSICS)}")  # fmt: skip
+    return PROTOCOL_OF_PHYSICS[physics]
 
 
 def checkpoints(run_dir: Path, record: dict[str, Any]) -> list[tuple[int, Path]]:
@@ -70,17 +83,17 @@ def checkpoints(run_dir: Path, record: dict[str, Any]) -> list[tuple[int, Path]]
     return sorted(found)
 
 
-def score_tasks(task: str, robot: str, episodes: int) -> list[Any]:
-    """The benchmark episodes that score a checkpoint: protocol v2's of ``task`` on ``robot``,
+def score_tasks(task: str, robot: str, episodes: int, protocol: Any = PROTOCOL_V3) -> list[Any]:
+    """The benchmark episodes that score a checkpoint: ``protocol``'s of ``task`` on ``robot``,
     ``episodes`` per scene (nav: odometry frame only) on the final-score seeds."""
     if not 1 <= episodes <= len(FINAL_SCORE_SEEDS):
         raise ValueError(
             f"episodes must be 1 to {len(FINAL_SCORE_SEEDS)} per scene, got {episodes}"
         )
-    if robot not in PROTOCOL_V2.robots:
-        raise ValueError(f"robot {robot!r}: expected one of {', '.join(PROTOCOL_V2.robots)}")
+    if robot not in protocol.robots:
+        raise ValueError(f"robot {robot!r}: expected one of {', '.join(protocol.robots)}")
     protocol = replace(
-        protocol_tracks(PROTOCOL_V2, task), robots=(robot,), episodes_per_scene=episodes
+        protocol_tracks(protocol, task), robots=(robot,), episodes_per_scene=episodes
     )
     return [
         replace(t, seed=FINAL_SCORE_SEEDS[t.episode])  # not the dev split's seed
@@ -89,8 +102,11 @@ def score_tasks(task: str, robot: str, episodes: int) -> list[Any]:
     ]
 
 
-def table_score(model_path: Path, tasks: list[Any], task: str, robot: str) -> float:
-    """The mean normalised score of a saved SB3 model over ``tasks`` (the table's statistic)."""
+def table_score(
+    model_path: Path, tasks: list[Any], task: str, robot: str, protocol: Any = PROTOCOL_V3
+) -> float:
+    """The mean normalised score of a saved SB3 model over ``tasks`` (the table's statistic,
+    against ``protocol``'s references)."""
     from stable_baselines3 import PPO
 
     from baselines.ppo import NumpyPolicy, export_actor
@@ -99,7 +115,7 @@ def table_score(model_path: Path, tasks: list[Any], task: str, robot: str) -> fl
         export_actor(PPO.load(model_path, device="cpu"), Path(tmp) / "actor.npz")
         actor = NumpyPolicy.load(Path(tmp) / "actor.npz")  # the benchmark's exact pass
     episodes = [run_episode(t, actor).to_json() for t in tasks]
-    reference = PROTOCOL_V2.reference(f"{task}/{robot}")
+    reference = protocol.reference(f"{task}/{robot}")
     return float(np.mean(normalised_scores(task, episodes, reference)))
 
 
@@ -107,13 +123,16 @@ def run_curves(run_dir: Path, robot: str, episodes: int) -> dict[str, Any]:
     """One run's curves: its evaluations' mean returns and its checkpoints' table scores."""
     record = json.loads((run_dir / RECORD).read_text())
     task = run_task(record)
-    tasks = score_tasks(task, robot, episodes)
+    protocol = run_protocol(record)
+    tasks = score_tasks(task, robot, episodes, protocol)
     scored = [
-        (step, table_score(path, tasks, task, robot)) for step, path in checkpoints(run_dir, record)
+        (step, table_score(path, tasks, task, robot, protocol))
+        for step, path in checkpoints(run_dir, record)
     ]
     return {
         "run": run_dir.as_posix(),
         "task": task,
+        "protocol": protocol.name,
         "seed": record["seed"],
         "eval_episodes": record.get("config", {}).get("eval_episodes", 10),  # 10 before nav had 12
         "return": {
@@ -148,11 +167,18 @@ def curves(run_dirs: list[Path], robot: str = "default", episodes: int = 5) -> d
     tasks = {run["task"] for run in runs}
     if len(tasks) > 1:
         raise ValueError(f"the runs trained different tasks ({', '.join(sorted(tasks))})")
+    protocols = {run["protocol"] for run in runs}
+    if len(protocols) > 1:
+        raise ValueError(
+            f"the runs trained on different physics (scored by protocols "
+            f"{', '.join(sorted(protocols))}): give runs of one traction model"
+        )
     seeds = FINAL_SCORE_SEEDS[:episodes]
     evaluated = sorted({run["eval_episodes"] for run in runs})
     return {
         "task": runs[0]["task"],
         "table": f"{runs[0]['task']}/{robot}",
+        "protocol": runs[0]["protocol"],
         "score_seeds": [seeds[0], seeds[-1]],
         "episodes_per_scene": episodes,
         "eval_episodes": "/".join(map(str, evaluated)),
@@ -191,8 +217,9 @@ def plot(data: dict[str, Any], path: str | Path) -> Any:
     right.set_ylabel(f"{data['table']} score (normalised)")
     low, high = data["score_seeds"]
     right.set_title(
-        f"Benchmark table score of the checkpoints\n({data['episodes_per_scene']} episodes per "
-        f"scene, seeds {low:,}-{high:,}, not trained on)",
+        f"Benchmark table score of the checkpoints, protocol {data['protocol']}\n"
+        f"({data['episodes_per_scene']} episodes per scene, seeds {low:,}-{high:,}, not "
+        "trained on)",
         fontsize=10,
     )
     handles, labels = right.get_legend_handles_labels()
@@ -213,7 +240,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
     parser.add_argument("--out", type=Path, required=True, help="the figure (.png)")
     parser.add_argument(
-        "--robot", choices=PROTOCOL_V2.robots, default="default", help="the table's robot"
+        "--robot", choices=PROTOCOL_V3.robots, default="default", help="the table's robot"
     )
     parser.add_argument(
         "--episodes",

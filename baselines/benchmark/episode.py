@@ -236,9 +236,15 @@ def _rounded(metrics: dict[str, float | None]) -> dict[str, float | None]:
 
 
 def evaluate_controller(
-    controller: Any, scene: str, seeds: Any, steps: int, name: str = "controller"
+    controller: Any,
+    scene: str,
+    seeds: Any,
+    steps: int,
+    name: str = "controller",
+    traction_model: str = "split",
 ) -> dict[str, dict[str, float]]:
-    """Median and IQR of the benchmark metrics of an in-memory controller (used by training)."""
+    """Median and IQR of the benchmark metrics of an in-memory controller (used by training),
+    measured as protocol v0 does on the physics of ``traction_model``."""
     from baselines.benchmark.protocol import PROTOCOL_V0
 
     deduction = PROTOCOL_V0.deduction
@@ -254,6 +260,7 @@ def evaluate_controller(
                 method=deduction.method,
                 source=deduction.source,
                 controller_seed=seed,
+                traction_model=traction_model,
             ),
             controller,
         ).to_json()

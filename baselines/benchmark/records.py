@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, Literal
 
 from diffdrive_env.config import PRESETS
+from diffdrive_env.config import TRACTION_MODELS as SIM_TRACTION_MODELS
 
 VERSIONS = ("v0", "v1", "v2", "v3")
 # The fleet's draws that came after protocols v0-v2 (``EpisodeTask.env_options``): no command
@@ -359,7 +360,7 @@ def protocol_from_json(data: dict[str, Any]) -> Protocol:
 
 # An episode task's fields in its JSON form, in order; None-valued optional ones are left out.
 _TASK_REQUIRED = ("version", "name", "spec", "scene", "seed", "steps", "method", "source")
-_TASK_OPTIONAL = ("track", "env", "preset", "goal_frame", "split", "episode")
+_TASK_OPTIONAL = ("track", "env", "preset", "goal_frame", "split", "episode", "traction_model")
 
 
 @dataclass(frozen=True)
@@ -388,6 +389,8 @@ class EpisodeTask:
     split: str | None = None
     episode: int | None = None
     robot: str = "dani"  # a catalogue robot (diffdrive_env.robots); v0's --robot only
+    # the physics instead of the version's (TRACTION_MODELS): training's own scores only
+    traction_model: str | None = None
 
     def __post_init__(self) -> None:
         if self.version not in VERSIONS:
@@ -404,6 +407,11 @@ class EpisodeTask:
             raise ValueError(f"a v0 task has no track (v1 and v2 do), got {self.track!r}")
         if self.version != "v0" and self.track is None:
             raise ValueError(f"a {self.version} task needs its track (roam or nav)")
+        if self.traction_model is not None and self.traction_model not in SIM_TRACTION_MODELS:
+            raise ValueError(
+                f"traction_model must be None (the version's) or one of "
+                f"{list(SIM_TRACTION_MODELS)}, got {self.traction_model!r}"
+            )
         if (self.split is None) != (self.version not in SPLIT_VERSIONS):
             raise ValueError(
                 f"split is v2's and v3's (dev or test), got {self.split!r} in {self.version}"
@@ -421,10 +429,12 @@ class EpisodeTask:
     @property
     def env_options(self) -> dict[str, Any]:
         """The env options every protocol fixes beyond the id, scene, preset and robot: its
-        physics (``TRACTION_MODELS``), and a fleet robot's draws added to the realistic preset
-        after the protocols were published pinned off (``PINNED_FLEET_OPTIONS``), so that each
-        episode is the one its tables were made with."""
-        options: dict[str, Any] = {"traction_model": TRACTION_MODELS[self.version]}
+        physics (``TRACTION_MODELS``, or the task's own ``traction_model``), and a fleet
+        robot's draws added to the realistic preset after the protocols were published pinned
+        off (``PINNED_FLEET_OPTIONS``), so that each episode is the one its tables were made
+        with."""
+        physics = self.traction_model or TRACTION_MODELS[self.version]
+        options: dict[str, Any] = {"traction_model": physics}
         if PRESETS.get(self.preset, {}).get("fleet"):
             options.update(PINNED_FLEET_OPTIONS)
         return options

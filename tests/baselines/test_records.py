@@ -141,6 +141,19 @@ def test_episode_tasks_check_their_fields():
         replace(task, version="v0", split=None)
     with pytest.raises(ValueError, match="episode task: unknown colour"):
         EpisodeTask.from_json({**task.to_json(), "colour": "red"})
+    with pytest.raises(ValueError, match="traction_model must be None"):
+        replace(task, traction_model="grip")
+
+
+def test_an_episode_task_may_name_its_physics_and_keeps_it_through_json():
+    """A task's ``traction_model`` (training's scores) replaces its version's physics; None,
+    the protocols' own tasks, leaves the record as published."""
+    (task, *_) = episode_tasks(["scripted"], PROTOCOLS["v2"][1])
+    assert "traction_model" not in task.to_json()
+    assert task.env_options["traction_model"] == "pivot"
+    split = replace(task, traction_model="split")
+    assert split.env_options["traction_model"] == "split"
+    assert EpisodeTask.from_json(json.loads(json.dumps(split.to_json()))) == split
 
 
 def test_episode_results_round_trip_their_json_exactly():

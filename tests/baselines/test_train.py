@@ -78,10 +78,12 @@ def test_final_scores_use_seeds_no_training_run_draws(monkeypatch):
         train.main(["--seed", str(train_common.MAX_SEED), "--num-envs", "2048", "--out", "/x"])
     assert not Path("/x").exists()
     seen = []
-    monkeypatch.setattr(train_common, "nav_scores", lambda actor, seeds: seen.append(seeds) or {})
+    monkeypatch.setattr(
+        train_common, "nav_scores", lambda actor, seeds, traction_model: seen.append(seeds) or {}
+    )
     import baselines.benchmark as bench
 
-    def fake(actor, scene, seeds, steps, name):
+    def fake(actor, scene, seeds, steps, name, traction_model):
         seen.append(seeds)
         return {}
 
@@ -604,10 +606,73 @@ def test_dagger_rollouts_let_the_clone_drive_and_label_each_state_with_gotogoal(
 
 
 def test_the_shipped_nav_policy_was_trained_with_the_trainers_nav_recipe():
-    """baselines/models/ppo_nav.json's configuration is nav_config's as the command runs it."""
-    from dataclasses import asdict
+    """baselines/models/ppo_nav.json's configuration is nav_config's as the command runs it
+    with --traction-model pivot."""
+    from dataclasses import asdict, replace
 
     record = json.loads((MODELS / "ppo_nav.json").read_text())
-    recipe = json.loads(json.dumps(asdict(train.nav_config(train.PPOConfig()))))
-    assert record["config"] == recipe and record["vec_env"] == "native"
+    # trained on the pivot model, then the only one (its record names no traction model)
+    recipe = replace(train.nav_config(train.PPOConfig()), traction_model="pivot")
+    recipe = json.loads(json.dumps(asdict(recipe)))
+    assert {**record["config"], "traction_model": "pivot"} == recipe
+    assert record["vec_env"] == "native"
     assert record["task"] == "nav" and record["timesteps"] == 98 * 16_384
+
+
+def test_traction_model_reaches_every_env_of_a_run(monkeypatch, tmp_path):
+    """--traction-model sets the physics of the training envs (batched and DummyVecEnv), the
+    periodic evaluation, the warm start's demonstrations and the final scores; the default is
+    the env's own (split)."""
+    pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    from dataclasses import replace
+
+    def models(venv):
+        return {config.sim.traction_model for config in venv.get_attr("config")}
+
+    assert train.PPOConfig().traction_model == "split"
+    assert train.build_parser().parse_args([]).traction_model == "split"
+    for physics in ("pivot", "split"):
+        cfg = replace(train.PPOConfig(), num_envs=8, n_steps=256, traction_model=physics)
+        assert models(train.training_envs(cfg, "roam", 8, "native", 0)) == {physics}
+        assert models(train.training_envs(cfg, "roam", 4, "dummy", 0)) == {physics}
+        episodes = train.evaluation_envs(cfg, "DiffDrive-v0", 0)
+        assert {e.unwrapped.config.sim.traction_model for e in episodes.envs} == {physics}
+        made = []
+        real_make = gym.make
+
+        def spy(*args, made=made, real_make=real_make, **kwargs):
+            made.append(kwargs.get("traction_model"))
+            return real_make(*args, **kwargs)
+
+        monkeypatch.setattr(train.gym, "make", spy)
+        train._navigator_rollouts(None, (("clutter", "default"),), 7, 4, 0.0,
+                                  np.random.default_rng(0), physics)  # fmt: skip
+        monkeypatch.undo()
+        assert made == [physics]
+    args = train.build_parser().parse_args(["--traction-model", "pivot", "--out", str(tmp_path)])
+    cfg, _ = train._sb3_config(args, "diffdrive-train")
+    assert cfg.traction_model == "pivot"
+
+
+def test_a_bad_traction_model_is_refused(capsys):
+    with pytest.raises(SystemExit) as e:
+        train.build_parser().parse_args(["--traction-model", "grip"])
+    assert e.value.code == 2
+    assert "invalid choice: 'grip'" in capsys.readouterr().err
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="traction_model must be one of"):
+        replace(train.PPOConfig(), traction_model="grip")
+
+
+def test_final_scores_run_on_the_runs_physics():
+    """A roam policy's final scores are measured on the physics it was trained on: the same
+    controller's episode differs on the two models."""
+    from baselines.benchmark import evaluate_controller
+    from baselines.scripted import ScriptedAvoider
+
+    scores = {
+        physics: evaluate_controller(ScriptedAvoider(), "clutter", [3], 200, traction_model=physics)
+        for physics in ("pivot", "split")
+    }
+    assert scores["pivot"] != scores["split"]

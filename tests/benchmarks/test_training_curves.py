@@ -12,8 +12,9 @@ from benchmarks import training_curves as tc
 NEEDS_TRAIN = 'needs the train extra: pip install -e ".[train]"'
 
 
-def _fake_run(path, seed, returns):
-    """A run folder as diffdrive-train writes it: a record and two untrained models."""
+def _fake_run(path, seed, returns, traction_model=None):
+    """A run folder as diffdrive-train writes it: a record and two untrained models (a record
+    without ``traction_model`` is one from before the option: the pivot model)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -30,22 +31,25 @@ def _fake_run(path, seed, returns):
         "seed": seed,
         "evaluations": [{"timesteps": t, "mean_return": r} for t, r in zip((2048, 4096), returns)],
     }
+    if traction_model is not None:
+        record["config"] = {"traction_model": traction_model}
     (path / "policy.json").write_text(json.dumps(record))
     return path
 
 
-def _score_by_hand(model_path):
+def _score_by_hand(model_path, version="v2"):
     """The roam/default table's statistic for one model, restated from the protocol."""
     from stable_baselines3 import PPO
 
     from baselines.benchmark.episode import run_episode
-    from baselines.benchmark.protocol import PROTOCOL_V2, episode_tasks, protocol_tracks
+    from baselines.benchmark.protocol import PROTOCOLS, episode_tasks, protocol_tracks
     from baselines.metrics import roam_score_v2
     from baselines.ppo import export_actor
 
     actor = export_actor(PPO.load(model_path, device="cpu"), model_path.with_suffix(".npz"))
-    protocol = protocol_tracks(PROTOCOL_V2, "roam")
-    ref = PROTOCOL_V2.reference("roam/default")
+    full = PROTOCOLS[version][0]
+    protocol = protocol_tracks(full, "roam")
+    ref = full.reference("roam/default")
     scores = []
     for task in episode_tasks(["x"], protocol):
         if task.preset == "default" and task.episode == 0:
@@ -124,3 +128,27 @@ def test_a_copied_run_draws_one_curve(tmp_path):
     data = tc.curves([run, tmp_path / "s0b"], episodes=1)
     assert data["score"]["min"] == data["score"]["mean"] == data["score"]["max"]
     assert data["score"]["timesteps"] == [2048]
+
+
+def test_a_run_is_scored_by_the_protocol_of_the_physics_it_trained_on(tmp_path):
+    """A split-model run (the trainer's default) is scored on protocol v3's episodes and
+    references, a pivot-model run (or a record from before the option) on v2's; runs of both
+    are refused together."""
+    pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    assert tc.run_protocol({}).name == "v2"
+    assert tc.run_protocol({"config": {"traction_model": "pivot"}}).name == "v2"
+    assert tc.run_protocol({"config": {"traction_model": "split"}}).name == "v3"
+    with pytest.raises(ValueError, match="'grip' is not one of split, pivot"):
+        tc.run_protocol({"config": {"traction_model": "grip"}})
+    split = _fake_run(tmp_path / "split", 0, (1.0, 2.0), traction_model="split")
+    (split / "checkpoints" / "ppo_2048_steps.zip").unlink()
+    data = tc.curves([split], episodes=1)
+    assert data["protocol"] == "v3" and data["runs"][0]["protocol"] == "v3"
+    assert data["runs"][0]["score"]["values"] == [
+        pytest.approx(_score_by_hand(split / "final_model.zip", "v3"), abs=1e-9)
+    ]
+    pivot = _fake_run(tmp_path / "pivot", 1, (1.0, 2.0))
+    for path in (pivot / "checkpoints").iterdir():
+        path.unlink()
+    with pytest.raises(ValueError, match="different physics"):
+        tc.curves([split, pivot], episodes=1)
