@@ -20,6 +20,8 @@ episode buffer: the stochastic policy, the training envs' reward before normalis
 episodes, with its 95 % bootstrap interval; ``policy_std`` the exploration's std. ``--pool``
 reads saved rows (this command's output) and pools each experiment's gain at its last
 evaluation over the training seeds.
+Every env runs the physics of ``--traction-model`` (split by default; the guide's figures were
+measured on the pivot model: add ``--traction-model pivot`` to reproduce them).
 ``steps`` sums the requested chunks of ``--eval-every``; PPO rounds each chunk up to whole
 rollouts, so ``rl_timesteps`` (the steps the RL stage ran) can be more:
 
@@ -84,6 +86,7 @@ from baselines.train_common import (
     training_seed,
 )
 from diffdrive_env.cli_types import positive_int
+from diffdrive_env.config import TRACTION_MODELS
 
 # E3 to E6's clone, as they were measured: the trainer's first warm start, whose four envs
 # paired the training scenes (3 clutter : 1 paper) with the presets (default, realistic, ...),
@@ -196,8 +199,9 @@ EXPERIMENTS["E24"] = replace(
 )
 
 
-def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
-    """The PPO model and its training VecEnv (normalised as ``exp`` says)."""
+def build(exp: Experiment, seed: int, traction_model: str = "split") -> tuple[Any, Any]:
+    """The PPO model and its training VecEnv (normalised as ``exp`` says), on the physics of
+    ``traction_model``."""
     import torch
 
     if exp.bc_weight and not exp.clone:
@@ -211,6 +215,7 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
         gamma=exp.gamma,
         num_envs=NUM_ENVS,
         n_steps=exp.rollout // NUM_ENVS,
+        traction_model=traction_model,
     )
     venv = training_envs(cfg, "nav", NUM_ENVS, "native", seed, dict(exp.reward), exp.rl_presets)
     if exp.normalize != "none":
@@ -223,7 +228,9 @@ def build(exp: Experiment, seed: int) -> tuple[Any, Any]:
         clone_seed = training_seed(seed, WARM_START_OFFSET)
         envs = FIRST_CLONE_ENVS if exp.dagger_rounds == 0 else WARM_START_ENVS
         keep = exp.bc_weight > 0
-        warm = warm_start(model, clone_seed, exp.dagger_rounds, envs, keep_samples=keep)
+        warm = warm_start(
+            model, clone_seed, exp.dagger_rounds, envs, keep, traction_model=traction_model
+        )
         if keep:
             samples = warm["observations"], warm["labels"]
             add_bc_term(model, *samples, exp.bc_weight, exp.bc_decay, clone_seed)
@@ -264,7 +271,7 @@ def add_bc_term(
     policy.optimizer.register_step_pre_hook(add)
 
 
-def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, Any]:
+def goals_hit(model: Any, venv: Any, seeds: int, traction_model: str = "split") -> dict[str, Any]:
     """Mean goals hit per episode by the deterministic policy, per robot type (both scenes), and
     on default robots its mean wheel speed over the top speed and the fraction of control
     periods it spends in contact; ``hits`` holds each robot type's episodes (clutter's seeds,
@@ -275,7 +282,9 @@ def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, Any]:
     for preset in PRESETS:
         hits = []
         for scene in ("clutter", "paper"):
-            env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset)
+            env = gym.make(
+                "DiffDriveNav-v0", scene=scene, preset=preset, traction_model=traction_model
+            )
             top = env.unwrapped.config.robot.max_wheel_speed
             for seed in range(FIRST_SEED, FIRST_SEED + seeds):
                 obs, _ = env.reset(seed=seed)
@@ -300,12 +309,14 @@ def goals_hit(model: Any, venv: Any, seeds: int) -> dict[str, Any]:
 REWARD_TERMS = ("progress", "hit", "collision", "time")
 
 
-def reward_terms(policy: str, scene: str, seeds: range = range(900_000, 900_005)) -> dict:
+def reward_terms(
+    policy: str, scene: str, seeds: range = range(900_000, 900_005), traction_model: str = "split"
+) -> dict:
     """Per control period: the mean and sd of each reward term of ``policy`` ("gotogoal" or
     "initial", PPO's initial Gaussian policy), and the goals hit per episode, on default robots."""
     from baselines.scripted import GoToGoal
 
-    env = gym.make("DiffDriveNav-v0", scene=scene)
+    env = gym.make("DiffDriveNav-v0", scene=scene, traction_model=traction_model)
     rng = np.random.default_rng(0)
     terms: dict[str, list[float]] = {k: [] for k in REWARD_TERMS}
     hits = []
@@ -329,7 +340,9 @@ def reward_terms(policy: str, scene: str, seeds: range = range(900_000, 900_005)
 SPEED_SCALES = (0.7, 1.0, 1.4)  # GoToGoal's commands times these, clipped (--speed-drift)
 
 
-def speed_drift(scale: float, seeds: range = range(FIRST_SEED, FIRST_SEED + 12)) -> dict:
+def speed_drift(
+    scale: float, seeds: range = range(FIRST_SEED, FIRST_SEED + 12), traction_model: str = "split"
+) -> dict:
     """``GoToGoal`` with its commands times ``scale`` (clipped to [-1, 1]), per robot type over
     both scenes: goals hit and arrivals per episode, and the odometry's mean position error at
     an arrival [m] (the faster the robot, the more its wheels slip)."""
@@ -339,7 +352,9 @@ def speed_drift(scale: float, seeds: range = range(FIRST_SEED, FIRST_SEED + 12))
     for preset in PRESETS:
         hits, arrivals, drift = [], [], []
         for scene in ("clutter", "paper"):
-            env = gym.make("DiffDriveNav-v0", scene=scene, preset=preset)
+            env = gym.make(
+                "DiffDriveNav-v0", scene=scene, preset=preset, traction_model=traction_model
+            )
             for seed in seeds:
                 obs, _ = env.reset(seed=seed)
                 controller, done = GoToGoal(), False
@@ -453,10 +468,18 @@ def _policy_std(model: Any) -> list[float]:
     return [round(float(v), 4) for v in model.policy.log_std.exp().tolist()]
 
 
-def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> list[dict]:
-    """Train experiment ``name``; its goals hit after every ``eval_every`` steps."""
+def run(
+    name: str,
+    steps: int,
+    eval_every: int,
+    eval_seeds: int,
+    seed: int,
+    traction_model: str = "split",
+) -> list[dict]:
+    """Train experiment ``name`` on the physics of ``traction_model``; its goals hit after
+    every ``eval_every`` steps."""
     exp = EXPERIMENTS[name]
-    model, venv = build(exp, seed)
+    model, venv = build(exp, seed, traction_model)
     if exp.critic_rollouts:
         policy = model.policy
         actor = [
@@ -470,7 +493,12 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
         for parameter in actor:
             parameter.requires_grad_(True)
     start, done, first = time.perf_counter(), 0, model.num_timesteps
-    row = {"experiment": name, "seed": seed, "steps": 0, **goals_hit(model, venv, eval_seeds)}
+    row = {
+        "experiment": name,
+        "seed": seed,
+        "steps": 0,
+        **goals_hit(model, venv, eval_seeds, traction_model),
+    }
     row["wall_s"] = 0
     row["train_return"] = _train_return(model)  # the critic's rollouts: the starting policy's
     row["policy_std"] = _policy_std(model)
@@ -481,7 +509,7 @@ def run(name: str, steps: int, eval_every: int, eval_seeds: int, seed: int) -> l
         model.learn(chunk, reset_num_timesteps=False)
         done += chunk
         row = {"experiment": name, "seed": seed, "steps": done}
-        row.update(goals_hit(model, venv, eval_seeds))
+        row.update(goals_hit(model, venv, eval_seeds, traction_model))
         row["rl_timesteps"] = model.num_timesteps - first  # each chunk ran in whole rollouts
         row["train_return"] = _train_return(model)
         row["policy_std"] = _policy_std(model)
@@ -512,6 +540,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--eval-every", type=positive_int, default=150_000)
     parser.add_argument("--eval-seeds", type=positive_int, default=6, help="episodes per scene")
     parser.add_argument("--seed", type=int, default=0, help="the training seed")
+    parser.add_argument(
+        "--traction-model",
+        choices=list(TRACTION_MODELS),
+        default="split",
+        help="the physics of every env (the guide's figures: pivot)",
+    )
     args = parser.parse_args(argv)
     if args.pool:
         if args.experiments or args.reward_terms or args.speed_drift:
@@ -528,10 +562,11 @@ def main(argv: list[str] | None = None) -> None:
     if args.reward_terms:
         for policy in ("gotogoal", "initial"):
             for scene in ("clutter", "paper"):
-                print(json.dumps(reward_terms(policy, scene)), flush=True)
+                row = reward_terms(policy, scene, traction_model=args.traction_model)
+                print(json.dumps(row), flush=True)
     if args.speed_drift:
         for scale in SPEED_SCALES:
-            print(json.dumps(speed_drift(scale)), flush=True)
+            print(json.dumps(speed_drift(scale, traction_model=args.traction_model)), flush=True)
     elif not args.reward_terms and not args.experiments:
         parser.error("name experiments (E1-E21), --reward-terms or --speed-drift")
     unknown = sorted(set(args.experiments) - set(EXPERIMENTS))
@@ -541,7 +576,7 @@ def main(argv: list[str] | None = None) -> None:
 
     torch.set_num_threads(1)  # small networks: threads slow them down
     for name in args.experiments:
-        run(name, args.steps, args.eval_every, args.eval_seeds, args.seed)
+        run(name, args.steps, args.eval_every, args.eval_seeds, args.seed, args.traction_model)
 
 
 if __name__ == "__main__":
