@@ -334,7 +334,13 @@ def reward_terms(
             done = terminated or truncated
         hits.append(info["goals_hit"])
     out = {k: (round(float(np.mean(v)), 4), round(float(np.std(v)), 4)) for k, v in terms.items()}
-    return {"policy": policy, "scene": scene, "goals_hit": float(np.mean(hits)), **out}
+    return {
+        "policy": policy,
+        "scene": scene,
+        "traction_model": traction_model,
+        "goals_hit": float(np.mean(hits)),
+        **out,
+    }
 
 
 SPEED_SCALES = (0.7, 1.0, 1.4)  # GoToGoal's commands times these, clipped (--speed-drift)
@@ -348,7 +354,7 @@ def speed_drift(
     an arrival [m] (the faster the robot, the more its wheels slip)."""
     from baselines.scripted import GoToGoal
 
-    out: dict[str, Any] = {"scale": scale}
+    out: dict[str, Any] = {"scale": scale, "traction_model": traction_model}
     for preset in PRESETS:
         hits, arrivals, drift = [], [], []
         for scene in ("clutter", "paper"):
@@ -431,7 +437,8 @@ def pool(paths: list[str]) -> list[dict[str, Any]]:
 
     Raises:
         ValueError: a line that is not a row, a run without its step 0 or given twice, or an
-            experiment whose runs end at different steps or have no evaluation after step 0.
+            experiment whose runs end at different steps, have no evaluation after step 0 or
+            ran on different physics (a row without ``traction_model`` ran on the pivot model).
     """
     runs = _read_rows(paths)
     out = []
@@ -443,7 +450,18 @@ def pool(paths: list[str]) -> list[dict[str, Any]]:
                 f"the runs of {name} (seeds {seeds}) end at steps {ends}: pool runs that "
                 "finished the same steps"
             )
-        pooled: dict[str, Any] = {"experiment": name, "seeds": seeds, "steps": ends[0]}
+        physics = sorted({runs[name, s][0].get("traction_model", "pivot") for s in seeds})
+        if len(physics) > 1:
+            raise ValueError(
+                f"the runs of {name} (seeds {seeds}) ran on traction models {physics}: pool "
+                "runs of one physics"
+            )
+        pooled: dict[str, Any] = {
+            "experiment": name,
+            "traction_model": physics[0],
+            "seeds": seeds,
+            "steps": ends[0],
+        }
         for preset in PRESETS:
             pooled[preset] = _gain(
                 [
@@ -496,6 +514,7 @@ def run(
     row = {
         "experiment": name,
         "seed": seed,
+        "traction_model": traction_model,
         "steps": 0,
         **goals_hit(model, venv, eval_seeds, traction_model),
     }
@@ -508,7 +527,7 @@ def run(
         chunk = min(eval_every, steps - done)
         model.learn(chunk, reset_num_timesteps=False)
         done += chunk
-        row = {"experiment": name, "seed": seed, "steps": done}
+        row = {"experiment": name, "seed": seed, "traction_model": traction_model, "steps": done}
         row.update(goals_hit(model, venv, eval_seeds, traction_model))
         row["rl_timesteps"] = model.num_timesteps - first  # each chunk ran in whole rollouts
         row["train_return"] = _train_return(model)

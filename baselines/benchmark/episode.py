@@ -241,10 +241,10 @@ def evaluate_controller(
     seeds: Any,
     steps: int,
     name: str = "controller",
-    traction_model: str = "split",
+    traction_model: str | None = None,
 ) -> dict[str, dict[str, float]]:
     """Median and IQR of the benchmark metrics of an in-memory controller (used by training),
-    measured as protocol v0 does on the physics of ``traction_model``."""
+    measured as protocol v0 does, on its pivot model or the physics of ``traction_model``."""
     from baselines.benchmark.protocol import PROTOCOL_V0
 
     deduction = PROTOCOL_V0.deduction

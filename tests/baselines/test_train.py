@@ -665,14 +665,89 @@ def test_a_bad_traction_model_is_refused(capsys):
         replace(train.PPOConfig(), traction_model="grip")
 
 
-def test_final_scores_run_on_the_runs_physics():
-    """A roam policy's final scores are measured on the physics it was trained on: the same
-    controller's episode differs on the two models."""
+def test_final_scores_run_on_the_runs_physics(monkeypatch, tmp_path):
+    """A run's final scores are measured on the physics it trained on: ``finish_run`` passes the
+    run's traction model to ``final_scores``, which passes it to the roam episodes and the nav
+    envs; the same controller's roam episode differs on the two models, and without a traction
+    model ``evaluate_controller`` keeps protocol v0's own (pivot)."""
+    from argparse import Namespace
+
+    from baselines import train_common
     from baselines.benchmark import evaluate_controller
     from baselines.scripted import ScriptedAvoider
 
     scores = {
         physics: evaluate_controller(ScriptedAvoider(), "clutter", [3], 200, traction_model=physics)
-        for physics in ("pivot", "split")
+        for physics in ("pivot", "split", None)
     }
-    assert scores["pivot"] != scores["split"]
+    assert scores["pivot"] != scores["split"] and scores[None] == scores["pivot"]
+
+    class Seen(Exception):
+        pass
+
+    def spy(*args, **kwargs):
+        raise Seen(kwargs.get("traction_model"))
+
+    monkeypatch.setattr(train_common.gym, "make", spy)
+    with pytest.raises(Seen, match="pivot"):
+        train_common.final_scores(None, "nav", "pivot")
+    import baselines.benchmark as bench
+
+    monkeypatch.setattr(bench, "evaluate_controller", spy)
+    with pytest.raises(Seen, match="pivot"):
+        train_common.final_scores(None, "roam", "pivot")
+    args = Namespace(task="nav", out=tmp_path, ship=False, traction_model="pivot")
+    with pytest.raises(Seen, match="pivot"):
+        train_common.finish_run(args, [], "diffdrive-train", None, {}, "", [])
+
+
+def test_the_warm_start_runs_its_demonstrations_on_the_runs_physics(monkeypatch, tmp_path):
+    """``diffdrive-train --task nav --traction-model pivot`` hands the physics to the warm
+    start, and the warm start to every round of its demonstrations."""
+    pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def warm(model, seed, traction_model):
+        seen.append(traction_model)
+        raise Stop
+
+    monkeypatch.setattr(train, "warm_start", warm)
+    with pytest.raises(Stop):
+        train.main(["--task", "nav", "--traction-model", "pivot", "--out", str(tmp_path)])
+    assert seen == ["pivot"]
+    monkeypatch.undo()
+
+    def rollouts(policy, envs, seed, steps, noise, rng, traction_model):
+        seen.append(traction_model)
+        return [np.zeros(6, np.float32)], [np.zeros(2, np.float32)]
+
+    monkeypatch.setattr(train, "_navigator_rollouts", rollouts)
+    monkeypatch.setattr(train, "_fit_actor", lambda *args: 0.0)
+    cfg = _tiny_nav_config()
+    model = train.make_ppo(cfg, train.training_envs(cfg, "nav", 4, "native", 0), seed=0)
+    train.warm_start(model, 7, rounds=2, traction_model="pivot")
+    assert seen == ["pivot"] * 4  # the command's, then the first round and two DAgger rounds
+
+
+def test_rllib_env_runners_build_the_runs_physics():
+    """RLlib's env creator (a plain dict stands in for its EnvContext) builds single and batched
+    envs on ``env_config["traction_model"]``, split where it names none; RLlibConfig refuses
+    an unknown one."""
+    from baselines import rllib_train
+
+    ctx = {"env_id": "DiffDrive-v0", "scenes": ["clutter"], "presets": ["default"],
+           "envs_per_runner": 1}  # fmt: skip
+    for physics, extra in (("pivot", {"traction_model": "pivot"}), ("split", {})):
+        env = rllib_train.make_env({**ctx, **extra})
+        assert env.unwrapped.config.sim.traction_model == physics
+        env.close()
+        venv = rllib_train.make_env({**ctx, **extra, "num_envs": 2})
+        assert venv.unwrapped.config.sim.traction_model == physics
+        venv.close()
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="traction_model must be one of"):
+        replace(rllib_train.RLlibConfig(), traction_model="grip")

@@ -280,3 +280,23 @@ def test_target_kl_reaches_ppo():
     model, _ = ne.build(replace(ne.EXPERIMENTS["E1"], target_kl=0.01), 0)
     assert model.target_kl == 0.01
     assert ne.build(ne.EXPERIMENTS["E1"], 0)[0].target_kl is None
+
+
+def test_an_experiment_runs_on_the_physics_asked_and_pools_one_physics_only(tmp_path, capsys):
+    """--traction-model reaches the training envs and is in every row; pooling refuses runs of
+    one experiment on two traction models (rows without one ran on the pivot model)."""
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    for physics in ("pivot", "split"):
+        _, venv = ne.build(ne.EXPERIMENTS["E1"], 0, physics)
+        assert {c.sim.traction_model for c in venv.get_attr("config")} == {physics}
+        venv.close()
+    pivot = _run_rows("E9", 0, [1, 1], [1, 1])  # no traction_model: an older row, pivot
+    split = [{**r, "traction_model": "split"} for r in _run_rows("E9", 1, [1, 1], [1, 1])]
+    with pytest.raises(SystemExit):
+        ne.main(["--pool", _write(tmp_path / "mixed.jsonl", pivot + split)])
+    assert "ran on traction models ['pivot', 'split']" in capsys.readouterr().err
+    ne.main(["--pool", _write(tmp_path / "one.jsonl", split)])
+    (row,) = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert row["traction_model"] == "split"
