@@ -5,6 +5,10 @@
     diffdrive-train --task nav --timesteps 1600000 --seed 0 --out runs/ppo-nav
     diffdrive-train --backend rllib --env-runners 2 --timesteps 200000 --out runs/rllib
 
+Every env of a run uses the env's default physics, the split traction model; the shipped
+policies were trained on the pivot model of protocols v0-v2, and the first two commands with
+--traction-model pivot (the nav one with --seed 2) export them byte for byte.
+
 (also python -m baselines.train). With sb3, both tasks train on the batched env in one process
 (baselines.sb3_vec; --vec-env dummy for SB3's DummyVecEnv of single envs): roaming on 64 robots,
 navigation on 32 of DiffDriveNav-v0, half default and half realistic ones in every scene, from a
