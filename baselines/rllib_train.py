@@ -41,7 +41,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from diffdrive_env.cli_types import non_negative_int, positive_int
-from diffdrive_env.config import TRACTION_MODELS
+from diffdrive_env.config import check_traction_model
 
 INSTALL = (
     'pip install torch==2.13.0 -e ".[rllib]" in its own venv (ray[rllib] pins gymnasium 1.2.2)'
@@ -79,11 +79,7 @@ class RLlibConfig:
     traction_model: str = "split"  # the physics of every env (SimConfig.traction_model)
 
     def __post_init__(self) -> None:
-        if self.traction_model not in TRACTION_MODELS:
-            raise ValueError(
-                f"traction_model must be one of {list(TRACTION_MODELS)}, got "
-                f"{self.traction_model!r}"
-            )
+        check_traction_model(self.traction_model)
 
     def iterations(self, timesteps: int) -> int:
         """Training iterations (whole train batches) that cover ``timesteps``."""

@@ -76,7 +76,7 @@ from baselines.train_common import (  # noqa: F401  (re-exported: train's public
 from baselines.train_eval import MAX_EVAL_EPISODES
 from deduction.checks import real_number
 from diffdrive_env.cli_types import positive_int
-from diffdrive_env.config import TRACTION_MODELS
+from diffdrive_env.config import TRACTION_MODELS, check_traction_model
 
 INSTALL = 'pip install -e ".[train]"'
 
@@ -132,11 +132,7 @@ class PPOConfig:
     traction_model: str = "split"
 
     def __post_init__(self) -> None:
-        if self.traction_model not in TRACTION_MODELS:
-            raise ValueError(
-                f"traction_model must be one of {list(TRACTION_MODELS)}, got "
-                f"{self.traction_model!r}"
-            )
+        check_traction_model(self.traction_model)
         if not self.eval_presets or not set(self.eval_presets) <= {"default", "realistic"}:
             raise ValueError(
                 f"eval_presets must be a non-empty tuple of 'default' and 'realistic', got "

@@ -60,9 +60,7 @@ def run_task(record: dict[str, Any]) -> str:
 
 def run_protocol(record: dict[str, Any]) -> Any:
     """The protocol that scores a run: the one of the traction model its record's configuration
-    names (a record from before the option trained on the pivot model: protocol v2; so did every
-    released trainer's, but a development build between the split model's arrival and the
-    option trained on split without saying so)."""
+    names; a record that names none is read as a pivot run's (protocol v2)."""
     physics = record.get("config", {}).get("traction_model", "pivot")
     if physics not in PROTOCOL_OF_PHYSICS:
         raise ValueError(f"the record's traction_model {physics!r} is not one of "

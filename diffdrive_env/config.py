@@ -47,6 +47,18 @@ TRACTION_MODELS = ("pivot", "split")  # SimConfig.traction_model, see diffdrive_
 SPLIT_SOLVER_TOLERANCE = 5e-6  # [-] what solver_iterations leaves of the split model's error
 
 
+def check_traction_model(value: Any, allow_none: bool = False) -> str | None:
+    """``value`` if it names a traction model (``TRACTION_MODELS``; or is None, with
+    ``allow_none``), else a ValueError that lists them (SimConfig's check, and every config that
+    passes one on to the envs)."""
+    if allow_none and value is None:
+        return None
+    if not isinstance(value, str) or value not in TRACTION_MODELS:
+        allowed = "None (the version's) or one of" if allow_none else "one of"
+        raise ValueError(f"traction_model must be {allowed} {list(TRACTION_MODELS)}, got {value!r}")
+    return value
+
+
 def _real(obj: Any, name: str, *, allow_inf: bool = False) -> float:
     """Check that field ``name`` of ``obj`` is a real number and store it as a Python float.
 
@@ -332,11 +344,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         _positive(self, "dt")
         _integer(self, "substeps", *SUBSTEPS_RANGE)
-        if not isinstance(self.traction_model, str) or self.traction_model not in TRACTION_MODELS:
-            raise ValueError(
-                f"traction_model must be one of {list(TRACTION_MODELS)}, got "
-                f"{self.traction_model!r}"
-            )
+        check_traction_model(self.traction_model)
         if self.dt / self.substeps > 0.02:
             raise ValueError(
                 f"physics step dt/substeps = {self.dt / self.substeps:.4f} s is too coarse: "

@@ -17,8 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, Literal
 
-from diffdrive_env.config import PRESETS
-from diffdrive_env.config import TRACTION_MODELS as SIM_TRACTION_MODELS
+from diffdrive_env.config import PRESETS, check_traction_model
 
 VERSIONS = ("v0", "v1", "v2", "v3")
 # The fleet's draws that came after protocols v0-v2 (``EpisodeTask.env_options``): no command
@@ -407,11 +406,7 @@ class EpisodeTask:
             raise ValueError(f"a v0 task has no track (v1 and v2 do), got {self.track!r}")
         if self.version != "v0" and self.track is None:
             raise ValueError(f"a {self.version} task needs its track (roam or nav)")
-        if self.traction_model is not None and self.traction_model not in SIM_TRACTION_MODELS:
-            raise ValueError(
-                f"traction_model must be None (the version's) or one of "
-                f"{list(SIM_TRACTION_MODELS)}, got {self.traction_model!r}"
-            )
+        check_traction_model(self.traction_model, allow_none=True)  # None: the version's
         if (self.split is None) != (self.version not in SPLIT_VERSIONS):
             raise ValueError(
                 f"split is v2's and v3's (dev or test), got {self.split!r} in {self.version}"
