@@ -201,14 +201,41 @@ class _BadAfterReset(gym.Wrapper):
         return (*out, info)
 
 
-@pytest.mark.parametrize(
-    "convert", [lambda w: w.tolist(), lambda w: w[:1], lambda w: w[None]], ids=["list", "1", "1x2"]
-)
+# what the compiled step must not be handed (it trusts its arguments' types): each is refused
+# with what is needed, and none reaches it
+BAD_SPEEDS = {
+    "list": lambda w: w.tolist(),
+    "1": lambda w: w[:1],
+    "1x2": lambda w: w[None],
+    "2x2": lambda w: np.stack((w, w)),
+    "0-d": lambda w: w[0],  # a float64 scalar: dtype float64, shape ()
+    "int64": lambda w: w.astype(np.int64),  # 8 bytes an item, as float64
+}
+
+
+@pytest.mark.parametrize("convert", BAD_SPEEDS.values(), ids=BAD_SPEEDS.keys())
 def test_speeds_that_turn_bad_mid_episode_are_refused_with_what_is_needed(convert):
     env = DeadReckoning(_BadAfterReset(gym.make("DiffDrive-v0"), convert))
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"info\['wheel_speeds'\] as a float32 or float64 array"):
         env.step([0.5, 0.5])
+
+
+@pytest.mark.parametrize(
+    "convert",
+    [lambda w: np.repeat(w, 2)[::2], lambda w: w[::-1][::-1].copy(order="F")],
+    ids=["strided", "copy"],
+)
+def test_speeds_in_another_layout_give_the_same_numbers(convert):
+    """Float64 speeds in a strided view or another memory order give the env's own deduction,
+    bit for bit."""
+    plain = DeadReckoning(gym.make("DiffDrive-v0"))
+    other = DeadReckoning(_Retyped(gym.make("DiffDrive-v0"), convert))
+    poses = []
+    for env in (plain, other):
+        env.reset(seed=3)
+        poses.append([env.step([0.7, 0.4])[4]["odometry"]["pose"] for _ in range(30)])
+    np.testing.assert_array_equal(poses[0], poses[1], strict=True)
 
 
 def _runs(env, runs_compiled: bool, actions, seed: int = 2) -> list:
