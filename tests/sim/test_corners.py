@@ -179,6 +179,48 @@ def test_a_corner_spun_into_a_wall_stays_under_the_bound(case):
     assert low * corner < worst < SPIN_OVERLAP_PER_TRAVEL * corner, (case, worst / corner)
 
 
+def _default_worst(substeps: int) -> tuple[float, float]:
+    """The default robot at ``substeps``: its worst overlap driven into a wall (the phase
+    test's 8 points of contact, every kind of impact) and spinning beside one (the spin
+    test's 6 x 6 set-downs) [m]."""
+    overrides = {"substeps": substeps}
+    travel = _travel(overrides)
+    drive = max(
+        cs.impact(overrides, kind, back=travel * k / PHASES)[0]
+        for kind in cs.IMPACTS
+        for k in range(PHASES)
+    )
+    spin = max(
+        cs.spin_impact(overrides, reach, heading)[0]
+        for reach in np.linspace(0.6, 0.99, 6)
+        for heading in np.linspace(0.0, math.pi, 6, endpoint=False)
+    )
+    return drive, spin
+
+
+# The default robot's worst overlaps (driving, spinning) by substeps, measured: 4 (the
+# default) 0.972 and 0.691 cm; 5 0.709 and 0.963 cm (where a spinning corner meets the wall in
+# its last physics step decides the depth, so a shorter step is not always shallower); 6 0.614
+# and 0.493 cm. Each with the band it stays in.
+DEFAULT_OVERLAPS = {
+    4: ((0.0090, 0.0100), (0.0060, 0.0075)),
+    5: ((0.0065, 0.0080), (0.0090, 0.0100)),
+    6: ((0.0055, 0.0070), (0.0040, 0.0060)),
+}
+
+
+@pytest.mark.parametrize("substeps", DEFAULT_OVERLAPS)
+def test_the_default_robot_stays_under_a_centimetre_and_six_substeps_give_a_margin(substeps):
+    """docs/environments/diffdrive.md: under 1 cm in every motion at the default 4 substeps
+    (0.97 cm at the worst, driving), at 5 too (0.96 cm at the worst, spinning), under 0.7 cm
+    at 6."""
+    drive, spin = _default_worst(substeps)
+    print(f"substeps {substeps}: driving {100 * drive:.3f} cm, spinning {100 * spin:.3f} cm")
+    (drive_low, drive_high), (spin_low, spin_high) = DEFAULT_OVERLAPS[substeps]
+    assert drive_low < drive < drive_high and spin_low < spin < spin_high, (drive, spin)
+    assert max(drive, spin) < cs.OVERLAP_LIMIT
+
+
 def test_the_defaults_are_corners_of_nothing_refused():
     """The presets and the fleet's extremes stay accepted (the refusals leave them alone)."""
     for preset in ("default", "ideal", "realistic"):
