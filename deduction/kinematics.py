@@ -32,33 +32,48 @@ INF, isfinite = math.inf, math.isfinite
 
 def check_method(method: str) -> None:
     """``ValueError`` for an integration method not in ``METHODS``."""
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
 
 
-def check_wheel_radius(wheel_radius: Any) -> tuple[float, float]:
-    """(left, right) wheel radii [m] from one radius or a pair, each finite and > 0."""
-    arr = np.asarray(wheel_radius, dtype=np.float64)
-    if arr.shape == ():
-        arr = np.array([arr, arr])
-    if arr.shape != (2,):
+# [m] the wheel radii and track widths a deduction takes: from a millimetre to 100 m, so that
+# no ratio of them with a period or a wheel speed overflows or vanishes
+LENGTH_RANGE = (1e-3, 100.0)
+
+
+def _length(value: Any, name: str) -> float:
+    """``value`` [m] as a float in ``LENGTH_RANGE``, or a ``ValueError`` naming ``name``."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]  # a 0-d array: its scalar
+    number = real_number(value, name, allow_inf=True, unit="m")
+    low, high = LENGTH_RANGE
+    if not low <= number <= high:
         raise ValueError(
-            f"wheel_radius must be a number or a (left, right) pair, got shape {arr.shape}"
+            f"{name} must be finite and > 0 [m], got {value!r}; allowed: {low:g} to {high:g} m"
         )
-    if not (np.isfinite(arr).all() and (arr > 0).all()):
-        raise ValueError(f"wheel_radius must be finite and > 0, got {arr.tolist()}")
-    return float(arr[0]), float(arr[1])
+    return number
+
+
+def check_wheel_radius(wheel_radius: Any) -> tuple[float, float]:
+    """(left, right) wheel radii [m] from one radius or a pair, each a real number in
+    ``LENGTH_RANGE`` (a bool or a string is not a radius)."""
+    if isinstance(wheel_radius, np.ndarray) and wheel_radius.ndim == 0:
+        wheel_radius = wheel_radius[()]
+    if isinstance(wheel_radius, (list, tuple, np.ndarray)):
+        if len(wheel_radius) != 2 or np.ndim(wheel_radius) != 1:
+            raise ValueError(
+                f"wheel_radius must be a number or a (left, right) pair, got shape "
+                f"{np.shape(wheel_radius)}"
+            )
+        left, right = wheel_radius
+        return _length(left, "wheel_radius (left)"), _length(right, "wheel_radius (right)")
+    radius = _length(wheel_radius, "wheel_radius")
+    return radius, radius
 
 
 def check_track_width(track_width: Any) -> float:
-    """The track width [m] as a float, finite and > 0."""
-    try:
-        value = float(track_width)
-    except (TypeError, ValueError):
-        raise ValueError(f"track_width must be a number, got {track_width!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"track_width must be finite and > 0, got {track_width!r}")
-    return value
+    """The track width [m] as a float in ``LENGTH_RANGE``."""
+    return _length(track_width, "track_width")
 
 
 def _positive(name: str, value: Any, unit: str) -> float:
@@ -148,7 +163,7 @@ def step_pose(
     >>> step_pose((0.0, 0.0, 0.0), (10.0, 10.0), 0.5, 0.05, 0.2)
     (0.25, 0.0, 0.0)
     """
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
     if type(wheel_radius) is float and 0 < wheel_radius < INF:  # the common case, fast
         r_l = r_r = wheel_radius

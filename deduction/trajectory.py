@@ -145,7 +145,7 @@ def _fields(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
     radius = _reals(arrays["wheel_radius"], "wheel_radius", (2,))
     track = _reals(arrays["track_width"], "track_width", ())
     method, source = str(_text(arrays["method"], "method")), _text(arrays["source"], "source")
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
     if source not in _SOURCES:
         raise ValueError(f"unknown source {source!r}; allowed: {list(_SOURCES)}")

@@ -101,9 +101,9 @@ class DeadReckoningVector(VectorWrapper):
                 f"DeadReckoningVector wraps a gymnasium.vector.VectorEnv (gym.make_vec(...)), "
                 f"got {type(env).__name__}; wrap a single env with DeadReckoning instead"
             )
-        if method not in METHODS:
+        if not isinstance(method, str) or method not in METHODS:
             raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
-        if source not in SOURCES:
+        if not isinstance(source, str) or source not in SOURCES:
             raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
         self.autoreset_mode = _autoreset_mode(env)
         n = env.num_envs

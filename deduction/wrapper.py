@@ -76,9 +76,9 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         track_width: float | None = None,
         error_model: WheelErrorModel | str | None = None,
     ):
-        if method not in METHODS:
+        if not isinstance(method, str) or method not in METHODS:
             raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
-        if source not in SOURCES:
+        if not isinstance(source, str) or source not in SOURCES:
             raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
         self._radius_override = None if wheel_radius is None else check_wheel_radius(wheel_radius)
         self._track_override = None if track_width is None else check_track_width(track_width)

@@ -34,6 +34,9 @@ MAX_WHEEL_SPEED_RANGE = (0.1, 1000.0)  # [rad/s], and MAX_SUBSTEP_TRAVEL per phy
 MAX_TOP_SPEED = 5.0  # [m/s] max_wheel_speed x the larger actual wheel radius
 DRIVE_LOAD_FRACTION_RANGE = (0.05, 1.0)  # [-]
 SUBSTEPS_RANGE = (1, 1000)  # [-] physics steps per control period
+ENCODER_NOISE_RANGE = (0.0, 1000.0)  # [rad/s] as max_wheel_speed's top (more: inf readings)
+SERVO_RATE_RANGE = (1e-3, 1e3)  # [rad/s] the swept sensor's servo (beyond: inf or NaN ages)
+MAX_REWARD_WEIGHT = 1e6  # [-] any reward weight or penalty (beyond, a reward can reach inf)
 MAX_STALL_FORCE_PER_WEIGHT = 10.0  # [-] both motors' stall force 2 T / r over m g
 MAX_SUBSTEP_TRAVEL = 0.015  # [m] top speed x physics step: bounds the overlap of a contact
 # [m] the fastest point of the chassis (a corner, spinning in place at top speed) per physics
@@ -251,7 +254,7 @@ class EncoderConfig:
 
     def __post_init__(self) -> None:
         _integer(self, "ticks_per_rev", 0, 10**9)  # 0 = ideal (no quantization)
-        _non_negative(self, "encoder_noise_std")
+        _in_range(self, "encoder_noise_std", *ENCODER_NOISE_RANGE)
 
 
 SENSOR_KINDS = ("fan", "swept")
@@ -315,7 +318,7 @@ class RangeSensorConfig:
         if self.ray_angles is not None:
             object.__setattr__(self, "ray_angles", _ray_angles(self))
         _in_range(self, "servo_span", 0.0, 2 * math.pi)
-        _positive(self, "servo_rate")
+        _in_range(self, "servo_rate", *SERVO_RATE_RANGE)
         _positive(self, "beam_angle")
         if self.beam_angle >= math.pi:  # the cone is a convex sector
             raise ValueError(f"beam_angle must be < pi (180 degrees), got {self.beam_angle!r}")
@@ -364,7 +367,7 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         for name in ("progress_weight", "collision_penalty", "spin_penalty", "jerk_penalty"):
-            _non_negative(self, name)
+            _in_range(self, name, 0.0, MAX_REWARD_WEIGHT)
         if isinstance(self.terminate_on_collision, np.bool_):
             object.__setattr__(self, "terminate_on_collision", bool(self.terminate_on_collision))
         if not isinstance(self.terminate_on_collision, bool):

@@ -41,8 +41,8 @@ def _has_bool(value: Any) -> bool:
     return False
 
 
-def _show(value: Any) -> str:
-    """A one-line, bounded repr of what was given."""
+def shown(value: Any) -> str:
+    """A one-line, bounded repr of what was given, for an error message."""
     text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
     return text if len(text) <= 120 else text[:117] + "..."
 
@@ -60,23 +60,23 @@ def check_actions(action: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     arr = action if isinstance(action, np.ndarray) else None
     if arr is None:
         if _has_bool(action):
-            raise InputTypeError(f"{what} must not hold bools, got {_show(action)}; {allowed}")
+            raise InputTypeError(f"{what} must not hold bools, got {shown(action)}; {allowed}")
         try:
             arr = np.asarray(action)
         except (TypeError, ValueError) as e:  # ragged lists
             raise InputTypeError(
-                f"{what} is not an array of numbers, got {_show(action)} ({e}); {allowed}"
+                f"{what} is not an array of numbers, got {shown(action)} ({e}); {allowed}"
             ) from None
     kind = arr.dtype.kind
     if kind not in REAL_KINDS:
         name = _KIND_NAMES.get(kind, str(arr.dtype))
         raise InputTypeError(
             f"{what} must be real numbers, got {name} values (dtype {arr.dtype}): "
-            f"{_show(action)}; {allowed}"
+            f"{shown(action)}; {allowed}"
         )
     if arr.ndim == 0 and shape:
         raise InputTypeError(
-            f"{what} must be an array of shape {shape}, got the scalar {_show(action)} "
+            f"{what} must be an array of shape {shape}, got the scalar {shown(action)} "
             f"(shape ()); {allowed}"
         )
     return arr.astype(np.float64, copy=False)

@@ -13,7 +13,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from diffdrive_env.config import EnvConfig, make_config, solver_iterations
-from diffdrive_env.envs.checks import check_actions
+from diffdrive_env.envs.checks import check_actions, shown
 from diffdrive_env.envs.core import (
     CommandDelay,
     observation_bounds,
@@ -209,8 +209,10 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        if isinstance(seed, (bool, np.bool_)):  # Gymnasium's seeding would take True as 1
+            raise ValueError(f"seed must be an int or None, got {seed!r} (bool)")
         if options is not None and not isinstance(options, dict):
-            raise ValueError(f"options must be a dict or None, got {options!r}")
+            raise ValueError(f"options must be a dict or None, got {shown(options)}")
         options = dict(options or {})
         unknown = set(options) - {"start_pose"}
         if unknown:
@@ -283,7 +285,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
             if act.shape != (2,):
                 raise ValueError(
                     f"action must have shape (2,) = (left, right) wheel commands, got shape "
-                    f"{act.shape} ({action!r})"
+                    f"{act.shape} ({shown(action)})"
                 )
             a_l, a_r = float(act[0]), float(act[1])
         if not (math.isfinite(a_l) and math.isfinite(a_r)):
@@ -494,10 +496,11 @@ def draw_episode(
 
 
 def validate_pose(pose: Any) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(pose, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"start_pose must be [x, y, theta], got {pose!r}") from None
+    """A start pose [x [m], y [m], theta [rad]] as three finite floats, or an error that says
+    what was given: ``InputTypeError`` for bools, strings and other values that are not real
+    numbers (as ``step`` refuses them in an action), ``ValueError`` for a wrong shape or a
+    non-finite number."""
+    arr = check_actions(pose, (3,), "start_pose [x, y, theta]")
     if arr.shape != (3,) or not np.isfinite(arr).all():
-        raise ValueError(f"start_pose must be 3 finite numbers [x, y, theta], got {pose!r}")
+        raise ValueError(f"start_pose must be 3 finite numbers [x, y, theta], got {shown(pose)}")
     return float(arr[0]), float(arr[1]), float(arr[2])

@@ -14,7 +14,7 @@ from deduction.covariance import error_model_of
 from deduction.covariance_kernel import step_covariance
 from deduction.integrator import pose_step
 from deduction.kinematics import METHODS
-from diffdrive_env.config import EnvConfig
+from diffdrive_env.config import MAX_REWARD_WEIGHT, EnvConfig
 from diffdrive_env.sim.distance_field import DistanceField
 from diffdrive_env.sim.scenes import free_space_grid, reachable
 from diffdrive_env.tasks.base import ONE_ROW, EpisodeStart, GoalsView, StepInput, Task
@@ -57,16 +57,19 @@ class NavOptions:
             except ValueError as e:
                 raise ValueError(f"odometry_error_model: {e}") from None
             object.__setattr__(self, "odometry_error_model", model)
-        if self.goal_frame not in GOAL_FRAMES:
+        if not isinstance(self.goal_frame, str) or self.goal_frame not in GOAL_FRAMES:
             raise ValueError(
                 f"unknown goal_frame {self.goal_frame!r}; allowed: {list(GOAL_FRAMES)}"
             )
-        if self.progress_distance not in PROGRESS_DISTANCES:
+        if (
+            not isinstance(self.progress_distance, str)
+            or self.progress_distance not in PROGRESS_DISTANCES
+        ):
             raise ValueError(
                 f"unknown progress_distance {self.progress_distance!r}; allowed: "
                 f"{list(PROGRESS_DISTANCES)}"
             )
-        if self.odometry_method not in METHODS:
+        if not isinstance(self.odometry_method, str) or self.odometry_method not in METHODS:
             raise ValueError(
                 f"unknown odometry_method {self.odometry_method!r}; allowed: {METHODS}"
             )
@@ -78,8 +81,10 @@ class NavOptions:
             object.__setattr__(self, name, float(value))
         for name in ("hit_reward", "time_penalty", "drift_penalty"):
             value = real_number(getattr(self, name), name)
-            if value < 0:
-                raise ValueError(f"{name} must be >= 0, got {value!r}")
+            if not 0 <= value <= MAX_REWARD_WEIGHT:
+                raise ValueError(
+                    f"{name} must be >= 0 and at most {MAX_REWARD_WEIGHT:g}, got {value!r}"
+                )
             object.__setattr__(self, name, value)
 
 

@@ -13,7 +13,7 @@ from gymnasium.vector.utils import batch_space
 
 from deduction.checks import integer
 from diffdrive_env.config import EnvConfig, make_config, solver_iterations
-from diffdrive_env.envs.checks import InputTypeError, check_actions
+from diffdrive_env.envs.checks import InputTypeError, check_actions, shown
 from diffdrive_env.envs.core import (
     CommandDelay,
     add_masks,
@@ -286,12 +286,14 @@ class DiffDriveVectorEnv(VectorEnv):
         return tuple(self._seeds)
 
     def _check_seeds(self, seed: Any) -> list[int | None]:
+        """Each env's seed (None: keep its generator), every entry checked before anything
+        changes; a negative one is refused as Gymnasium's ``seeding.np_random`` refuses it."""
         N = self.num_envs
         if seed is None:
             return [None] * N
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            return [int(seed) + i for i in range(N)]
-        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds: list[int | None] = [int(seed) + i for i in range(N)]
+        elif isinstance(seed, (list, tuple)) or (isinstance(seed, np.ndarray) and seed.ndim == 1):
             if len(seed) != N:
                 raise ValueError(
                     f"a list of seeds must have one per env: num_envs={N}, got {len(seed)}"
@@ -303,22 +305,31 @@ class DiffDriveVectorEnv(VectorEnv):
                 and (isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)))
             ]
             if bad:
-                raise ValueError(f"seeds must be integers or None, got {bad!r} in {seed!r}")
-            return [None if s is None else int(s) for s in seed]
-        raise ValueError(f"seed must be None, an int or a list of {N} seeds, got {seed!r}")
+                raise ValueError(
+                    f"seeds must be integers or None, got {shown(bad)} in {shown(seed)}"
+                )
+            seeds = [None if s is None else int(s) for s in seed]
+        else:
+            raise ValueError(f"seed must be None, an int or a list of {N} seeds, got {shown(seed)}")
+        negative = [(i, s) for i, s in enumerate(seeds) if s is not None and s < 0]
+        if negative:
+            i, s = negative[0]
+            raise gym.error.Error(
+                f"Seed must be greater or equal to zero, actual value: {s} (env {i}); nothing "
+                "was reset"
+            )
+        return seeds
 
     def _check_starts(self, start_pose: Any) -> list[Any]:
         N = self.num_envs
         if start_pose is None:
             return [None] * N
-        arr = np.asarray(start_pose, dtype=object)
+        arr = check_actions(start_pose, (N, 3), "start_pose ([x, y, theta], or one per env)")
         if arr.ndim == 2:
             if arr.shape != (N, 3):
-                raise ValueError(
-                    f"start_pose per env must have shape ({N}, 3), got {np.shape(start_pose)}"
-                )
-            return [validate_pose(row) for row in np.asarray(start_pose, dtype=float)]
-        pose = validate_pose(start_pose)
+                raise ValueError(f"start_pose per env must have shape ({N}, 3), got {arr.shape}")
+            return [validate_pose(row) for row in arr]
+        pose = validate_pose(arr)
         return [pose] * N
 
     def _draw(self, slots: list[int], rngs: list, starts: list) -> list[tuple]:

@@ -159,7 +159,7 @@ def test_step_pose_takes_any_radius_pair():
         ({"dt": True}, r"dt must be a number \[s\], got True \(bool\)"),
         ({"dt": math.inf}, "dt must be finite and > 0"),
         ({"wheel_radius": 0.0}, "wheel_radius must be finite and > 0"),
-        ({"wheel_radius": (0.05, -0.05)}, "wheel_radius must be finite and > 0"),
+        ({"wheel_radius": (0.05, -0.05)}, r"wheel_radius \(right\) must be finite and > 0"),
         ({"wheel_radius": (0.05,)}, "wheel_radius must be a number or a"),
         ({"pose": (0.0, math.nan, 0.0)}, "pose must be finite"),
         ({"pose": (0.0, 0.0)}, "pose must be 3 numbers"),

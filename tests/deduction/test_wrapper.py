@@ -123,6 +123,18 @@ def test_commanded_source_and_parameter_overrides():
         ({"source": "gps"}, "unknown source"),
         ({"wheel_radius": -1.0}, "wheel_radius"),
         ({"track_width": 0.0}, "track_width"),
+        # what the deduction would turn into NaN or inf, and what is not a length
+        ({"track_width": 1e-320}, r"track_width must be finite and > 0 \[m\].*0.001 to 100 m"),
+        ({"wheel_radius": 1e308}, r"wheel_radius must be finite and > 0 \[m\]"),
+        ({"wheel_radius": True}, r"wheel_radius must be a number \[m\], got True \(bool\)"),
+        ({"wheel_radius": [True, 0.05]}, r"wheel_radius \(left\) must be a number"),
+        ({"wheel_radius": "0.05"}, r"wheel_radius must be a number \[m\], got '0.05' \(str\)"),
+        ({"wheel_radius": 0.05 + 0j}, r"wheel_radius must be a number \[m\]"),
+        ({"wheel_radius": [[0.05], [0.05]]}, r"a \(left, right\) pair, got shape \(2, 1\)"),
+        ({"track_width": b"0.3"}, r"track_width must be a number \[m\], got b'0.3' \(bytes\)"),
+        # an array holding the name is not the name
+        ({"method": np.array(["exact"])}, "unknown method"),
+        ({"source": np.array(["commanded"])}, "unknown source"),
     ],
 )
 def test_bad_arguments(kwargs, match):

@@ -98,3 +98,49 @@ def test_robot_seed_without_a_fleet_is_refused(env_id, preset):
     assert kept.reset(seed=1)[1]["robot"]["track_width_error"] == first
     other = gym.make(env_id, preset="realistic", robot_seed=4).reset(seed=0)[1]["robot"]
     assert other["track_width_error"] != first
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        # beyond these the sweep's arithmetic overflows (an inf angle mid-episode) or vanishes
+        ({"sensor_kind": "swept", "servo_rate": 1e308}, "servo_rate must be in [0.001, 1000.0]"),
+        ({"sensor_kind": "swept", "servo_rate": 1e-320}, "servo_rate must be in [0.001, 1000.0]"),
+        # an inf wheel speed in info, NaN odometry and observations
+        ({"encoder_noise_std": 1e308}, "encoder_noise_std must be in [0.0, 1000.0]"),
+        # an inf reward within a few hundred steps
+        ({"jerk_penalty": 1e308}, "jerk_penalty must be in [0.0, 1000000.0]"),
+        ({"progress_weight": 1e7}, "progress_weight must be in [0.0, 1000000.0]"),
+    ],
+)
+def test_values_the_model_would_turn_into_inf_or_nan_are_refused(kwargs, words):
+    for env_id in ("DiffDrive-v0", "DiffDriveNav-v0"):
+        with pytest.raises(ValueError) as caught:
+            gym.make(env_id, **kwargs)
+        assert words in str(caught.value)
+    at_the_ends = {name: value for name, value in kwargs.items() if name == "sensor_kind"}
+    for name in kwargs.keys() - {"sensor_kind"}:
+        low, high = {"servo_rate": (1e-3, 1e3), "encoder_noise_std": (0.0, 1e3)}.get(
+            name, (0.0, 1e6)
+        )
+        for value in (low, high):  # the ends run, and stay finite
+            env = gym.make("DiffDrive-v0", **at_the_ends, **{name: value})
+            obs, _ = env.reset(seed=0)
+            for _ in range(40):
+                obs, reward, *_, info = env.step([1.0, -1.0])
+            assert np.isfinite(obs).all() and np.isfinite(reward)
+            assert np.isfinite(info["wheel_speeds"]).all()
+
+
+def test_nav_rewards_and_string_options_are_checked():
+    with pytest.raises(ValueError, match=r"hit_reward must be >= 0 and at most 1e\+06"):
+        gym.make("DiffDriveNav-v0", hit_reward=1e308)
+    # an array holding the name is not the name (``in`` a tuple would compare elementwise)
+    for name, value in (
+        ("goal_frame", "true"),
+        ("progress_distance", "geodesic"),
+        ("odometry_method", "exact"),
+    ):
+        with pytest.raises(ValueError, match=f"unknown {name}"):
+            gym.make("DiffDriveNav-v0", **{name: np.array([value])})
+        gym.make("DiffDriveNav-v0", **{name: value})

@@ -359,3 +359,41 @@ def test_reset_mask_errors_have_sync_vector_env_types(mask, error, words):
     for x, y in zip(before, _state(venv)):
         np.testing.assert_array_equal(x, y)
     sync.close()
+
+
+def test_a_refused_seed_list_changes_nothing_even_for_envs_it_does_not_reset():
+    """A negative seed for an env outside the reset mask is refused before any generator is
+    replaced: the envs go on as an env never given that reset."""
+
+    def made():
+        envs = gym.make_vec("DiffDrive-v0", num_envs=2, vectorization_mode="vector_entry_point")
+        envs.reset(seed=7)
+        return envs
+
+    plain, refused = made(), made()
+    with pytest.raises(gym.error.Error, match=r"greater or equal to zero.*-1 \(env 1\)"):
+        refused.reset(seed=[3, -1], options={"reset_mask": np.array([True, False])})
+    assert refused.unwrapped.env_seeds == plain.unwrapped.env_seeds == (7, 8)
+    for _ in range(3):
+        actions = np.full((2, 2), 0.5)
+        np.testing.assert_array_equal(refused.step(actions)[0], plain.step(actions)[0])
+    for seed in (np.array(3), np.array([[1, 2]])):
+        with pytest.raises(ValueError, match="seed must be None, an int or a list of 2 seeds"):
+            refused.reset(seed=seed)
+
+
+@pytest.mark.parametrize(
+    "start_pose",
+    [["0.5", "0", "1"], [True, False, True], [["0", "0", "0"], ["1", "1", "1"]]],
+    ids=["strings", "bools", "string rows"],
+)
+def test_start_poses_that_are_not_numbers_are_refused_as_actions_are(start_pose):
+    single = gym.make("DiffDrive-v0", scene="empty")
+    batched = gym.make_vec(
+        "DiffDrive-v0", num_envs=2, vectorization_mode="vector_entry_point", scene="empty"
+    )
+    for env in (batched,) if np.ndim(start_pose) == 2 else (single, batched):
+        with pytest.raises(ValueError, match="start_pose"):
+            env.reset(seed=0, options={"start_pose": start_pose})
+    with pytest.raises(ValueError, match=r"seed must be an int or None, got True \(bool\)"):
+        single.reset(seed=True)

@@ -187,7 +187,7 @@ def test_defaults_stay_the_fan_and_fields_of_the_other_kind_are_refused():
         make_config(sensor_kind="sonar")
     with pytest.raises(ValueError, match="beam_angle must be < pi"):
         make_config(sensor_kind="swept", beam_angle=math.pi)
-    with pytest.raises(ValueError, match="servo_rate must be > 0"):
+    with pytest.raises(ValueError, match=r"servo_rate must be in \[0.001, 1000.0\]"):
         make_config(sensor_kind="swept", servo_rate=0.0)
 
 
