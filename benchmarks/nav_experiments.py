@@ -202,10 +202,10 @@ EXPERIMENTS["E24"] = replace(
 def build(exp: Experiment, seed: int, traction_model: str = "split") -> tuple[Any, Any]:
     """The PPO model and its training VecEnv (normalised as ``exp`` says), on the physics of
     ``traction_model``."""
+    if exp.bc_weight and not exp.clone:  # refused before torch is needed
+        raise ValueError("a demonstration term (bc_weight > 0) needs the clone's samples: clone")
     import torch
 
-    if exp.bc_weight and not exp.clone:
-        raise ValueError("a demonstration term (bc_weight > 0) needs the clone's samples: clone")
     cfg = replace(
         PPOConfig(),
         learning_rate=exp.learning_rate,

@@ -634,6 +634,8 @@ def _error_params(error_model: Any, n: int) -> np.ndarray:
     """(n, 5) per-env error-model parameters from one model (or name) or one per env."""
     if isinstance(error_model, (WheelErrorModel, str)):
         return np.tile(error_model_of(error_model).as_array(), (n, 1))
+    if not isinstance(error_model, (list, tuple)):  # not one model, nor one per env
+        error_model_of(error_model)  # says what a model is
     models = list(error_model)
     if len(models) != n:
         raise ValueError(f"error_model: give one model or {n} (one per env), got {len(models)}")

@@ -100,9 +100,15 @@ def _in_range(obj: Any, name: str, low: float, high: float, *, allow_inf: bool =
         raise ValueError(f"{name} must be in [{low}, {high}]{also}, got {value!r}")
 
 
+def _is_sequence(value: Any) -> bool:
+    """Whether ``value`` is a sequence of values: not a string, nor a scalar (a 0-d array has a
+    ``__len__`` that raises)."""
+    return not isinstance(value, (str, bytes)) and hasattr(value, "__len__") and np.ndim(value) > 0
+
+
 def _error_pair(value: Any, name: str) -> tuple[float, float]:
     """A (left, right) pair of systematic errors."""
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+    if not _is_sequence(value) or len(value) != 2:
         raise ValueError(f"{name} must be a pair (left, right), got {value!r}")
     return _error(value[0], f"{name} left"), _error(value[1], f"{name} right")
 
@@ -119,7 +125,7 @@ def _ray_angles(cfg: Any) -> tuple[float, ...]:
     """Explicit ray headings: real numbers in [-pi, pi], increasing (right to left), as many as
     ``num_rays``, spanning ``field_of_view`` (so that neither is silently ignored)."""
     value = cfg.ray_angles
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+    if not _is_sequence(value):
         raise ValueError(f"ray_angles must be a sequence of headings [rad], got {value!r}")
     angles = tuple(real_number(a, "ray_angles entry") for a in value)
     if len(angles) != cfg.num_rays:
@@ -143,7 +149,7 @@ def _ray_angles(cfg: Any) -> tuple[float, ...]:
 def _delay_range(value: Any) -> tuple[int, int]:
     """A (low, high) pair of ints with 0 <= low <= high <= MAX_COMMAND_DELAY."""
     name, allowed = "command_delay_range", f"0 <= low <= high <= {MAX_COMMAND_DELAY}"
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+    if not _is_sequence(value) or len(value) != 2:
         raise ValueError(f"{name} must be a pair (low, high) of ints, {allowed}, got {value!r}")
     low = integer(value[0], f"{name} low", 0, MAX_COMMAND_DELAY)
     high = integer(value[1], f"{name} high", 0, MAX_COMMAND_DELAY)

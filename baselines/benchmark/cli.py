@@ -16,6 +16,7 @@ from baselines.benchmark.controllers import BUILTINS, SPEC_FORMS, ControllerSpec
 from baselines.benchmark.paper import PAPER_STEPS, paper_lines, run_paper
 from baselines.benchmark.protocol import (
     BUILTIN_PAIRS,
+    BUILTIN_PAIRS_V2,
     DANI_PAIRS,
     DEFAULT_PROTOCOL,
     PROTOCOLS,
@@ -55,12 +56,21 @@ DESCRIPTION = (
     "public dev split or the secret test split; v2, v1 and v0 stay reproducible), every "
     "episode's "
     "controller in a fresh confined process of its own, and the leaderboard (leaderboard.md, "
-    "leaderboard.json, a true-vs-deduced picture per controller) is written to --out."
+    "leaderboard.json, leaderboard.html, a true-vs-deduced picture per controller) is written "
+    "to --out."
 )
+
+
+def _pairs(pairs: dict[str, tuple[str, str]]) -> str:
+    """Builtins that name a controller per track, as "name (roam, nav)"."""
+    return ", ".join(f"{k} ({r}, {n})" for k, (r, n) in pairs.items())
+
+
 EPILOG = f"""\
 controllers:
   builtins (v0): {", ".join(f"{k} ({v})" for k, v in BUILTINS.items())}
-  builtins (v1, roam and nav): {", ".join(f"{k} ({r}, {n})" for k, (r, n) in BUILTIN_PAIRS.items())}
+  builtins (v1, roam and nav): {_pairs(BUILTIN_PAIRS)}
+  builtins (v2 and v3, the default): {_pairs(BUILTIN_PAIRS_V2)}
   in v1 a --controller SPEC drives both tracks: its predict gets roam observations (num_rays + 2
   entries) and nav ones (num_rays + 4, the goal last)
   SPEC forms: {SPEC_FORMS}

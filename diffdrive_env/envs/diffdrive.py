@@ -211,6 +211,8 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         if isinstance(seed, (bool, np.bool_)):  # Gymnasium's seeding would take True as 1
             raise ValueError(f"seed must be an int or None, got {seed!r} (bool)")
+        if isinstance(seed, np.integer):  # as the batched env takes it
+            seed = int(seed)
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options must be a dict or None, got {shown(options)}")
         options = dict(options or {})
