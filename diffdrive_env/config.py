@@ -34,6 +34,7 @@ MAX_WHEEL_SPEED_RANGE = (0.1, 1000.0)  # [rad/s], and MAX_SUBSTEP_TRAVEL per phy
 MAX_TOP_SPEED = 5.0  # [m/s] max_wheel_speed x the larger actual wheel radius
 DRIVE_LOAD_FRACTION_RANGE = (0.05, 1.0)  # [-]
 SUBSTEPS_RANGE = (1, 1000)  # [-] physics steps per control period
+DT_RANGE = (1e-3, 20.0)  # [s] the control period: 1 kHz to the longest 1000 substeps allow
 ENCODER_NOISE_RANGE = (0.0, 1000.0)  # [rad/s] as max_wheel_speed's top (more: inf readings)
 SERVO_RATE_RANGE = (1e-3, 1e3)  # [rad/s] the swept sensor's servo (beyond: inf or NaN ages)
 MAX_REWARD_WEIGHT = 1e6  # [-] any reward weight or penalty (beyond, a reward can reach inf)
@@ -351,7 +352,7 @@ class SimConfig:
     traction_model: str = "split"
 
     def __post_init__(self) -> None:
-        _positive(self, "dt")
+        _in_range(self, "dt", *DT_RANGE)
         _integer(self, "substeps", *SUBSTEPS_RANGE)
         check_traction_model(self.traction_model)
         if self.dt / self.substeps > 0.02:

@@ -111,6 +111,8 @@ def test_robot_seed_without_a_fleet_is_refused(env_id, preset):
         # an inf reward within a few hundred steps
         ({"jerk_penalty": 1e308}, "jerk_penalty must be in [0.0, 1000000.0]"),
         ({"progress_weight": 1e7}, "progress_weight must be in [0.0, 1000000.0]"),
+        # a control period so short that the robot never moves
+        ({"dt": 1e-320}, "dt must be in [0.001, 20.0]"),
     ],
 )
 def test_values_the_model_would_turn_into_inf_or_nan_are_refused(kwargs, words):
@@ -120,9 +122,11 @@ def test_values_the_model_would_turn_into_inf_or_nan_are_refused(kwargs, words):
         assert words in str(caught.value)
     at_the_ends = {name: value for name, value in kwargs.items() if name == "sensor_kind"}
     for name in kwargs.keys() - {"sensor_kind"}:
-        low, high = {"servo_rate": (1e-3, 1e3), "encoder_noise_std": (0.0, 1e3)}.get(
-            name, (0.0, 1e6)
-        )
+        low, high = {
+            "servo_rate": (1e-3, 1e3),
+            "encoder_noise_std": (0.0, 1e3),
+            "dt": (1e-3, 0.07),  # longer at the default substeps: the travel limit
+        }.get(name, (0.0, 1e6))
         for value in (low, high):  # the ends run, and stay finite
             env = gym.make("DiffDrive-v0", **at_the_ends, **{name: value})
             obs, _ = env.reset(seed=0)
