@@ -46,7 +46,13 @@ def real_number(value: Any, name: str, *, allow_inf: bool = False, unit: str = "
             f"{name} must be a number{units}, got {_got(value)}; allowed: int, float or a "
             "numpy integer or floating scalar"
         )
-    number = float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # an int beyond float64's range
+        raise ValueError(
+            f"{name} must be a finite number{units}, got an int of {int(value).bit_length()} "
+            "bits (float64 holds up to 1024)"
+        ) from None
     if math.isnan(number):
         raise ValueError(f"{name} must be a number{units}, got NaN ({value!r})")
     if math.isinf(number) and not allow_inf:

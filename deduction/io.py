@@ -59,7 +59,14 @@ def save_tum(path: str | Path, t: Any, poses: Any) -> None:
                 f"{name} must be finite: row {k} is {np.atleast_1d(arr[k]).tolist()} "
                 f"({int(bad.sum())} non-finite rows)"
             )
-    printed = np.round(times, DECIMALS)
+    # the times as the file prints them (np.round rounds otherwise than printf now and then)
+    printed = np.array([float(f"{x:.{DECIMALS}f}") for x in times.tolist()])
+    far = np.flatnonzero(np.abs(printed) > MAX_TIMESTAMP)
+    if len(far):
+        k = int(far[0])
+        raise ValueError(
+            f"t[{k}]={float(times[k])!r} is beyond +-{MAX_TIMESTAMP:g} s, which load_tum refuses"
+        )
     back = np.flatnonzero(np.diff(printed) <= 0)
     if len(back):
         k = int(back[0]) + 1
@@ -72,7 +79,9 @@ def save_tum(path: str | Path, t: Any, poses: Any) -> None:
     table = np.column_stack(
         [times, p[:, 0], p[:, 1], zeros, zeros, zeros, np.sin(half), np.cos(half)]
     )
-    np.savetxt(path, table, fmt=f"%.{DECIMALS}f", header=COLUMNS)
+    # through a handle: np.savetxt would gzip a path ending in .gz, which load_tum cannot read
+    with open(path, "w", encoding="ascii", newline="\n") as out:
+        np.savetxt(out, table, fmt=f"%.{DECIMALS}f", header=COLUMNS)
 
 
 # load_tum reads the file in chunks of about this many bytes (cut at a line end), so its memory

@@ -28,6 +28,10 @@ from deduction.checks import real_number
 from deduction.integrator import METHODS, SMALL_TURN, pose_step
 
 INF, isfinite = math.inf, math.isfinite
+_OVERFLOW = (
+    "the deduced pose overflows float64 (wheel speeds x radius x dt, or a start, near 1e308): "
+    "give values of a robot's scale"
+)
 
 
 def check_method(method: str) -> None:
@@ -85,11 +89,18 @@ def _positive(name: str, value: Any, unit: str) -> float:
 
 
 def _floats(name: str, value: Any, shape: str) -> np.ndarray:
-    """``value`` as a float64 array, or a ValueError naming ``name``."""
+    """``value`` as a float64 array, or a ValueError naming ``name``: real numbers only (ints
+    or floats; not bools, strings, complex numbers or objects)."""
     try:
-        return np.asarray(value, dtype=np.float64)
+        arr = np.asarray(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be numbers of shape {shape}, got {value!r:.80}") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(
+            f"{name} must be real numbers (int or float) of shape {shape}, got {arr.dtype} "
+            f"values: {value!r:.80}"
+        )
+    return arr.astype(np.float64, copy=False)
 
 
 def wrap_angle(theta: Any) -> Any:
@@ -165,19 +176,20 @@ def step_pose(
     """
     if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
-    if type(wheel_radius) is float and 0 < wheel_radius < INF:  # the common case, fast
+    low, high = LENGTH_RANGE
+    if type(wheel_radius) is float and low <= wheel_radius <= high:  # the common case, fast
         r_l = r_r = wheel_radius
-    elif isinstance(wheel_radius, (int, float)):
-        r_l = r_r = _positive("wheel_radius", wheel_radius, "m")
     else:
         r_l, r_r = check_wheel_radius(wheel_radius)
     if not (type(dt) is float and 0 < dt < INF):
         dt = _positive("dt", dt, "s")
-    if not (type(track_width) is float and 0 < track_width < INF):
-        track_width = _positive("track_width", track_width, "m")
+    if not (type(track_width) is float and low <= track_width <= high):
+        track_width = check_track_width(track_width)
     try:
         x, y, theta = pose
         w_l, w_r = wheel_speeds
+        if any(isinstance(v, (bool, np.bool_, str, bytes)) for v in (x, y, theta, w_l, w_r)):
+            raise TypeError("not a number")  # isfinite would take a bool as 0 or 1
         finite = isfinite(x) and isfinite(y) and isfinite(theta)
         finite_speeds = isfinite(w_l) and isfinite(w_r)
     except (TypeError, ValueError):
@@ -190,7 +202,10 @@ def step_pose(
     if not finite_speeds:
         raise ValueError(f"wheel_speeds must be finite [rad/s], got {wheel_speeds!r}")
     inv_track = 1.0 / track_width
-    return pose_step(x, y, theta, w_l, w_r, r_l * dt, r_r * dt, inv_track, METHODS.index(method))
+    out = pose_step(x, y, theta, w_l, w_r, r_l * dt, r_r * dt, inv_track, METHODS.index(method))
+    if not (isfinite(out[0]) and isfinite(out[1]) and isfinite(out[2])):
+        raise ValueError(_OVERFLOW)
+    return out
 
 
 def deduce(
@@ -254,4 +269,6 @@ def deduce(
     poses[1:, 0] = start_arr[0] + np.cumsum(dx)
     poses[1:, 1] = start_arr[1] + np.cumsum(dy)
     poses[:, 2] = wrap_angle(headings)
+    if not np.isfinite(poses).all():
+        raise ValueError(_OVERFLOW)
     return poses

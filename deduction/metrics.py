@@ -23,24 +23,47 @@ import numpy as np
 from deduction.checks import integer, real_number
 from deduction.kinematics import wrap_angle
 
+# [m] the largest position coordinate the metrics take: far beyond any robot's path, and far
+# enough below float64's range that no square of a difference overflows
+MAX_POSITION = 1e9
+
+
+def _poses(value: Any, name: str) -> np.ndarray:
+    """``value`` as (N, 3) float64 poses, N >= 1: real numbers (not bools, strings or complex
+    numbers), finite, positions within ``MAX_POSITION``; or a ``ValueError`` naming ``name``."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged
+        raise ValueError(f"{name} must be poses of shape (N, 3), got {value!r:.80}") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be real numbers of shape (N, 3), got {arr.dtype} values")
+    arr = arr.astype(np.float64, copy=False)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (N, 3), got {arr.shape}")
+    if len(arr) == 0:
+        raise ValueError(f"{name}: pose arrays are empty")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: pose arrays must be finite; found NaN or inf")
+    if np.abs(arr[:, :2]).max() > MAX_POSITION:
+        raise ValueError(
+            f"{name}: positions must be within +-{MAX_POSITION:g} m, got "
+            f"{float(np.abs(arr[:, :2]).max()):.3g}"
+        )
+    return arr
+
 
 def _pair(true: Any, deduced: Any) -> tuple[np.ndarray, np.ndarray]:
-    a = np.asarray(true, dtype=np.float64)
-    b = np.asarray(deduced, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != 3 or a.shape != b.shape:
+    a, b = _poses(true, "true"), _poses(deduced, "deduced")
+    if a.shape != b.shape:
         raise ValueError(
             f"true and deduced must both have shape (N, 3), got {a.shape} and {b.shape}"
         )
-    if len(a) == 0:
-        raise ValueError("pose arrays are empty")
-    if not (np.isfinite(a).all() and np.isfinite(b).all()):
-        raise ValueError("pose arrays must be finite; found NaN or inf")
     return a, b
 
 
 def path_length(poses: Any) -> float:
     """Length [m] of the path through the positions of (N, 3) poses."""
-    p = np.asarray(poses, dtype=np.float64)
+    p = _poses(poses, "poses")
     return float(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1).sum())
 
 
@@ -93,11 +116,14 @@ def rpe(true: Any, deduced: Any, length: float = 1.0, stride: int = 1) -> dict[s
     a, b = _pair(true, deduced)
     if not real_number(length, "length", unit="m") > 0:
         raise ValueError(f"length must be > 0, got {length!r}")
-    stride = integer(stride, "stride", 1)
+    stride = min(integer(stride, "stride", 1), len(a))  # a longer one has the first start only
     dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(a[:, :2], axis=0), axis=1))])
     starts = np.arange(0, len(a), stride)
     ends = np.searchsorted(dist, dist[starts] + length)
     ok = ends < len(a)
+    starts, ends = starts[ok], ends[ok]
+    # a length below the rounding of the distance travelled so far ends where it starts
+    ok = dist[ends] > dist[starts]
     starts, ends = starts[ok], ends[ok]
     if len(starts) == 0:
         return {"translation_pct": float("nan"), "rotation_deg_per_m": float("nan"), "segments": 0}

@@ -46,6 +46,12 @@ class Trajectory:
     obstacles: tuple[np.ndarray, ...] = field(default_factory=tuple)
 
     def __post_init__(self) -> None:
+        for name in _ARRAYS:
+            value = getattr(self, name)
+            if not isinstance(value, np.ndarray):
+                raise ValueError(
+                    f"Trajectory.{name} must be a numpy array, got a {type(value).__name__}"
+                )
         n = len(self.wheel_speeds)
         shapes = {
             "t": (self.t.shape, (n + 1,)),
@@ -58,6 +64,22 @@ class Trajectory:
         for name, (got, want) in shapes.items():
             if got != want:
                 raise ValueError(f"Trajectory.{name} must have shape {want}, got {got}")
+        # what the analyses read as a mask and as time (0/1 ints would index, not mask)
+        if self.collision.dtype != np.bool_:
+            raise ValueError(
+                f"Trajectory.collision must be a bool array, got dtype {self.collision.dtype}"
+            )
+        bad = np.flatnonzero(~np.isfinite(self.t[1:]) | ~(np.diff(self.t) > 0)) + 1
+        if not np.isfinite(self.t[0]) or len(bad):
+            k = int(bad[0]) if len(bad) else 0
+            raise ValueError(
+                f"Trajectory.t must be finite and increasing: t[{k}] is {float(self.t[k])!r}"
+                + (f" after t[{k - 1}] = {float(self.t[k - 1])!r}" if k else "")
+            )
+        if not isinstance(self.method, str) or self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; allowed: {list(METHODS)}")
+        if not isinstance(self.source, str) or self.source not in _SOURCES:
+            raise ValueError(f"unknown source {self.source!r}; allowed: {list(_SOURCES)}")
 
     def __len__(self) -> int:
         return len(self.wheel_speeds)

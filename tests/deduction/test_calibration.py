@@ -123,9 +123,16 @@ def test_figure_eight_has_small_standard_errors_that_cover_the_truth():
         assert 0 < std and abs(est - actual) < 3 * std
 
 
-def _with(traj: Trajectory, name: str, row: int, value) -> Trajectory:
+def _with(traj: Trajectory, name: str, row: int, value) -> Trajectory | SimpleNamespace:
+    """``traj`` with one row of ``name`` replaced; as a look-alike of a Trajectory where times
+    are broken (a Trajectory refuses them itself: calibrate checks what it is given)."""
     arr = getattr(traj, name).copy()
     arr[row] = value
+    if name == "t":
+        fields = {f.name: getattr(traj, f.name) for f in dataclasses.fields(traj)}
+        with pytest.raises(ValueError, match="Trajectory.t must be finite and increasing"):
+            Trajectory(**{**fields, "t": arr})
+        return SimpleNamespace(**{**fields, "t": arr})
     return dataclasses.replace(traj, **{name: arr})
 
 
@@ -139,7 +146,7 @@ def test_calibrate_refuses_broken_input():
         calibrate(_with(traj, "t", 9, np.nan))
     with pytest.raises(ValueError, match=r"timestamps must increase: t\[5\]=0.1 <= t\[4\]="):
         calibrate(_with(traj, "t", 5, 0.1))
-    reversed_t = dataclasses.replace(traj, t=traj.t[::-1].copy())
+    reversed_t = SimpleNamespace(**{**traj.__dict__, "t": traj.t[::-1].copy()})
     with pytest.raises(ValueError, match=r"timestamps must increase: t\[1\]="):
         calibrate(reversed_t)
     with pytest.raises(ValueError, match="timestamps must increase"):  # dt = 0

@@ -189,9 +189,9 @@ def test_deduce_and_twist_bad_input_name_the_step_and_parameter():
         deduce(np.ones((3, 2)), [0.05, 0.05, 0.0], R, L)
     with pytest.raises(ValueError, match=r"row 2 is \[1.0, inf\]"):
         deduce([[1.0, 1.0], [1.0, 1.0], [1.0, np.inf]], 0.05, R, L)
-    with pytest.raises(ValueError, match="wheel_speeds must be numbers"):
+    with pytest.raises(ValueError, match="wheel_speeds must be real numbers"):
         deduce([["a", "b"]], 0.05, R, L)
-    with pytest.raises(ValueError, match="start must be numbers"):
+    with pytest.raises(ValueError, match="start must be real numbers"):
         deduce(np.ones((3, 2)), 0.05, R, L, start=("x", 0, 0))
     with pytest.raises(ValueError, match="track_width must be finite and > 0"):
         deduce(np.ones((3, 2)), 0.05, R, 0.0)
