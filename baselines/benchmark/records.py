@@ -14,7 +14,11 @@ known version is refused.
 
 from __future__ import annotations
 
+import math
+import types
+import typing
 from dataclasses import dataclass, field, fields
+from functools import cache
 from typing import Any, ClassVar, Literal
 
 from diffdrive_env.config import PRESETS, check_traction_model
@@ -45,6 +49,64 @@ def version_of(name: str) -> Version:
     return head  # type: ignore[return-value]
 
 
+def _matches(value: Any, hint: Any) -> bool:
+    """Whether ``value`` is of type ``hint``, for the types records hold: str, int and float
+    (a bool is neither), bool, None, Literal, unions, tuples and other records."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is Any:
+        return True
+    if origin is Literal:
+        return any(value == a and type(value) is type(a) for a in args)
+    if origin in (typing.Union, types.UnionType):
+        return any(_matches(value, a) for a in args)
+    if origin is tuple:
+        if not isinstance(value, tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_matches(v, args[0]) for v in value)
+        return len(value) == len(args) and all(map(_matches, value, args))
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return isinstance(value, hint)
+
+
+@cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _check_types(record: Any) -> None:
+    """A ValueError naming the first field of ``record`` that does not hold its type."""
+    hints = _hints(type(record))
+    for f in fields(record):
+        value = getattr(record, f.name)
+        if not _matches(value, hints[f.name]):
+            hint = hints[f.name]
+            hint = hint.__name__ if isinstance(hint, type) else str(hint).replace("typing.", "")
+            raise ValueError(
+                f"{type(record).__name__}.{f.name} must be {hint}, got {value!r:.80} "
+                f"({type(value).__name__})"
+            )
+
+
+def _list(data: dict[str, Any], key: str, what: str, default: Any = None) -> tuple:
+    """``data[key]``, a JSON list, as a tuple (a string would be split into its characters)."""
+    value = data.get(key, default)
+    if not isinstance(value, list):
+        raise ValueError(f"{what} {key} must be a JSON list, got {value!r:.80}")
+    return tuple(value)
+
+
+def _counts(record: Any, *names: str) -> None:
+    """A ValueError unless each of ``names`` is an int >= 1 (lengths and counts)."""
+    for name in names:
+        value = getattr(record, name)
+        if not value >= 1:
+            raise ValueError(f"{type(record).__name__}.{name} must be >= 1, got {value!r}")
+
+
 def _checked_keys(
     what: str, data: Any, required: set[str], optional: set[str] | frozenset[str] = frozenset()
 ) -> None:
@@ -68,6 +130,9 @@ class Deduction:
     method: str = "paper"
     source: str = "measured"
 
+    def __post_init__(self) -> None:
+        _check_types(self)
+
     def to_json(self) -> dict[str, str]:
         return {"wrapper": self.wrapper, "method": self.method, "source": self.source}
 
@@ -86,6 +151,10 @@ class Track:
     episode_steps: int
     goal_frames: tuple[str, ...] = ()
 
+    def __post_init__(self) -> None:
+        _check_types(self)
+        _counts(self, "episode_steps")
+
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"env": self.env, "episode_steps": self.episode_steps}
         if self.goal_frames:
@@ -95,7 +164,8 @@ class Track:
     @classmethod
     def from_json(cls, name: str, data: dict[str, Any]) -> Track:
         _checked_keys(f"track {name!r}", data, {"env", "episode_steps"}, {"goal_frames"})
-        return cls(name, data["env"], data["episode_steps"], tuple(data.get("goal_frames", ())))
+        frames = _list(data, "goal_frames", f"track {name!r}", [])
+        return cls(name, data["env"], data["episode_steps"], frames)
 
     @property
     def frames(self) -> tuple[str | None, ...]:
@@ -171,6 +241,8 @@ class ProtocolV0:
     version: ClassVar[Version] = "v0"
 
     def __post_init__(self) -> None:
+        _check_types(self)
+        _counts(self, "episode_steps")
         _check_name(self)
 
     def to_json(self) -> dict[str, Any]:
@@ -201,8 +273,8 @@ class ProtocolV0:
             data["version"],
             data["env"],
             data["preset"],
-            tuple(data["scenes"]),
-            tuple(data["seeds"]),
+            _list(data, "scenes", "protocol v0"),
+            _list(data, "seeds", "protocol v0"),
             data["episode_steps"],
             Deduction.from_json(data["deduction"]),
             rep["scene"],
@@ -226,6 +298,7 @@ class ProtocolV1(_Tracked):
     version: ClassVar[Version] = "v1"
 
     def __post_init__(self) -> None:
+        _check_types(self)
         _check_name(self)
         _canonical(self)
 
@@ -252,9 +325,9 @@ class ProtocolV1(_Tracked):
         return cls(
             data["version"],
             _tracks_from_json(data["tracks"]),
-            tuple(data["robots"]),
-            tuple(data["scenes"]),
-            tuple(data["seeds"]),
+            _list(data, "robots", "protocol v1"),
+            _list(data, "scenes", "protocol v1"),
+            _list(data, "seeds", "protocol v1"),
             Deduction.from_json(data["deduction"]),
             rep["scene"],
             rep["seed"],
@@ -278,7 +351,12 @@ class ProtocolV2(_Tracked):
     version: ClassVar[Version] = "v2"
 
     def __post_init__(self) -> None:
+        _check_types(self)
+        _counts(self, "episodes_per_scene")
         _check_name(self)
+        for table, *values in self.references:
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError(f"protocol references of {table!r} must be finite: {values}")
         _canonical(self)
 
     def reference(self, table: str) -> dict[str, float]:
@@ -321,8 +399,8 @@ class ProtocolV2(_Tracked):
         return cls(
             data["version"],
             _tracks_from_json(data["tracks"]),
-            tuple(data["robots"]),
-            tuple(data["scenes"]),
+            _list(data, "robots", f"protocol {cls.version}"),
+            _list(data, "scenes", f"protocol {cls.version}"),
             data["episodes_per_scene"],
             Deduction.from_json(data["deduction"]),
             rep["scene"],
@@ -411,6 +489,10 @@ class EpisodeTask:
             raise ValueError(
                 f"split is v2's and v3's (dev or test), got {self.split!r} in {self.version}"
             )
+        _check_types(self)
+        _counts(self, "steps")
+        if self.seed < 0:
+            raise ValueError(f"EpisodeTask.seed must be >= 0, got {self.seed!r}")
 
     @property
     def nav(self) -> bool:
@@ -481,6 +563,7 @@ class EpisodeResult:
             raise ValueError("a failed episode has its reason and step, an ok one neither")
         if (self.track is None) != (self.robot is None):
             raise ValueError("track and robot come together (v1 and v2 records)")
+        _check_types(self)
 
     @classmethod
     def of(cls, task: EpisodeTask, **outcome: Any) -> EpisodeResult:
@@ -523,5 +606,9 @@ class EpisodeResult:
         _checked_keys("episode record", data, {"controller", "scene", "status"}, optional)
         data = dict(data)
         if data.get("metrics") is not None:
+            if not isinstance(data["metrics"], dict):
+                raise ValueError(
+                    f"episode record metrics must be a JSON object, got {data['metrics']!r:.80}"
+                )
             data["metrics"] = tuple(data["metrics"].items())
         return cls(**data)

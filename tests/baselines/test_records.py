@@ -192,3 +192,42 @@ def test_episode_results_round_trip_their_json_exactly():
         EpisodeResult(controller="c", scene="paper", status="ok")
     with pytest.raises(ValueError, match="status must be 'ok' or 'failed'"):
         EpisodeResult(controller="c", scene="paper", status="done")
+
+
+def test_records_read_back_refuse_values_of_the_wrong_type():
+    """A hand-edited or corrupted record is refused by name, not taken apart: a string where a
+    list is wanted was split into its characters, and numbers as strings or bools were kept."""
+    protocol = PROTOCOLS["v2"][1]
+    data = protocol.to_json()
+    for key, bad, words in (
+        ("scenes", "paper", "protocol v2 scenes must be a JSON list"),
+        ("robots", "default", "protocol v2 robots must be a JSON list"),
+        ("episodes_per_scene", "5", "ProtocolV2.episodes_per_scene must be int"),
+        ("episodes_per_scene", 0, "ProtocolV2.episodes_per_scene must be >= 1"),
+    ):
+        with pytest.raises(ValueError, match=words):
+            protocol_from_json({**data, key: bad})
+    nan_ref = {**data, "references": {**data["references"]}}
+    table = next(iter(nan_ref["references"]))
+    nan_ref["references"][table] = {"random": float("nan"), "scripted": 1.0}
+    with pytest.raises(ValueError, match="references of .* must be finite"):
+        protocol_from_json(nan_ref)
+    (task, *_) = episode_tasks(["scripted"], protocol)
+    for key, bad, words in (
+        ("seed", "5", "EpisodeTask.seed must be int"),
+        ("seed", -1, "EpisodeTask.seed must be >= 0"),
+        ("steps", True, "EpisodeTask.steps must be int"),
+        ("steps", 0, "EpisodeTask.steps must be >= 1"),
+        ("keep_trajectory", "false", "EpisodeTask.keep_trajectory must be bool"),
+    ):
+        with pytest.raises(ValueError, match=words):
+            EpisodeTask.from_json({**task.to_json(), key: bad})
+    result = {"controller": "x", "scene": "paper", "status": "ok", "metrics": {"ate_m": 0.1}}
+    assert EpisodeResult.from_json(result).metric_values == {"ate_m": 0.1}
+    for key, bad, words in (
+        ("metrics", [["ate_m", 0.1]], "metrics must be a JSON object"),
+        ("metrics", {"ate_m": "0.1"}, "EpisodeResult.metrics must be"),
+        ("seed", "3", "EpisodeResult.seed must be"),
+    ):
+        with pytest.raises(ValueError, match=words):
+            EpisodeResult.from_json({**result, key: bad})
