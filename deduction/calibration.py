@@ -89,8 +89,16 @@ class Calibration:
 
 def _check_trajectory(traj: Trajectory, min_speed: float) -> None:
     """Refuse input that would make the fit return nonsense, saying what is wrong."""
+    missing = [k for k in ("t", "true", "wheel_speeds", "collision") if not hasattr(traj, k)]
+    if missing:
+        raise ValueError(
+            f"calibrate needs a deduction.Trajectory (t, true, wheel_speeds, collision), got a "
+            f"{type(traj).__name__} without {', '.join(missing)}"
+        )
     t, true, ws = (np.asarray(a) for a in (traj.t, traj.true, traj.wheel_speeds))
     n = len(ws)
+    if n < 10:
+        raise ValueError(f"calibrate needs at least 10 steps, got {n}")
     shapes = {
         "t": (t.shape, (n + 1,)),
         "true": (true.shape, (n + 1, 3)),
@@ -148,8 +156,6 @@ def calibrate(
     true = np.asarray(traj.true, dtype=np.float64)
     ws = np.asarray(traj.wheel_speeds, dtype=np.float64)
     dt = np.diff(np.asarray(traj.t, dtype=np.float64))
-    if len(ws) < 10:
-        raise ValueError(f"calibrate needs at least 10 steps, got {len(ws)}")
     dtheta, arc = _step_arcs(true)
     use = ~np.asarray(traj.collision, dtype=bool) & (np.abs(ws).max(axis=1) >= min_speed)
     n = int(use.sum())

@@ -106,3 +106,14 @@ def test_save_tum_refuses_what_load_tum_would_and_never_compresses(tmp_path):
     assert (tmp_path / "c.tum.gz").read_text().startswith("# timestamp")
     t, back = D.load_tum(tmp_path / "c.tum.gz")
     np.testing.assert_array_equal(t, [0.0, 1.0])
+
+
+def test_calibrate_refuses_an_empty_trajectory_and_what_is_not_one():
+    empty = Trajectory(
+        np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((0, 2)), np.zeros((0, 2)),
+        np.zeros(0, bool),
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="calibrate needs at least 10 steps, got 0"):
+        D.calibrate(empty)
+    with pytest.raises(ValueError, match="needs a deduction.Trajectory .* got a str without t"):
+        D.calibrate("run.npz")
