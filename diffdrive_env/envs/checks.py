@@ -67,6 +67,8 @@ def check_actions(action: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
             raise InputTypeError(
                 f"{what} is not an array of numbers, got {shown(action)} ({e}); {allowed}"
             ) from None
+        if arr.dtype == object and all(type(v) in (int, float) for v in arr.flat):
+            arr = arr.astype(np.float64)  # Python ints beyond int64 (and floats beside them)
     kind = arr.dtype.kind
     if kind not in REAL_KINDS:
         name = _KIND_NAMES.get(kind, str(arr.dtype))

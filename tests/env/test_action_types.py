@@ -127,3 +127,16 @@ def test_real_numbers_of_every_numpy_kind_are_accepted_as_their_float(kind):
         env = make("DiffDrive-v0")
         for x, y in zip(step(env, action), ref):
             np.testing.assert_array_equal(x, y)
+
+
+def test_python_ints_beyond_int64_are_real_numbers_too():
+    """numpy holds them as objects; they are numbers all the same, clipped like any other."""
+    single = gym.make("DiffDrive-v0")
+    single.reset(seed=0)
+    assert single.step([2**70, 0])[4]["wheel_speeds_cmd"].tolist() == [15.7, 0.0]
+    batched = gym.make_vec("DiffDrive-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    batched.reset(seed=0)
+    commands = batched.step([[2**70, -(2**70)], [0, 0.5]])[4]["wheel_speeds_cmd"]
+    assert commands.tolist() == [[15.7, -15.7], [0.0, 7.85]]
+    with pytest.raises(InputTypeError, match="object values"):
+        single.step([2**70, "a"])
