@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from deduction.kinematics import METHODS
+from deduction.kinematics import METHODS, check_method
 
 
 @dataclass(frozen=True)
@@ -76,8 +76,7 @@ class Trajectory:
                 f"Trajectory.t must be finite and increasing: t[{k}] is {float(self.t[k])!r}"
                 + (f" after t[{k - 1}] = {float(self.t[k - 1])!r}" if k else "")
             )
-        if not isinstance(self.method, str) or self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}; allowed: {list(METHODS)}")
+        check_method(self.method)
         if not isinstance(self.source, str) or self.source not in _SOURCES:
             raise ValueError(f"unknown source {self.source!r}; allowed: {list(_SOURCES)}")
 

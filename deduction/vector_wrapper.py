@@ -15,6 +15,7 @@ from deduction.covariance_kernel import advance_covariance
 from deduction.integrator import pose_step
 from deduction.kinematics import (
     METHODS,
+    check_method,
     check_track_width,
     check_wheel_radius,
     wrap_angle,
@@ -101,8 +102,7 @@ class DeadReckoningVector(VectorWrapper):
                 f"DeadReckoningVector wraps a gymnasium.vector.VectorEnv (gym.make_vec(...)), "
                 f"got {type(env).__name__}; wrap a single env with DeadReckoning instead"
             )
-        if not isinstance(method, str) or method not in METHODS:
-            raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+        check_method(method)
         if not isinstance(source, str) or source not in SOURCES:
             raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
         self.autoreset_mode = _autoreset_mode(env)

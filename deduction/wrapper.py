@@ -16,6 +16,7 @@ from deduction.covariance_kernel import step_covariance
 from deduction.integrator import pose_step, wrap_heading
 from deduction.kinematics import (
     METHODS,
+    check_method,
     check_track_width,
     check_wheel_radius,
     wrap_angle,
@@ -76,8 +77,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         track_width: float | None = None,
         error_model: WheelErrorModel | str | None = None,
     ):
-        if not isinstance(method, str) or method not in METHODS:
-            raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+        check_method(method)
         if not isinstance(source, str) or source not in SOURCES:
             raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
         self._radius_override = None if wheel_radius is None else check_wheel_radius(wheel_radius)
