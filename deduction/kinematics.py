@@ -108,7 +108,11 @@ def wrap_angle(theta: Any) -> Any:
     if type(theta) is float:  # the wrapper's per-step case: no numpy round trip
         wrapped = math.remainder(theta, 2 * math.pi)
         return math.pi if wrapped == -math.pi else wrapped
-    wrapped = np.mod(np.asarray(theta, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
+    # fmod is exact, and so is one correction by 2 pi (Sterbenz): the float path's numbers, and
+    # an angle already in range comes back unchanged (np.mod(theta + pi, 2 pi) - pi rounds twice)
+    wrapped = np.fmod(np.asarray(theta, dtype=np.float64), 2 * np.pi)
+    wrapped = np.where(wrapped > np.pi, wrapped - 2 * np.pi, wrapped)
+    wrapped = np.where(wrapped < -np.pi, wrapped + 2 * np.pi, wrapped)
     wrapped = np.where(wrapped == -np.pi, np.pi, wrapped)
     return float(wrapped) if np.ndim(theta) == 0 else wrapped
 

@@ -70,6 +70,22 @@ def test_wrap_heading_is_wrap_angle_bit_for_bit():
         assert got == want and math.copysign(1, got) == math.copysign(1, want), theta
 
 
+def test_wrap_angle_of_an_array_is_its_float_path_and_leaves_angles_in_range_alone():
+    rng = np.random.default_rng(6)
+    thetas = np.concatenate([rng.uniform(-7, 7, 20000), rng.uniform(-1e4, 1e4, 2000)])
+    edges = [math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, -3 * math.pi, 0.0]
+    edges += [math.nextafter(math.pi, 4), math.nextafter(-math.pi, -4), 1e12, 5e-324, -1e12]
+    thetas = np.concatenate([thetas, edges])
+    floats = np.array([wrap_angle(float(t)) for t in thetas])
+    assert np.array_equal(wrap_angle(thetas), floats)
+    assert np.array_equal(wrap_angle(thetas.reshape(-1, 2)), floats.reshape(-1, 2))
+    in_range = rng.uniform(-math.pi, math.pi, 20000)
+    assert np.array_equal(wrap_angle(in_range), in_range)  # np.mod(t + pi, 2 pi) - pi was not
+    # so deduce's first pose is the start as given, heading included
+    start = (0.3, -0.2, 0.1)
+    assert deduce(np.ones((3, 2)), 0.05, 0.05, 0.2, start=start)[0].tolist() == list(start)
+
+
 def test_step_pose_checks_then_runs_the_integrator():
     args = ((0.3, -0.2, 3.1), (11.0, 13.0), 0.05, (0.05, 0.049), 0.2, "paper")
     k = (0.05 * 0.05, 0.049 * 0.05)
