@@ -389,7 +389,7 @@ def _compiled_step() -> bool:
     global _step_entry
     if numba is None or not pyhypot.matches_python():
         return False
-    kernel = numba.njit(cache=True, nogil=True)(_step_kernel)
+    kernel = numba.njit(cache=True)(_step_kernel)
     # with NUMBA_DISABLE_JIT the kernel is the Python function itself
     _step_entry = kernel.compile(_STEP_SIGNATURE) if hasattr(kernel, "compile") else kernel
     return True
