@@ -40,6 +40,12 @@ from diffdrive_env.vector.batch_world import BatchWorld
 _MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
 
 
+# Every env is a room of one pymunk space in this process: memory and reset time grow with the
+# count (about 50 kB and 2 ms an env), and a count far beyond any use would exhaust memory
+# before the refusal of an allocation said why.
+MAX_ENVS = 100_000
+
+
 class DiffDriveVectorEnv(VectorEnv):
     """
     ## Description
@@ -112,6 +118,12 @@ class DiffDriveVectorEnv(VectorEnv):
         **overrides: Any,
     ):
         num_envs = integer(num_envs, "num_envs", 1)
+        if num_envs > MAX_ENVS:
+            raise ValueError(
+                f"num_envs={num_envs} is more than the {MAX_ENVS} envs one batched env holds: "
+                "each is a room of this process's one pymunk space (10,000 take about half a "
+                "gigabyte and 20 s to reset); run larger batches in several processes"
+            )
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:

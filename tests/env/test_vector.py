@@ -239,6 +239,8 @@ def test_bad_reset_arguments():
     "kwargs, message",
     [
         (dict(num_envs=0), "num_envs"),
+        (dict(num_envs=100_001), "num_envs=100001 is more than the 100000 envs"),
+        (dict(num_envs=10**12), "several processes"),
         (dict(autoreset_mode="sometimes"), "autoreset_mode"),
         (dict(scene="garden"), "unknown scene"),
         (dict(friction=-1.0), "friction"),
