@@ -152,6 +152,7 @@ class DeadReckoningVector(VectorWrapper):
             raise ValueError(
                 "the env's info already has odometry: are its sub-envs wrapped in DeadReckoning?"
             )
+        _step_inputs(info, self._n)
         n = self._n
         started = np.asarray(info.get("_pose", np.ones(n, dtype=bool)), dtype=bool)
         if not partial or self._pose is None:
@@ -186,12 +187,12 @@ class DeadReckoningVector(VectorWrapper):
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         done = terminated | truncated
         any_done = done.any()
-        source = info
+        source = _step_inputs(info, self._n)  # before any state changes
         if any_done and self._same_step:
             # the top level is the reset's; the finished step is in final_info
             ended = np.flatnonzero(done)
-            final = info["final_info"]
-            source = {key: info[key].copy() for key in _STEP_KEYS}
+            final = _step_inputs(info.get("final_info", {}), self._n, "info['final_info']")
+            source = {key: source[key].copy() for key in _STEP_KEYS}
             for key in _STEP_KEYS:
                 source[key][ended] = final[key][ended]
         row = self._next_row()
@@ -255,21 +256,8 @@ class DeadReckoningVector(VectorWrapper):
         the 2 % budget of a batched step), the same Python uncompiled without numba.
         """
         n = self._n
-        if self._params is not None:  # from the start headings, before the pose moves
-            speeds = info["wheel_speeds_cmd" if self._commanded else "wheel_speeds"]
-            travels = np.asarray(speeds, dtype=np.float64) * self._k
-            theta = np.ascontiguousarray(self._pose[:, 2])
-            advance_covariance(
-                self._cov,
-                theta,
-                travels,
-                self._travel,
-                self._inv_track,
-                self._params,
-                self._method_code,
-            )
-            self._travel = travels
         error, heading_error, drift_ratio = np.empty(n), np.empty(n), np.empty(n)
+        theta = np.ascontiguousarray(self._pose[:, 2])  # the covariance's: before the step
         args = (
             info["t"],
             info["pose"],
@@ -288,7 +276,23 @@ class DeadReckoningVector(VectorWrapper):
             heading_error,
             drift_ratio,
         )
-        (_integrate_compiled or _integrate_kernel)(*args)
+        bad = (_integrate_compiled or _integrate_kernel)(*args)
+        if bad >= 0:  # nothing was changed: the kernel checks every env first
+            self._g -= 1  # the row taken for this step stays free
+            raise ValueError(_not_finite(info, bad))
+        if self._params is not None:  # from the start headings
+            speeds = info["wheel_speeds_cmd" if self._commanded else "wheel_speeds"]
+            travels = np.asarray(speeds, dtype=np.float64) * self._k
+            advance_covariance(
+                self._cov,
+                theta,
+                travels,
+                self._travel,
+                self._inv_track,
+                self._params,
+                self._method_code,
+            )
+            self._travel = travels
         self._pose = row[:, 4:7]
         self._prev = row[:, 1:3]
         odometry = {
@@ -334,7 +338,7 @@ class DeadReckoningVector(VectorWrapper):
 
     def _next_row(self) -> np.ndarray:
         chunk, row = divmod(self._g, self._chunk_rows)
-        if row == 0:
+        if chunk - self._first_chunk == len(self._chunks):  # (a refused step's row is reused)
             self._chunks.append(np.empty((self._chunk_rows, self._n, _RECORD)))
         self._g += 1
         return self._chunks[chunk - self._first_chunk][row]
@@ -526,6 +530,72 @@ class DeadReckoningVector(VectorWrapper):
 _STEP_KEYS = ("t", "pose", "wheel_speeds", "wheel_speeds_cmd", "collision")
 
 
+def _not_finite(info: dict[str, Any], i: int) -> str:
+    """What ``DeadReckoningVector`` says of a step whose inputs for env ``i`` hold NaN or inf."""
+    shown = ", ".join(f"{key} {np.asarray(info[key][i]).tolist()}" for key in _STEP_KEYS[:4])
+    return (
+        f"DeadReckoningVector needs finite times, poses and wheel speeds, got for env {i}: "
+        f"{shown}; the step was not deduced"
+    )
+
+
+_F64 = np.dtype(np.float64)
+_SHAPES = {"t": (), "pose": (3,), "wheel_speeds": (2,), "wheel_speeds_cmd": (2,), "collision": ()}
+
+
+def _step_inputs(info: dict[str, Any], n: int, where: str = "info") -> dict[str, np.ndarray]:
+    """The entries of ``info`` the deduction reads, as the compiled step takes them: float64
+    arrays ``t`` (n,), ``pose`` (n, 3), ``wheel_speeds`` and ``wheel_speeds_cmd`` (n, 2) and a
+    bool ``collision`` (n,). float32 arrays are taken as float64; anything else is a
+    ``ValueError`` that names the entry (the compiled step trusts the shapes it is given)."""
+    try:
+        t, pose, measured = info["t"], info["pose"], info["wheel_speeds"]
+        commanded, collision = info["wheel_speeds_cmd"], info["collision"]
+    except (KeyError, TypeError):
+        t = pose = measured = commanded = collision = None
+    if (  # the native env's and SyncVectorEnv's: nothing to convert
+        type(t) is np.ndarray
+        and type(pose) is np.ndarray
+        and type(measured) is np.ndarray
+        and type(commanded) is np.ndarray
+        and type(collision) is np.ndarray
+        and t.dtype is _F64
+        and pose.dtype is _F64
+        and measured.dtype is _F64
+        and commanded.dtype is _F64
+        and collision.dtype == np.bool_
+        and t.shape == (n,)
+        and pose.shape == (n, 3)
+        and measured.shape == (n, 2)
+        and commanded.shape == (n, 2)
+        and collision.shape == (n,)
+    ):
+        return info
+    checked = {}
+    for key, tail in _SHAPES.items():
+        value = info.get(key) if isinstance(info, dict) else None
+        shape = (n, *tail)
+        kind = "bool" if key == "collision" else "float32 or float64"
+        ok = isinstance(value, np.ndarray) and value.shape == shape
+        if ok and key == "collision":
+            ok = value.dtype == np.bool_
+        elif ok:
+            ok = value.dtype in (np.float32, np.float64)
+        if not ok:
+            got = (
+                f"{type(value).__name__} {value.dtype} {value.shape}"
+                if isinstance(value, np.ndarray)
+                else repr(value)[:120]
+            )
+            raise ValueError(
+                f"DeadReckoningVector needs {where}[{key!r}] as a {kind} array of shape "
+                f"{shape} at every reset and step (as the DiffDrive vector envs give it), "
+                f"got {got}"
+            )
+        checked[key] = value if key == "collision" else value.astype(np.float64, copy=False)
+    return {**info, **checked}
+
+
 def _integrate_kernel(
     t,
     true,
@@ -546,7 +616,20 @@ def _integrate_kernel(
 ):  # pragma: no cover - compiled; the same function runs uncompiled without numba
     """One step of every env's deduction (see ``DeadReckoningVector._integrate``): the step's
     record into ``row`` (t, true pose, deduced pose, measured and commanded speeds,
-    collision), the errors, the path length."""
+    collision), the errors, the path length. Returns -1, or the first env whose time, true
+    pose or wheel speeds are not finite, before anything is written."""
+    for j in range(t.shape[0]):
+        if not (
+            math.isfinite(t[j])
+            and math.isfinite(true[j, 0])
+            and math.isfinite(true[j, 1])
+            and math.isfinite(true[j, 2])
+            and math.isfinite(measured[j, 0])
+            and math.isfinite(measured[j, 1])
+            and math.isfinite(commanded[j, 0])
+            and math.isfinite(commanded[j, 1])
+        ):
+            return j
     for j in range(t.shape[0]):
         row[j, 0] = t[j]
         row[j, 1], row[j, 2], row[j, 3] = true[j, 0], true[j, 1], true[j, 2]
@@ -575,6 +658,7 @@ def _integrate_kernel(
             e += TWO_PI
         heading_error[j] = e
         drift[j] = error[j] / distance[j] if distance[j] > 0 else 0.0
+    return -1
 
 
 try:

@@ -168,8 +168,6 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise gym.error.ResetNeeded("step() called before reset(): call env.reset() first")
         obs, reward, terminated, truncated, info = self.env.step(action)
         params = self._params
-        if params is not None:
-            self._propagate(info["wheel_speeds_cmd" if self._commanded else "wheel_speeds"])
         row = self._rows
         if row == len(log):
             log = self._log = np.concatenate((log, np.empty_like(log)))
@@ -182,6 +180,8 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
             tx, ty, tth = info["pose"].tolist()
             if type(m_l) is not float or type(c_l) is not float or type(tx) is not float:
                 raise TypeError("not float arrays")  # the entry point would parse a str
+            # the covariance steps from the deduced heading before the step
+            heading = self._state[2] if params is not None else 0.0
             if self._compiled:  # the arguments as they are: no tuple built and unpacked
                 error, heading_error, distance = _step_entry(
                     self._state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision
@@ -193,6 +193,10 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         except (AttributeError, KeyError, TypeError, ValueError):
             _check_inputs(info)  # says what is wrong
             raise
+        if error < 0.0:  # the kernel's word for an input that is not finite: nothing changed
+            raise ValueError(_not_finite(info, t))
+        if params is not None:
+            self._propagate(*((c_l, c_r) if self._commanded else (m_l, m_r)), float(heading))
         self._rows = row + 1
         odometry = {
             "pose": self._deduced.copy(),
@@ -211,6 +215,8 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """``_step_kernel`` where it does not run compiled (``_compiled_step``): the same
         numbers, with Python's ``math.hypot``. Returns the position error, the heading error
         and the path length."""
+        if not all(map(math.isfinite, inputs[:8])):
+            return -1.0, 0.0, 0.0  # as the compiled kernel: nothing is recorded
         state = self._state
         x, y, th1 = _record(state, self._log, row, *inputs)
         tx, ty, tth = inputs[4:7]
@@ -222,14 +228,13 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
             heading_error = wrap_angle(heading_error)
         return error, heading_error, distance
 
-    def _propagate(self, speeds: np.ndarray) -> None:
-        """One step of the covariance (compiled, ``covariance_kernel``) with the wheel
-        ``speeds`` [rad/s], from the deduced pose before the step."""
-        w_l, w_r = speeds.tolist()
+    def _propagate(self, w_l: float, w_r: float, heading: float) -> None:
+        """One step of the covariance (compiled, ``covariance_kernel``) with the wheel speeds
+        ``w_l``, ``w_r`` [rad/s], from the deduced ``heading`` before the step."""
         d_l, d_r = w_l * self._k_left, w_r * self._k_right
         step_covariance(
             self._cov,
-            float(self._state[2]),
+            heading,
             d_l,
             d_r,
             *self._prev,
@@ -308,6 +313,21 @@ def _time_and_collision(t: Any, collision: Any) -> tuple[float, bool]:
     return float(t), bool(collision)
 
 
+def _not_finite(info: dict[str, Any], t: float) -> str:
+    """What ``DeadReckoning`` says of a step whose inputs hold NaN or inf."""
+    bad = [
+        key
+        for key in ("wheel_speeds", "wheel_speeds_cmd", "pose")
+        if not np.isfinite(info[key]).all()
+    ]
+    bad += [] if math.isfinite(t) else ["t"]
+    shown = ", ".join(f"info[{key!r}] = {info[key]!r}" for key in bad)
+    return (
+        f"DeadReckoning needs finite wheel speeds, pose and time, got {shown}; the step was "
+        "not deduced"
+    )
+
+
 def _check_inputs(info: dict[str, Any]) -> None:
     """``ValueError`` unless ``info`` has what the deduction reads, as the DiffDrive envs give
     it: ``wheel_speeds`` and ``wheel_speeds_cmd`` (2,) and ``pose`` (3,) float32 or float64
@@ -353,7 +373,18 @@ def _step_kernel(
 ):  # pragma: no cover - compiled
     """``_record_kernel`` and the rest of a step's arithmetic: the true path length (kept in
     ``state``), the position and heading errors. Returns the position error, the heading error
-    and the path length."""
+    and the path length; (-1, 0, 0), recording nothing, where an input is not finite."""
+    if not (
+        math.isfinite(m_l)
+        and math.isfinite(m_r)
+        and math.isfinite(c_l)
+        and math.isfinite(c_r)
+        and math.isfinite(tx)
+        and math.isfinite(ty)
+        and math.isfinite(tth)
+        and math.isfinite(t)
+    ):
+        return -1.0, 0.0, 0.0
     x, y, th1 = _record(state, log, row, m_l, m_r, c_l, c_r, tx, ty, tth, t, collision)
     distance = state[_DISTANCE] + pyhypot.hypot(tx - state[_LAST_X], ty - state[_LAST_Y])
     state[_LAST_X], state[_LAST_Y], state[_DISTANCE] = tx, ty, distance

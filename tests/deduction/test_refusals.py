@@ -4,10 +4,12 @@ an adversary's probe found taken)."""
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 import deduction as D
+import diffdrive_env  # noqa: F401  (registers the ids)
 from deduction.trajectory import Trajectory
 
 
@@ -117,3 +119,115 @@ def test_calibrate_refuses_an_empty_trajectory_and_what_is_not_one():
         D.calibrate(empty)
     with pytest.raises(ValueError, match="needs a deduction.Trajectory .* got a str without t"):
         D.calibrate("run.npz")
+
+
+# -- the wrappers' inputs: info as another wrapper between the env and them may leave it ------
+class _Altered(gym.Wrapper):
+    """Passes the env through, with ``info[key]`` replaced by ``change(info[key])`` from the
+    ``at``-th step on."""
+
+    def __init__(self, env, key, change, at):
+        super().__init__(env)
+        self.key, self.change, self.at, self.steps = key, change, at, 0
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.steps += 1
+        if self.steps == self.at:
+            out[4][self.key] = self.change(out[4][self.key])
+        return out
+
+
+class _AlteredVector(gym.vector.VectorWrapper):
+    """``_Altered`` for a vector env."""
+
+    def __init__(self, env, key, change, at):
+        super().__init__(env)
+        self.key, self.change, self.at, self.steps = key, change, at, 0
+
+    def step(self, actions):
+        out = self.env.step(actions)
+        self.steps += 1
+        if self.steps == self.at:
+            out[4][self.key] = self.change(out[4][self.key])
+        return out
+
+
+def _nan_first(value):
+    value = value.astype(np.float64)
+    value.flat[0] = np.nan
+    return value
+
+
+@pytest.mark.parametrize("key", ["wheel_speeds", "wheel_speeds_cmd", "pose"])
+@pytest.mark.parametrize("error_model", [None, "default"])
+def test_deadreckoning_refuses_a_step_that_is_not_finite_and_changes_nothing(key, error_model):
+    env = D.DeadReckoning(
+        _Altered(gym.make("DiffDrive-v0", scene="empty"), key, _nan_first, at=4),
+        error_model=error_model,
+    )
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step([0.8, 0.5])
+    before = (env._rows, env._state.copy(), env._cov.copy(), env._prev)
+    match = rf"finite wheel speeds, pose and time, got info\['{key}'\]"
+    with pytest.raises(ValueError, match=match):
+        env.step([0.8, 0.5])
+    assert env._rows == before[0] and env._prev == before[3]
+    np.testing.assert_array_equal(env._state, before[1])
+    np.testing.assert_array_equal(env._cov, before[2])
+    info = env.step([0.8, 0.5])[4]  # and it goes on, one step short
+    assert np.isfinite(info["odometry"]["pose"]).all() and len(env.trajectory().t) == 5
+
+
+def _make_vector(key, change, at, n=3, error_model=None):
+    env = gym.make_vec("DiffDrive-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    return D.DeadReckoningVector(_AlteredVector(env, key, change, at), error_model=error_model)
+
+
+@pytest.mark.parametrize(
+    "key, change, match",
+    [
+        ("wheel_speeds", lambda v: v[:1].copy(), r"\[.wheel_speeds.\] .*\(3, 2\).*\(1, 2\)"),
+        ("pose", lambda v: v[:, :2].copy(), r"\['pose'\] .* shape \(3, 3\).*\(3, 2\)"),
+        ("wheel_speeds_cmd", lambda v: v.astype(int), r"float32 or float64 .*int64"),
+        ("wheel_speeds", lambda v: v.tolist(), r"shape \(3, 2\) .*got \[\["),
+        ("t", lambda v: 0.5, r"\['t'\] .* shape \(3,\) .*got 0.5"),
+        ("collision", lambda v: v.astype(int), r"\['collision'\] as a bool array"),
+        ("pose", _nan_first, r"finite times, poses and wheel speeds, got for env 0"),
+        ("wheel_speeds", _nan_first, r"for env 0: t .* wheel_speeds \[nan"),
+    ],
+)  # fmt: skip
+@pytest.mark.parametrize("error_model", [None, "default"])
+def test_deadreckoningvector_refuses_info_it_cannot_read_and_changes_nothing(
+    key, change, match, error_model
+):
+    """The compiled step trusts the shapes it is given: a short array was read beyond its end
+    (poses of 1e302 and NaN); a float32 or int array was numba's TypingError after a history row
+    had been taken."""
+    env = _make_vector(key, change, at=3, error_model=error_model)
+    env.reset(seed=0)
+    for _ in range(2):
+        env.step(np.full((3, 2), 0.6))
+    before = (env._g, env._pose.copy(), env._distance.copy(), env._cov.copy())
+    with pytest.raises(ValueError, match=match):
+        env.step(np.full((3, 2), 0.6))
+    assert env._g == before[0]
+    for was, now in zip(before[1:], (env._pose, env._distance, env._cov)):
+        np.testing.assert_array_equal(now, was)
+    for _ in range(2):
+        info = env.step(np.full((3, 2), 0.6))[4]
+    assert np.isfinite(info["odometry"]["pose"]).all()
+    trajectory = env.trajectory(0)  # no row of the refused step in it
+    assert len(trajectory.t) == 5 and np.isfinite(trajectory.deduced).all()
+
+
+def test_deadreckoningvector_takes_float32_info_as_float64():
+    def run(change):
+        env = _make_vector("wheel_speeds", change, at=2)
+        env.reset(seed=0)
+        return [env.step(np.full((3, 2), 0.6))[4]["odometry"]["pose"] for _ in range(3)]
+
+    to32 = run(lambda v: v.astype(np.float32))
+    rounded = run(lambda v: v.astype(np.float32).astype(np.float64))
+    np.testing.assert_array_equal(to32, rounded)
