@@ -717,7 +717,14 @@ def run(args: argparse.Namespace, argv: list[str] | None, prog: str) -> None:
             f"batches of {cfg.train_batch:,} ({iterations} iterations)"
         )
     torch.set_num_threads(1)  # the learner shares the machine with the env runners
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        print(
+            f"{prog}: error: --out {str(args.out)!r}: cannot create it ({e.strerror})",
+            file=sys.stderr,
+        )
+        raise SystemExit(2) from None
     actor, history, wall, cluster = _train_on_cluster(cfg, args, planned)
     record = {
         "backend": "rllib",

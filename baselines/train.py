@@ -75,7 +75,7 @@ from baselines.train_common import (  # noqa: F401  (re-exported: train's public
 )
 from baselines.train_eval import MAX_EVAL_EPISODES
 from deduction.checks import real_number
-from diffdrive_env.cli_types import positive_int
+from diffdrive_env.cli_types import create_folder, output_folder, positive_int
 from diffdrive_env.config import TRACTION_MODELS, check_traction_model
 
 INSTALL = 'pip install -e ".[train]"'
@@ -589,7 +589,7 @@ def build_parser(prog: str = "diffdrive-train") -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--out",
-        type=Path,
+        type=output_folder,
         default=Path("runs/ppo"),
         help="output folder, created if missing; files of an earlier run are overwritten",
     )
@@ -802,7 +802,8 @@ def _export_best(evaluation: Any, out: Path, cfg: PPOConfig) -> tuple[Any, dict,
 
 
 def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
-    args = build_parser(prog).parse_args(argv)
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
     _default_timesteps(args)
     if args.backend == "rllib":
         return rllib_train.run(args, argv, prog)
@@ -811,6 +812,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     if missing:
         print(f"{prog}: {missing}", file=sys.stderr)
         raise SystemExit(2)
+    create_folder(parser, args.out)  # after every check of the arguments, before any work
     import stable_baselines3
     import torch
 

@@ -14,7 +14,6 @@ The top-down view is drawn with pygame when the render extra is installed
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import gymnasium as gym
 
@@ -22,7 +21,12 @@ import diffdrive_env  # noqa: F401
 from deduction.kinematics import METHODS
 from deduction.plot import plot_trajectory
 from deduction.wrapper import DeadReckoning
-from diffdrive_env.cli_types import positive_int
+from diffdrive_env.cli_types import (
+    create_folder,
+    non_negative_int,
+    output_folder,
+    positive_int,
+)
 from diffdrive_env.demo import DEFAULT_OUT, HelpFormatter
 
 RENDER, PLOT = "deduction_render.png", "deduction_plot.png"
@@ -33,7 +37,9 @@ def build_parser(prog: str = "python -m benchmarks.deduction_demo") -> argparse.
     parser.add_argument(
         "--steps", type=positive_int, default=1000, help="control periods of 0.05 s to run"
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the episode's reset")
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=0, help="seed of the episode's reset"
+    )
     parser.add_argument(
         "--method", default="paper", choices=METHODS, help="integrator of the deduced path"
     )
@@ -48,7 +54,7 @@ def build_parser(prog: str = "python -m benchmarks.deduction_demo") -> argparse.
     )
     parser.add_argument(
         "--out",
-        type=Path,
+        type=output_folder,
         default=DEFAULT_OUT,
         help=f"folder for the pictures ({RENDER} and {PLOT} inside), created if missing",
     )
@@ -58,8 +64,7 @@ def build_parser(prog: str = "python -m benchmarks.deduction_demo") -> argparse.
 def main(argv: list[str] | None = None, prog: str = "python -m benchmarks.deduction_demo") -> None:
     parser = build_parser(prog)
     args = parser.parse_args(argv)
-    if args.out.exists() and not args.out.is_dir():
-        parser.error(f"--out {str(args.out)!r} is a file; give the folder the pictures go into")
+    create_folder(parser, args.out)
     from PIL import Image  # matplotlib depends on pillow, so it is always there
 
     from baselines.scripted import ScriptedAvoider

@@ -19,7 +19,12 @@ import gymnasium as gym
 import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
-from diffdrive_env.cli_types import positive_int
+from diffdrive_env.cli_types import (
+    create_folder,
+    non_negative_int,
+    output_folder,
+    positive_int,
+)
 
 PICTURE = "demo.png"
 DEFAULT_OUT = Path("demo-out")  # a folder of the user's (ignored by git), never a tracked file
@@ -49,10 +54,12 @@ def build_parser(prog: str = "diffdrive-demo") -> argparse.ArgumentParser:
     parser.add_argument(
         "--steps", type=positive_int, default=1000, help="control periods of 0.05 s to run"
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the episode's reset")
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=0, help="seed of the episode's reset"
+    )
     parser.add_argument(
         "--out",
-        type=Path,
+        type=output_folder,
         default=DEFAULT_OUT,
         help=f"folder for the picture ({PICTURE} inside), created if missing",
     )
@@ -62,8 +69,7 @@ def build_parser(prog: str = "diffdrive-demo") -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None, prog: str = "diffdrive-demo") -> None:
     parser = build_parser(prog)
     args = parser.parse_args(argv)
-    if args.out.exists() and not args.out.is_dir():
-        parser.error(f"--out {str(args.out)!r} is a file; give the folder the pictures go into")
+    create_folder(parser, args.out)
     from diffdrive_env.rendering import pygame_available, render_frame
 
     env = gym.make("DiffDrive-v0", scene=args.scene, render_mode="rgb_array")

@@ -46,7 +46,12 @@ from baselines.benchmark.splits import (
     SplitKeyError,
     read_split_key,
 )
-from diffdrive_env.cli_types import positive_float, positive_int
+from diffdrive_env.cli_types import (
+    non_negative_int,
+    positive_int,
+    replaced_folder,
+    timeout_seconds,
+)
 from diffdrive_env.robots import ROBOT_NAMES
 
 DESCRIPTION = (
@@ -120,10 +125,10 @@ def paper_main(argv: list[str]) -> int:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--steps", type=positive_int, default=PAPER_STEPS, help="control periods")
-    parser.add_argument("--seed", type=int, default=0, help="reset seed")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="reset seed")
     parser.add_argument(
         "--out",
-        type=Path,
+        type=replaced_folder,
         default=Path("paper-out"),
         help="output folder, replaced by each run (picture, TUM files, paper_replication.json)",
     )
@@ -231,7 +236,7 @@ def _run_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--episode-timeout",
-        type=positive_float,
+        type=timeout_seconds,
         default=DEFAULT_EPISODE_TIMEOUT,
         metavar="S",
         help="wall-clock limit per episode in seconds, counted from the episode's start "
@@ -239,7 +244,7 @@ def _run_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--out",
-        type=Path,
+        type=replaced_folder,
         default=Path("bench-out"),
         help="output folder, replaced by each run (default: bench-out)",
     )

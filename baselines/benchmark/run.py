@@ -133,7 +133,12 @@ class OutputFolder:
         """An empty partial folder (an earlier interrupted run's partial results replaced)."""
         if self.partial.exists():
             shutil.rmtree(self.partial)
-        self.partial.mkdir(parents=True)
+        try:
+            self.partial.mkdir(parents=True)
+        except OSError as e:
+            raise OutputFolderError(
+                f"--out {str(self.out)!r}: cannot create {str(self.partial)!r} ({e.strerror})"
+            ) from None
         return self.partial
 
     def publish(self) -> Path | None:
