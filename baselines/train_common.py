@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from baselines.benchmark.splits import EVAL_SEED_BASE
-from diffdrive_env.sim.scenes import free_space_grid
+from diffdrive_env.sim.scenes import free_space_grid, random_start_clearance
 
 __all__ = [
     "EVAL_SEED_BASE",
@@ -105,9 +105,11 @@ def check_training_seeds(seed: int, envs: int, what: str) -> None:
 class RandomStartPose(gym.Wrapper):
     """Training only: start each episode at a random free pose of the scene (from the seed)."""
 
-    def __init__(self, env: gym.Env, clearance: float = 0.4):
+    def __init__(self, env: gym.Env, clearance: float | None = None):
         super().__init__(env)
         env.reset(seed=0)
+        if clearance is None:  # 0.4 m, more for a robot larger than the catalogue's
+            clearance = random_start_clearance(env.unwrapped.config.robot.bounding_radius)
         centres, free = free_space_grid(env.unwrapped.scene.obstacles, clearance)
         self._cells = centres[free]
         self._rng = np.random.default_rng(0)

@@ -152,6 +152,16 @@ def _distance_to_polygon(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return out
 
 
+RANDOM_START_CLEARANCE = 0.4  # [m] from walls and obstacles: what random starts keep at least
+RANDOM_START_MARGIN = 0.05  # [m] beyond a robot's bounding radius, for larger robots
+
+
+def random_start_clearance(robot_radius: float) -> float:
+    """How far a random start keeps from walls and obstacles [m]: 0.4 m, or the robot's
+    bounding radius and 5 cm where that is more, so that no heading puts it into a wall."""
+    return max(RANDOM_START_CLEARANCE, robot_radius + RANDOM_START_MARGIN)
+
+
 def free_space_grid(
     obstacles: tuple[np.ndarray, ...], clearance: float, resolution: float = 0.1
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -31,7 +31,12 @@ from diffdrive_env.envs.diffdrive import (
 )
 from diffdrive_env.sim.draws import GeneratorDraws
 from diffdrive_env.sim.raycast import EdgeTable, cast_many
-from diffdrive_env.sim.scenes import ARENA_BOUNDS, free_space_grid, wall_boxes
+from diffdrive_env.sim.scenes import (
+    ARENA_BOUNDS,
+    free_space_grid,
+    random_start_clearance,
+    wall_boxes,
+)
 from diffdrive_env.sim.sensors import Encoders, RangeSensor, add_noise_many, fan_angles
 from diffdrive_env.sim.world import SENSOR_SETBACK, World
 from diffdrive_env.tasks import EpisodeStart, RoamTask, StepInput, Task
@@ -356,7 +361,7 @@ class DiffDriveVectorEnv(VectorEnv):
                 if starts[i] is not None:  # a user pose: refused here if it is in a wall
                     World(cfg, scene, start, floor)
                 elif self.random_start:
-                    start = _free_pose(scene, rngs[i])
+                    start = _free_pose(scene, rngs[i], cfg.robot.bounding_radius)
                 episodes.append((i, cfg, scene, floor, start))
         except BaseException:
             for i, state in zip(slots, saved):
@@ -607,13 +612,20 @@ class DiffDriveVectorEnv(VectorEnv):
             self._renderer = None
 
 
-RANDOM_START_CLEARANCE = 0.4  # [m] from walls and obstacles, as training's RandomStartPose
-
-
-def _free_pose(scene: Any, rng: np.random.Generator) -> tuple[float, float, float]:
-    """A random start: a free cell of the scene (0.4 m clear), any heading, from ``rng``."""
-    centres, free = free_space_grid(scene.obstacles, RANDOM_START_CLEARANCE)
+def _free_pose(
+    scene: Any, rng: np.random.Generator, robot_radius: float
+) -> tuple[float, float, float]:
+    """A random start: a free cell of the scene (``random_start_clearance`` clear), any
+    heading, from ``rng``."""
+    clearance = random_start_clearance(robot_radius)
+    centres, free = free_space_grid(scene.obstacles, clearance)
     cells = centres[free]
+    if not len(cells):
+        raise ValueError(
+            f"random_start: no place in this scene is {clearance:.2f} m clear of walls and "
+            f"obstacles, which a robot of bounding radius {robot_radius:.2f} m needs at any "
+            "heading; choose a smaller robot, another scene or start poses of your own"
+        )
     x, y = cells[rng.integers(len(cells))]
     return float(x), float(y), float(rng.uniform(-math.pi, math.pi))
 

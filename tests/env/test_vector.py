@@ -399,3 +399,21 @@ def test_start_poses_that_are_not_numbers_are_refused_as_actions_are(start_pose)
             env.reset(seed=0, options={"start_pose": start_pose})
     with pytest.raises(ValueError, match=r"seed must be an int or None, got True \(bool\)"):
         single.reset(seed=True)
+
+
+def test_random_starts_keep_a_large_robot_out_of_the_walls_and_the_catalogues_as_they_were():
+    """A 1 m robot's random starts were 0.4 m clear, and 26 of 64 began inside an obstacle,
+    thrown out at twice the top speed: now they keep its bounding radius and 5 cm clear."""
+    from diffdrive_env.config import make_config
+    from diffdrive_env.robots import ROBOT_NAMES
+    from diffdrive_env.sim.scenes import random_start_clearance
+
+    big = dict(chassis_length=1.0, chassis_width=1.0, track_width=0.9, substeps=8)
+    venv = make_native(16, scene="clutter", random_start=True, **big)
+    _, info = venv.reset(seed=0)
+    start = info["pose"].copy()
+    _, _, _, _, info = venv.step(np.zeros((16, 2)))
+    assert not info["collision"].any()
+    np.testing.assert_array_equal(info["pose"][:, :2], start[:, :2])  # nothing pushed it
+    for name in ROBOT_NAMES:  # every catalogue robot keeps the 0.4 m its random starts always had
+        assert random_start_clearance(make_config(robot=name).robot.bounding_radius) == 0.4
