@@ -98,6 +98,13 @@ class VectorEnvAdapter(VecEnv):
         act = check_actions(actions, shape, "actions (num_envs, (left, right))")
         if act.shape != shape:
             raise ValueError(f"actions must have shape {shape}, got shape {act.shape}")
+        finite = np.isfinite(act.reshape(self.num_envs, -1)).all(axis=1)
+        if not finite.all():  # here, not in a batched env's step after the ones before it
+            rows = np.flatnonzero(~finite).tolist()
+            raise ValueError(
+                f"actions must be finite: rows {rows} are not ({act[rows].tolist()}); no env "
+                "was stepped"
+            )
         self._actions = act
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:

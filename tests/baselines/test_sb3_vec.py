@@ -250,3 +250,24 @@ def test_set_attr_sets_every_env_or_says_why_not():
         venv.set_attr("max_episode_steps", True)
     venv.set_attr("random_start", True)
     assert venv.vector_envs[0].unwrapped.random_start and venv.vector_envs[1].unwrapped.random_start
+
+
+def test_a_non_finite_action_in_a_later_group_steps_no_group_and_names_the_callers_row():
+    """Each group checked its own rows in its step, after the groups before it had stepped,
+    and named the row within the group (rows [1] for the caller's row 3)."""
+
+    def fresh():
+        venv = make_sb3_vec_env({"empty": 2, "paper": 2})
+        venv.seed(0)
+        venv.reset()
+        return venv
+
+    bad = np.ones((4, 2))
+    bad[3] = np.nan
+    refused = fresh()
+    with pytest.raises(ValueError, match=r"rows \[3\] are not .*no env was stepped"):
+        refused.step(bad)
+    untouched = fresh()
+    for venv in (refused, untouched):
+        venv.step_async(np.full((4, 2), 0.5))
+    np.testing.assert_array_equal(refused.step_wait()[0], untouched.step_wait()[0])
