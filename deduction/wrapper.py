@@ -80,6 +80,15 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         check_method(method)
         if not isinstance(source, str) or source not in SOURCES:
             raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
+        layer = env
+        while isinstance(layer, gym.Wrapper):  # two would write one info['odometry']
+            if isinstance(layer, DeadReckoning):
+                raise ValueError(
+                    "this env is wrapped in DeadReckoning already: info['odometry'] holds one "
+                    "deduction; compare methods with two wrapped envs, or offline with "
+                    "deduction.deduce on the trajectory's wheel speeds"
+                )
+            layer = layer.env
         self._radius_override = None if wheel_radius is None else check_wheel_radius(wheel_radius)
         self._track_override = None if track_width is None else check_track_width(track_width)
         self.error_model = None if error_model is None else error_model_of(error_model)
@@ -250,7 +259,11 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._inv_track = 1.0 / self._track
 
     def _add_odometry(self, info: dict[str, Any]) -> dict[str, Any]:
-        assert "odometry" not in info and "drift_m" not in info, "info already has odometry"
+        if "odometry" in info or "drift_m" in info:
+            raise ValueError(
+                "the env's info already has 'odometry' or 'drift_m', which DeadReckoning adds: "
+                "is it wrapped twice, or does the env report odometry of its own?"
+            )
         info["odometry"] = {
             "pose": np.array(self._start[1]),
             "position_error": 0.0,

@@ -222,6 +222,8 @@ class DiffDriveVectorEnv(VectorEnv):
         ``options``: ``start_pose`` ([x, y, theta] for every env, or one row per env) and
         ``reset_mask`` ((N,) bool).
         """
+        if self.closed:
+            raise gym.error.ClosedEnvironmentError("reset() called after close()")
         N = self.num_envs
         seeds = self._check_seeds(seed)
         options = dict(options or {}) if options is None or isinstance(options, dict) else options
@@ -533,12 +535,26 @@ class DiffDriveVectorEnv(VectorEnv):
         write_observations(self._obs, slots, dist, measured, self.config, self.task)
         return self._obs
 
+    def _env_index(self, i: Any) -> int:
+        """``i`` as an env index 0..num_envs-1, or a ``ValueError`` that says so."""
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
+            raise ValueError(f"an env index is an int 0..{self.num_envs - 1}, got {shown(i)}")
+        if not 0 <= i < self.num_envs:
+            raise ValueError(f"env index {i} out of range 0..{self.num_envs - 1}")
+        return int(i)
+
+    def __getstate__(self) -> None:
+        raise TypeError(
+            f"{type(self).__name__} cannot be pickled or copied: its rooms live in one pymunk "
+            "space, whose C state has no copy; make a new one with the same seed, or use "
+            "SyncVectorEnv (vectorization_mode='sync') of single envs, which copy"
+        )
+
     def scene(self, i: int) -> Any:
         """Env ``i``'s scene of its current episode (geometry in its own room's frame)."""
         if not self._started:
             raise gym.error.ResetNeeded("scenes exist after reset(): call envs.reset() first")
-        if not 0 <= i < self.num_envs:
-            raise ValueError(f"env index {i} out of range 0..{self.num_envs - 1}")
+        i = self._env_index(i)
         return self._world.rooms[i].scene
 
     # -- rendering ----------------------------------------------------------------------------
@@ -590,8 +606,7 @@ class DiffDriveVectorEnv(VectorEnv):
             raise gym.error.ClosedEnvironmentError("render() called after close()")
         if not self._started:
             raise gym.error.ResetNeeded("render() called before reset(): call envs.reset() first")
-        if not 0 <= i < self.num_envs:
-            raise ValueError(f"env index {i} out of range 0..{self.num_envs - 1}")
+        i = self._env_index(i)
         self._renderer = renderer_for(self._renderer, self.render_mode, "pygame")
         return self._renderer.draw(self.render_view(i))
 

@@ -231,3 +231,11 @@ def test_deadreckoningvector_takes_float32_info_as_float64():
     to32 = run(lambda v: v.astype(np.float32))
     rounded = run(lambda v: v.astype(np.float32).astype(np.float64))
     np.testing.assert_array_equal(to32, rounded)
+
+
+def test_deadreckoning_over_deadreckoning_is_refused_at_construction():
+    """It raised an AssertionError at the first reset (after the inner wrapper's), and under
+    python -O the outer paper odometry silently replaced the inner exact one."""
+    inner = D.DeadReckoning(gym.make("DiffDrive-v0"), method="exact")
+    with pytest.raises(ValueError, match="wrapped in DeadReckoning already"):
+        D.DeadReckoning(gym.wrappers.RecordEpisodeStatistics(inner))

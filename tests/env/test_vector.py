@@ -417,3 +417,23 @@ def test_random_starts_keep_a_large_robot_out_of_the_walls_and_the_catalogues_as
     np.testing.assert_array_equal(info["pose"][:, :2], start[:, :2])  # nothing pushed it
     for name in ROBOT_NAMES:  # every catalogue robot keeps the 0.4 m its random starts always had
         assert random_start_clearance(make_config(robot=name).robot.bounding_radius) == 0.4
+
+
+def test_indices_copies_and_a_closed_env_are_refused_with_what_is_allowed():
+    import copy
+    import pickle
+
+    venv = make_native(2, render_mode="rgb_array")
+    venv.reset(seed=0)
+    for bad in (1.0, True, "1", -1, 2):  # 1.0 and True were TypeErrors from inside
+        with pytest.raises(ValueError, match="env index|an env index is an int 0..1"):
+            venv.unwrapped.render_env(bad)
+        with pytest.raises(ValueError, match="env index|an env index is an int 0..1"):
+            venv.unwrapped.scene(bad)
+    assert venv.unwrapped.scene(np.int64(1)) is not None
+    for copy_of in (copy.deepcopy, pickle.dumps):  # was cffi's "cannot pickle" TypeError
+        with pytest.raises(TypeError, match="cannot be pickled or copied.*SyncVectorEnv"):
+            copy_of(venv.unwrapped)
+    venv.close()
+    with pytest.raises(gym.error.ClosedEnvironmentError, match="reset"):
+        venv.reset(seed=0)  # it reset, and could then never step
