@@ -75,6 +75,9 @@ STATE = 5  # the propagated error state: x, y, theta and the two encoders' count
 # A covariance whose smallest eigenvalue is below this fraction of its largest counts as
 # singular: its NEES is NaN (at the start, or while a robot has not yet moved in 3 dimensions).
 SINGULAR_RATIO = 1e-12
+# Each parameter's largest accepted value: a travel error of a kilometre per metre rolled is far
+# beyond any robot, and values near float64's range turned the covariance into NaN.
+MAX_PARAM = 1e6
 
 
 @dataclass(frozen=True)
@@ -101,8 +104,8 @@ class WheelErrorModel:
     def __post_init__(self) -> None:
         for name, unit in PARAM_UNITS:
             value = real_number(getattr(self, name), name, unit=unit)
-            if value < 0:
-                raise ValueError(f"{name} must be >= 0 [{unit}], got {value!r}")
+            if not 0 <= value <= MAX_PARAM:
+                raise ValueError(f"{name} must be in [0, {MAX_PARAM:g}] [{unit}], got {value!r}")
             object.__setattr__(self, name, value)
         if self.k_left == self.k_right == self.floor == self.k_accel == 0:
             raise ValueError(

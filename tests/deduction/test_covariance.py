@@ -182,10 +182,24 @@ def test_chi2_quantile_against_scipy_and_bounds():
 
 
 def test_error_model_checks():
-    with pytest.raises(ValueError, match="k_left must be >= 0"):
+    with pytest.raises(ValueError, match=r"k_left must be in \[0, 1e\+06\]"):
         WheelErrorModel(-1e-5, 1e-5)
     with pytest.raises(ValueError, match="would not grow"):
         WheelErrorModel(0.0, 0.0, encoder=1e-6)
+    for name in ("k_left", "k_right", "floor", "encoder", "k_accel"):  # NaN covariances before
+        with pytest.raises(ValueError, match=rf"{name} must be in \[0, 1e\+06\]"):
+            WheelErrorModel(**{"k_left": 1e-5, "k_right": 1e-5, name: 1e308})
+    # the largest accepted values keep the covariance finite over a long run
+    gym = pytest.importorskip("gymnasium")
+    import diffdrive_env  # noqa: F401  (registers the ids)
+    from deduction import DeadReckoning
+
+    largest = WheelErrorModel(1e6, 1e6, floor=1e6, encoder=1e6, k_accel=1e6)
+    env = DeadReckoning(gym.make("DiffDrive-v0", scene="empty"), error_model=largest)
+    env.reset(seed=0)
+    for _ in range(1000):
+        info = env.step([1.0, -0.7])[4]
+    assert np.isfinite(info["odometry"]["covariance"]).all()
 
 
 def test_calibration_recovers_a_known_model():
