@@ -20,6 +20,8 @@ Two forward passes (``NumpyPolicy(..., exact=...)``):
 from __future__ import annotations
 
 import math
+import zipfile
+import zlib
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -186,16 +188,29 @@ class NumpyPolicy:
             path = _shipped("roam", release)
         elif release is not None:
             raise ValueError("give a path or a release, not both")
-        with np.load(str(path)) as data:
-            layers = int(data["layers"])
-            return cls(
-                [data[f"w{i}"] for i in range(layers)],
-                [data[f"b{i}"] for i in range(layers)],
-                str(data["activation"]),
-                float(data["low"]),
-                float(data["high"]),
-                exact=exact,
-            )
+        what = (
+            f"{path}: not an exported NumpyPolicy (an .npz archive of layers, w0, b0, ...: the "
+            "policy.npz that diffdrive-train writes; best_model.zip and final_model.zip are "
+            "stable-baselines3 models)"
+        )
+        file = Path(str(path))
+        if not file.is_file():
+            raise ValueError(f"{path}: no such file" if not file.exists() else what)
+        if not zipfile.is_zipfile(path):
+            raise ValueError(what)
+        try:
+            with np.load(str(path), allow_pickle=False) as data:
+                layers = int(data["layers"])
+                return cls(
+                    [data[f"w{i}"] for i in range(layers)],
+                    [data[f"b{i}"] for i in range(layers)],
+                    str(data["activation"]),
+                    float(data["low"]),
+                    float(data["high"]),
+                    exact=exact,
+                )
+        except (KeyError, ValueError, OSError, zipfile.BadZipFile, EOFError, zlib.error) as e:
+            raise ValueError(f"{what}: {e}") from None
 
     @classmethod
     def load_nav(cls, exact: bool = True, release: str | None = None) -> NumpyPolicy:
@@ -204,16 +219,18 @@ class NumpyPolicy:
         return cls.load(_shipped("nav", release), exact=exact)
 
     def save(self, path: str | Path) -> None:
+        """Write the actor to an .npz archive at exactly ``path`` (no suffix added)."""
         arrays = {f"w{i}": w for i, w in enumerate(self.weights)}
         arrays.update({f"b{i}": b for i, b in enumerate(self.biases)})
-        np.savez(
-            path,
-            layers=len(self.weights),
-            activation=self.activation,
-            low=self.low,
-            high=self.high,
-            **arrays,
-        )
+        with open(path, "wb") as f:
+            np.savez(
+                f,
+                layers=len(self.weights),
+                activation=self.activation,
+                low=self.low,
+                high=self.high,
+                **arrays,
+            )
 
     def reset(self, seed: int | None = None) -> None:
         """Stateless: nothing to forget between episodes."""

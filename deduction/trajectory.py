@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,7 +90,8 @@ class Trajectory:
         return np.diff(self.t)
 
     def save(self, path: str | Path) -> None:
-        """Write to a compressed .npz file (``Trajectory.load`` reads it back)."""
+        """Write to a compressed .npz archive at exactly ``path`` (no suffix added: numpy's
+        savez would write ``run.traj.npz`` for ``run.traj``); ``Trajectory.load`` reads it."""
         arrays: dict[str, Any] = {
             k: getattr(self, k)
             for k in ("t", "true", "deduced", "wheel_speeds", "wheel_speeds_cmd", "collision")
@@ -103,7 +105,8 @@ class Trajectory:
         if self.bounds is not None:
             meta["bounds"] = np.array(self.bounds)
         obstacles = {f"obstacle_{i}": p for i, p in enumerate(self.obstacles)}
-        np.savez_compressed(path, **arrays, **meta, **obstacles)
+        with open(path, "wb") as f:
+            np.savez_compressed(f, **arrays, **meta, **obstacles)
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
@@ -115,6 +118,9 @@ class Trajectory:
                 the wrong shape or dtype, ``method`` or ``source`` is unknown, or a time, pose
                 or wheel speed is not finite.
         """
+        if not Path(path).is_file():
+            what = "is not a file" if Path(path).exists() else "no such file"
+            raise ValueError(f"{path}: {what} (a Trajectory file is written by save)")
         if not zipfile.is_zipfile(path):
             raise ValueError(
                 f"{path}: not a Trajectory file (an .npz archive written by Trajectory.save)"
@@ -122,7 +128,7 @@ class Trajectory:
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
-        except (ValueError, OSError, zipfile.BadZipFile, EOFError) as e:
+        except (ValueError, OSError, zipfile.BadZipFile, EOFError, zlib.error) as e:
             raise ValueError(f"{path}: not a readable Trajectory file: {e}") from None
         try:
             return cls(**_fields(arrays))

@@ -268,3 +268,23 @@ def test_v0_and_v1_keep_release_03s_policies_when_another_ships(monkeypatch):
     for spec in BUILTIN_PAIRS_V2["ppo"]:
         with pytest.raises(Exception, match="no-such"):
             load_controller(spec)
+
+
+def test_load_says_what_a_wrong_file_is_and_save_writes_the_name_given(tmp_path):
+    """An SB3 model zip was 'KeyError: layers is not a file in the archive', a text file
+    numpy's 'pickled (object) data', and save('actor') wrote actor.npz."""
+    import zipfile
+
+    policy = NumpyPolicy.load()
+    policy.save(tmp_path / "actor")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["actor"]
+    again = NumpyPolicy.load(tmp_path / "actor")
+    assert all(np.array_equal(a, b) for a, b in zip(again.weights, policy.weights))
+    with zipfile.ZipFile(tmp_path / "best_model.zip", "w") as z:
+        z.writestr("data", "{}")
+    (tmp_path / "notes.txt").write_text("not a policy")
+    for name in ("best_model.zip", "notes.txt"):
+        with pytest.raises(ValueError, match=f"{name}: not an exported NumpyPolicy.*policy.npz"):
+            NumpyPolicy.load(tmp_path / name)
+    with pytest.raises(ValueError, match="gone.npz: no such file"):
+        NumpyPolicy.load(tmp_path / "gone.npz")

@@ -109,3 +109,26 @@ def test_foreign_files_say_what_a_trajectory_file_is(saved, tmp_path, kind):
     with pytest.raises(ValueError, match=rf"^{other}: not a") as caught:
         Trajectory.load(other)
     assert "pickle" not in str(caught.value)[len(str(other)) :]
+
+
+def test_save_writes_the_name_given_and_load_says_what_is_missing_or_corrupt(saved, tmp_path):
+    """save("run.traj") wrote run.traj.npz, which load("run.traj") then called not a
+    Trajectory file; a missing file was "not a Trajectory file" too, and a corrupted one
+    zlib's error."""
+    traj = saved[0]
+    traj.save(tmp_path / "run.traj")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.traj"]
+    assert len(Trajectory.load(tmp_path / "run.traj").t) == len(traj.t)
+    with pytest.raises(ValueError, match="missing.npz: no such file"):
+        Trajectory.load(tmp_path / "missing.npz")
+    with pytest.raises(ValueError, match="is not a file"):
+        Trajectory.load(tmp_path)
+    data = bytearray((tmp_path / "run.traj").read_bytes())
+    for start in range(100, len(data) - 200, 97):  # damage inside the compressed members
+        damaged = bytearray(data)
+        damaged[start : start + 60] = bytes(reversed(damaged[start : start + 60]))
+        (tmp_path / "bad.npz").write_bytes(bytes(damaged))
+        try:
+            Trajectory.load(tmp_path / "bad.npz")
+        except ValueError as e:
+            assert "bad.npz" in str(e)
