@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import diffdrive_env  # noqa: F401  (registers the ids)
-from diffdrive_env.cli_types import positive_int
+from diffdrive_env.cli_types import create_folder, output_file, picture_file, positive_int
 
 
 def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> float:
@@ -159,10 +159,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--plot",
         metavar="PNG",
+        type=picture_file,
         help="with --vector or --replot: draw us per robot-step against N to PNG",
     )
     parser.add_argument(
-        "--json", metavar="FILE", help="with --vector: also save the numbers, to --replot later"
+        "--json",
+        metavar="FILE",
+        type=output_file,
+        help="with --vector: also save the numbers, to --replot later",
     )
     parser.add_argument(
         "--replot",
@@ -174,6 +178,9 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--plot goes with --vector (or --replot)")
     if args.json and not args.vector:
         parser.error("--json goes with --vector")
+    for path in (args.plot, args.json):  # before the benchmark: its numbers must not be lost
+        if path is not None:
+            create_folder(parser, path.parent, "the folder of")
     if args.replot:
         if args.vector or not args.plot:
             parser.error("--replot goes with --plot, and without --vector")

@@ -38,7 +38,7 @@ from baselines.benchmark.episode import run_episode
 from baselines.benchmark.leaderboard_v2 import normalised_scores
 from baselines.benchmark.protocol import PROTOCOL_V2, PROTOCOL_V3, episode_tasks, protocol_tracks
 from baselines.train_common import FINAL_SCORE_SEEDS, RECORD, TASKS
-from diffdrive_env.cli_types import positive_int
+from diffdrive_env.cli_types import create_folder, output_file, picture_file, positive_int
 
 CHECKPOINT = re.compile(r"ppo_(\d+)_steps\.zip")
 # The protocol that scores a run, by the physics it trained on (PPOConfig.traction_model)
@@ -119,9 +119,42 @@ def table_score(
     return float(np.mean(normalised_scores(task, episodes, reference)))
 
 
-def run_curves(run_dir: Path, robot: str, episodes: int) -> dict[str, Any]:
+def read_record(run_dir: Path) -> dict[str, Any]:
+    """A run folder's training record, checked for what the curves read (before any scoring:
+    a bad folder found after hours of it would lose them)."""
+    path = run_dir / RECORD
+    if not path.is_file():
+        raise ValueError(
+            f"{run_dir}: no {RECORD} (a folder of diffdrive-train's, after its run finished)"
+        )
+    try:
+        record = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a training record ({e})") from None
+    if not isinstance(record, dict):
+        raise ValueError(f"{path}: not a training record (a JSON object)")
+    missing = [key for key in ("seed", "timesteps", "evaluations") if key not in record]
+    evaluations = record.get("evaluations")
+    if (
+        missing
+        or not isinstance(evaluations, list)
+        or not all(
+            isinstance(e, dict) and {"timesteps", "mean_return"} <= set(e) for e in evaluations
+        )
+    ):
+        raise ValueError(
+            f"{path}: not a training record: it needs seed, timesteps and evaluations (each "
+            f"with timesteps and mean_return){'; missing ' + ', '.join(missing) if missing else ''}"
+        )
+    run_task(record), run_protocol(record), checkpoints(run_dir, record)  # refused here too
+    return record
+
+
+def run_curves(
+    run_dir: Path, robot: str, episodes: int, record: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """One run's curves: its evaluations' mean returns and its checkpoints' table scores."""
-    record = json.loads((run_dir / RECORD).read_text())
+    record = read_record(run_dir) if record is None else record
     task = run_task(record)
     protocol = run_protocol(record)
     tasks = score_tasks(task, robot, episodes, protocol)
@@ -163,7 +196,13 @@ def spread(runs: list[dict[str, Any]], key: str) -> dict[str, list[float]]:
 
 def curves(run_dirs: list[Path], robot: str = "default", episodes: int = 5) -> dict[str, Any]:
     """Every run's curves and their spread; all runs must be of one task."""
-    runs = [run_curves(Path(d), robot, episodes) for d in run_dirs]
+    records = [read_record(Path(d)) for d in run_dirs]  # every folder checked first
+    tasks = {run_task(r) for r in records}
+    protocols = {run_protocol(r).name for r in records}
+    if len(tasks) > 1 or len(protocols) > 1:
+        runs = [{"task": run_task(r), "protocol": run_protocol(r).name} for r in records]
+    else:
+        runs = [run_curves(Path(d), robot, episodes, r) for d, r in zip(run_dirs, records)]
     tasks = {run["task"] for run in runs}
     if len(tasks) > 1:
         raise ValueError(f"the runs trained different tasks ({', '.join(sorted(tasks))})")
@@ -238,7 +277,7 @@ def main(argv: list[str] | None = None) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
-    parser.add_argument("--out", type=Path, required=True, help="the figure (.png)")
+    parser.add_argument("--out", type=picture_file, required=True, help="the figure (.png)")
     parser.add_argument(
         "--robot", choices=PROTOCOL_V3.robots, default="default", help="the table's robot"
     )
@@ -248,15 +287,18 @@ def main(argv: list[str] | None = None) -> None:
         default=5,
         help=f"episodes per scene scoring each checkpoint, at most {len(FINAL_SCORE_SEEDS)} (5)",
     )
-    parser.add_argument("--json", type=Path, help="also write the plotted numbers here")
+    parser.add_argument("--json", type=output_file, help="also write the plotted numbers here")
     args = parser.parse_args(argv)
+    for path in (args.out, args.json):
+        if path is not None:
+            create_folder(parser, path.parent, "the folder of")
     try:
         data = curves(args.run_dirs, args.robot, args.episodes)
     except ValueError as e:
         parser.error(str(e))
-    plot(data, args.out)
-    if args.json:
+    if args.json:  # first: the scores are what took the time
         args.json.write_text(json.dumps(data, indent=2) + "\n")
+    plot(data, args.out)
     final = data["score"]
     print(
         f"wrote {args.out}: {data['table']} score of the last checkpoint {final['mean'][-1]:.1f} "

@@ -24,7 +24,7 @@ from baselines.benchmark import runner, stats
 from baselines.benchmark.leaderboard_v2 import SCORERS, normalised_scores
 from baselines.benchmark.protocol import PROTOCOLS, episode_tasks
 from baselines.benchmark.records import ProtocolV2
-from diffdrive_env.cli_types import positive_int
+from diffdrive_env.cli_types import create_folder, output_file, positive_float, positive_int
 
 CONTROLLERS = ("random", "scripted", "ppo")
 
@@ -85,9 +85,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--protocol", choices=("v2", "v3"), default="v2", help="the protocol (default: v2)"
     )
-    parser.add_argument("--target", type=float, default=5.0, help="interval half-width [points]")
-    parser.add_argument("--out", type=Path, default=Path("v2-references.json"), help="raw scores")
+    parser.add_argument(
+        "--target", type=positive_float, default=5.0, help="interval half-width [points]"
+    )
+    parser.add_argument(
+        "--out", type=output_file, default=Path("v2-references.json"), help="raw scores"
+    )
     args = parser.parse_args(argv)
+    create_folder(parser, args.out.parent, "the folder of")
     base = PROTOCOLS[args.protocol][1 if args.quick else 0]
     protocol = replace(base, episodes_per_scene=args.episodes)
     tasks = episode_tasks(list(CONTROLLERS), protocol)

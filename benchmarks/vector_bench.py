@@ -200,6 +200,8 @@ def load_json(path: str) -> tuple[dict[str, list[float]], float | None, str]:
         record = json.loads(Path(path).read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{path} is not JSON: {e}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a text file (a JSON record of --json)") from None
     if not isinstance(record, dict) or not isinstance(record.get("rates"), dict):
         raise ValueError(f"{path} holds no 'rates' (saved by --json with --vector)")
     rates = record["rates"]
@@ -210,6 +212,21 @@ def load_json(path: str) -> tuple[dict[str, list[float]], float | None, str]:
     for name, values in rates.items():
         if not (isinstance(values, list) and values and all(_positive(v) for v in values)):
             raise ValueError(f"{path}: rates[{name!r}] must be a list of positive numbers")
+    native = [n for n in rates if n.startswith("native x")]
+    sizes = [n[len("native x") :].removesuffix(" + DeadReckoningVector") for n in native]
+    if not native or not all(size.isdigit() and int(size) > 0 for size in sizes):
+        raise ValueError(
+            f"{path}: 'rates' needs rows 'native xN' (N a number of robots) and their "
+            f"'native xN + DeadReckoningVector', got {native}"
+        )
+    unpaired = sorted({f"native x{n}" for n in sizes} ^ {n for n in native if "+" not in n})
+    unpaired += [
+        f"native x{n} + DeadReckoningVector"
+        for n in sizes
+        if f"native x{n} + DeadReckoningVector" not in rates
+    ]
+    if unpaired:
+        raise ValueError(f"{path}: 'rates' lacks {sorted(set(unpaired))}")
     floor = record.get("floor_us")
     if floor is not None and not _positive(floor):
         raise ValueError(f"{path}: floor_us must be a positive number or null, got {floor!r}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 
@@ -89,3 +90,30 @@ def create_folder(parser: argparse.ArgumentParser, path: Path, option: str = "--
         path.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         parser.error(f"{option} {str(path)!r}: cannot create it ({e.strerror})")
+    if not os.access(path, os.W_OK):
+        parser.error(f"{option} {str(path)!r}: cannot write into it")
+
+
+def output_file(text: str) -> Path:
+    """An argparse type: a file to write, in a folder that exists or can be made. Refused
+    where it cannot be: an empty name, a folder, or a file where one of its parents would be."""
+    if text.strip() == "":
+        raise argparse.ArgumentTypeError("the file's name is empty")
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder; give a file's name")
+    output_folder(str(path.parent))
+    return path
+
+
+def picture_file(text: str) -> Path:
+    """An argparse type: ``output_file`` whose suffix names a format matplotlib writes."""
+    path = output_file(text)
+    from matplotlib.figure import Figure
+
+    formats = Figure().canvas.get_supported_filetypes()
+    if path.suffix[1:].lower() not in formats:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: a picture's name ends in one of {', '.join('.' + f for f in formats)}"
+        )
+    return path

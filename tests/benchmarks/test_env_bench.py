@@ -101,6 +101,10 @@ def test_vector_numbers_round_trip_through_json_and_replot_draws_them(tmp_path, 
         (json.dumps({"rates": {"CartPole-v1": [1.0]}}), "lacks"),
         (json.dumps({"rates": {**rates, "native x1": [0]}}), "positive numbers"),
         (json.dumps({"rates": rates, "floor_us": -1}), "floor_us"),
+        # records the plot could not draw (an IndexError, a KeyError, int('foo') before)
+        (json.dumps({"rates": {k: v for k, v in rates.items() if "native" not in k}}), "xN"),
+        (json.dumps({"rates": {**rates, "native xfoo": [1.0]}}), "'native xfoo'"),
+        (json.dumps({"rates": {**rates, "native x8": [1.0]}}), "x8 + DeadReckoningVector"),
     ]:
         (tmp_path / "bad.json").write_text(content)
         with pytest.raises(SystemExit):
@@ -110,6 +114,19 @@ def test_vector_numbers_round_trip_through_json_and_replot_draws_them(tmp_path, 
         with pytest.raises(SystemExit):
             main(argv)
     assert not (tmp_path / "x.png").exists()
+    (tmp_path / "bad.json").write_bytes(b"\x80\x81")
+    with pytest.raises(SystemExit):
+        main(["--replot", str(tmp_path / "bad.json"), "--plot", str(tmp_path / "x.png")])
+    assert "bad.json is not a text file" in capsys.readouterr().err
+    # output paths are refused before a benchmark whose numbers they would lose
+    for argv, match in [
+        (["--vector", "--plot", str(tmp_path / "x.xyz")], "a picture's name ends in one of"),
+        (["--vector", "--json", "/proc/no/x.json"], "cannot create it"),
+        (["--vector", "--json", str(tmp_path)], "is a folder"),
+    ]:
+        with pytest.raises(SystemExit):
+            main(argv)
+        assert match in capsys.readouterr().err
 
 
 def test_speed_table_prints_every_row(capsys):

@@ -152,3 +152,40 @@ def test_a_run_is_scored_by_the_protocol_of_the_physics_it_trained_on(tmp_path):
         path.unlink()
     with pytest.raises(ValueError, match="different physics"):
         tc.curves([split, pivot], episodes=1)
+
+
+def test_bad_run_folders_and_outputs_are_refused_before_any_checkpoint_is_scored(
+    tmp_path, monkeypatch, capsys
+):
+    """A folder without a record (an interrupted run), a record of the wrong shape, or an
+    output the end could not write: each was found only after every checkpoint was scored, or
+    as a traceback (FileNotFoundError, AttributeError, KeyError: 'seed')."""
+    scored = []
+    monkeypatch.setattr(tc, "table_score", lambda *a, **k: scored.append(a) or 0.0)
+    good = tmp_path / "good"
+    (good / "checkpoints").mkdir(parents=True)
+    (good / "checkpoints" / "ppo_2048_steps.zip").write_bytes(b"")
+    record = {"seed": 0, "timesteps": 2048, "evaluations": [{"timesteps": 2048, "mean_return": 1}]}
+    (good / "policy.json").write_text(json.dumps(record))
+    cases = {
+        "unfinished": (None, "no policy.json"),
+        "listed": ("[]", "not a training record (a JSON object)"),
+        "broken": ("{'seed': 0}", "policy.json: not a training record (Expecting property"),
+        "noseed": (json.dumps({k: v for k, v in record.items() if k != "seed"}), "missing seed"),
+    }
+    for name, (content, match) in cases.items():
+        (tmp_path / name).mkdir()
+        if content is not None:
+            (tmp_path / name / "policy.json").write_text(content)
+        with pytest.raises(SystemExit):
+            tc.main([str(good), str(tmp_path / name), "--out", str(tmp_path / "c.png")])
+        assert match in capsys.readouterr().err, name
+    for argv, match in [
+        (["--out", "/proc/no/c.png"], "cannot create it"),
+        (["--out", str(tmp_path / "c.png"), "--json", "/proc/no/c.json"], "cannot create it"),
+        (["--out", str(tmp_path / "c.xyz")], "a picture's name ends in one of"),
+    ]:
+        with pytest.raises(SystemExit):
+            tc.main([str(good), *argv])
+        assert match in capsys.readouterr().err
+    assert scored == []  # nothing was scored for any of them
