@@ -408,8 +408,9 @@ def main(argv: list[str] | None = None) -> int:
         return bench_main(argv)
     except KeyboardInterrupt as e:
         print(
-            "interrupted: an earlier complete output is unchanged; the episodes measured so far "
-            "are in the partial folder's episodes.jsonl (OUT.partial)",
+            "interrupted: an earlier complete output is unchanged; what was measured so far is "
+            "in the --out folder's name + .partial (episodes.jsonl), which the next run into it "
+            "keeps as name + .interrupted",
             file=sys.stderr,
         )
         raise SystemExit(143 if isinstance(e, Terminated) else 130) from None

@@ -29,7 +29,7 @@ def run_paper(steps: int, out: Path, seed: int = 0, progress: bool = True) -> di
 
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
-    folder = OutputFolder(out)
+    folder = OutputFolder(out, "paper")
     files = [
         "paper_true.tum",
         "paper_deduced.tum",

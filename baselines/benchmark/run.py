@@ -90,8 +90,22 @@ def foreign_entries(out: Path) -> list[str] | None:
     return foreign
 
 
-def _check_replaceable(folder: Path, what: str) -> None:
-    """Refuse a folder that is neither absent, empty, nor wholly an earlier run's output."""
+_OUTPUTS = {"diffdrive-bench": "a leaderboard", "paper": "a paper replication"}
+
+
+def _tool_of(folder: Path) -> str | None:
+    """The tool whose run record ``folder`` holds (None: none of this project's)."""
+    try:
+        record = json.loads((folder / RUN_RECORD).read_text())
+    except (OSError, ValueError):
+        return None
+    tool = record.get("tool") if isinstance(record, dict) else None
+    return tool if tool in _OUTPUTS else None
+
+
+def _check_replaceable(folder: Path, what: str, tool: str | None = None) -> None:
+    """Refuse a folder that is neither absent, empty, nor wholly an earlier run's output (of
+    ``tool``, where given: a paper run must not replace a leaderboard, nor the reverse)."""
     if folder.is_symlink():
         raise OutputFolderError(
             f"{what} {str(folder)!r} is a symbolic link: give the folder itself"
@@ -106,6 +120,13 @@ def _check_replaceable(folder: Path, what: str) -> None:
             f"{what} {str(folder)!r} is not empty and is not the output of an earlier "
             f"diffdrive-bench run (it has no {RUN_RECORD} written by this tool): choose a new or "
             "empty folder"
+        )
+    other = _tool_of(folder)
+    if tool is not None and other is not None and other != tool:
+        command = "diffdrive-bench paper" if other == "paper" else "diffdrive-bench"
+        raise OutputFolderError(
+            f"{what} {str(folder)!r} holds {_OUTPUTS[other]} ({command}'s output), which this "
+            f"run would replace with {_OUTPUTS[tool]}: choose another folder"
         )
     if foreign:
         shown = ", ".join(foreign[:10]) + (
@@ -123,16 +144,26 @@ class OutputFolder:
     when the run completes, so that an interrupted or failed run leaves the earlier complete
     output as it was and its own partial results beside it (marked interrupted)."""
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path, tool: str = "diffdrive-bench"):
         self.out = Path(out)
         self.partial = self.out.with_name(self.out.name + ".partial")
-        _check_replaceable(self.out, "--out")
-        _check_replaceable(self.partial, "the partial-results folder")
+        self.interrupted = self.out.with_name(self.out.name + ".interrupted")
+        _check_replaceable(self.out, "--out", tool)
+        _check_replaceable(self.partial, "the partial-results folder", tool)
+        _check_replaceable(self.interrupted, "the interrupted run's folder", tool)
 
     def open(self) -> Path:
-        """An empty partial folder (an earlier interrupted run's partial results replaced)."""
+        """An empty partial folder. An earlier interrupted run's partial results are kept as
+        ``out.interrupted`` (replacing an older one there): they are what it measured."""
         if self.partial.exists():
-            shutil.rmtree(self.partial)
+            if self.interrupted.exists():
+                shutil.rmtree(self.interrupted)
+            os.rename(self.partial, self.interrupted)
+            print(
+                f"diffdrive-bench: the interrupted run's results in {self.partial} are now in "
+                f"{self.interrupted}",
+                file=sys.stderr,
+            )
         try:
             self.partial.mkdir(parents=True)
         except OSError as e:

@@ -65,3 +65,38 @@ def test_an_interrupted_rerun_keeps_the_earlier_complete_leaderboard(complete_ru
     record = json.loads((partial / "run.json").read_text())
     assert record["status"] == "interrupted"
     assert 2 <= len(log.read_text().splitlines()) < record["episodes_total"]
+
+
+def test_a_paper_run_and_a_leaderboard_do_not_replace_each_other(tmp_path, capsys):
+    """diffdrive-bench paper --out <a leaderboard folder> deleted the leaderboard, and the
+    reverse: each tool took the other's run.json as its own earlier output."""
+    from baselines.benchmark.cli import main
+
+    board, paper = tmp_path / "board", tmp_path / "paper"
+    assert main(["paper", "--steps", "5", "--out", str(paper), "--no-progress"]) == 0
+    board.mkdir()
+    (board / "run.json").write_text(json.dumps({"tool": "diffdrive-bench", "files": []}))
+    before = {p.name: p.read_bytes() for p in paper.iterdir()}
+    with pytest.raises(SystemExit):
+        main(["--quick", "--no-progress", "--out", str(paper)])
+    assert "holds a paper replication (diffdrive-bench paper's output)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["paper", "--steps", "5", "--out", str(board), "--no-progress"])
+    assert "holds a leaderboard (diffdrive-bench's output)" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in paper.iterdir()} == before
+    assert (board / "run.json").exists()
+
+
+def test_the_next_run_keeps_an_interrupted_runs_results_beside_its_own(tmp_path, capsys):
+    """A rerun deleted the partial folder an interrupted run had left, with what it measured."""
+    from baselines.benchmark.run import OutputFolder
+
+    out = tmp_path / "out"
+    first = OutputFolder(out).open()
+    (first / "run.json").write_text(json.dumps({"tool": "diffdrive-bench", "files": []}))
+    (first / "episodes.jsonl").write_text('{"episode": 1}\n')
+    second = OutputFolder(out).open()
+    assert second == first and not any(second.iterdir())
+    kept = tmp_path / "out.interrupted"
+    assert (kept / "episodes.jsonl").read_text() == '{"episode": 1}\n'
+    assert "out.interrupted" in capsys.readouterr().err
