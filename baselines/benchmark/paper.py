@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -86,11 +87,27 @@ def run_paper(steps: int, out: Path, seed: int = 0, progress: bool = True) -> di
             prefix="paper_",
             extra={"deduced (exact method)": exact},
         )
-        (out / "paper_replication.json").write_text(json.dumps(result, indent=2) + "\n")
+        text = json.dumps(_null_for_nan(result), indent=2, allow_nan=False)
+        (out / "paper_replication.json").write_text(text + "\n")
         record["status"] = "complete"
         write_record(out, record)
     folder.publish()
     return result
+
+
+def _null_for_nan(value: Any) -> Any:
+    """``value`` with every NaN float as None: strict JSON has no NaN (a run shorter than one
+    RPE stretch has no RPE)."""
+    if isinstance(value, dict):
+        return {k: _null_for_nan(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_null_for_nan(v) for v in value]
+    return None if isinstance(value, float) and math.isnan(value) else value
+
+
+def _pct(value: Any) -> str:
+    """An RPE in % as the lines print it: 'n/a' for a path shorter than one stretch."""
+    return "n/a (the path is shorter than one stretch)" if math.isnan(value) else f"{value:.2f} %"
 
 
 def paper_lines(res: dict[str, Any]) -> list[str]:
@@ -100,9 +117,9 @@ def paper_lines(res: dict[str, Any]) -> list[str]:
         f"paper method: {res['steps']} control periods ({res['simulated_s']:.0f} s), "
         f"path {p['path_length_m']:.1f} m, final drift {p['final_drift_m']:.3f} m "
         f"({p['final_drift_pct']:.2f} % of the path, {res['drift_m_per_m']:.4f} m/m), "
-        f"ATE {p['ate_m']:.3f} m, RPE {res['rpe']['paper_method']['translation_pct']:.2f} %, "
+        f"ATE {p['ate_m']:.3f} m, RPE {_pct(res['rpe']['paper_method']['translation_pct'])}, "
         f"heading drift {p['heading_drift_deg_per_m']:.3f} deg/m",
         f"exact method: final drift {e['final_drift_m']:.3f} m ({e['final_drift_pct']:.2f} %), "
-        f"ATE {e['ate_m']:.3f} m, RPE {res['rpe']['exact_method']['translation_pct']:.2f} %; "
+        f"ATE {e['ate_m']:.3f} m, RPE {_pct(res['rpe']['exact_method']['translation_pct'])}; "
         f"{res['contact_steps']} periods in contact",
     ]

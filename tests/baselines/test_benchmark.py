@@ -359,6 +359,28 @@ def test_paper_run_bar_ends_full_and_json_reports_rpe(tmp_path, capsys):
     assert (tmp_path / "paper" / "paper_replication.png").exists()
 
 
+def test_a_paper_run_shorter_than_an_rpe_stretch_writes_strict_json(tmp_path):
+    """20 periods drive under 1 m: RPE has no stretch, and the file held NaN, which strict JSON
+    readers refuse; the lines printed 'RPE nan %'."""
+    from baselines.benchmark.paper import paper_lines, run_paper
+
+    result = run_paper(20, tmp_path / "paper", progress=False)
+    text = (tmp_path / "paper" / "paper_replication.json").read_text()
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} in strict JSON")
+
+    saved = json.loads(text, parse_constant=refuse)
+    assert saved["rpe"]["paper_method"] == {
+        "translation_pct": None,
+        "rotation_deg_per_m": None,
+        "segments": 0,
+    }
+    assert all(
+        "RPE n/a (the path is shorter than one stretch)" in line for line in paper_lines(result)
+    )
+
+
 def test_leaderboard_json_reports_rpe_and_says_ate_is_unaligned(tmp_path):
     board = run_benchmark(["scripted"], TINY, tmp_path, progress=False)
     metrics = board["controllers"]["scripted"]["episodes"][0]["metrics"]
