@@ -361,8 +361,29 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
     def set_trail(
         self, name: str, points: Sequence[Sequence[float]], color: tuple[int, int, int]
     ) -> None:
-        """Draw another path (e.g. the deduced trajectory) next to the true one when rendering."""
-        self.trails[name] = ([(float(p[0]), float(p[1])) for p in points], color)
+        """Draw another path (e.g. the deduced trajectory) next to the true one when rendering:
+        ``points`` (x, y) pairs [m], finite; ``color`` an RGB triple of ints 0-255.
+
+        Raises:
+            ValueError: for points that are not finite number pairs, or a bad colour (each
+                render would fail on them, inside the drawing library)."""
+        try:
+            xy = np.asarray(points, dtype=np.float64)
+        except (TypeError, ValueError):
+            xy = None
+        if xy is None or (xy.size and (xy.ndim != 2 or xy.shape[1] != 2)):
+            raise ValueError(
+                f"trail {name!r}: points must be (x, y) number pairs, got {shown(points)}"
+            )
+        if not np.isfinite(xy).all():
+            raise ValueError(f"trail {name!r}: points must be finite, got {shown(points)}")
+        rgb = tuple(color) if isinstance(color, (tuple, list)) else ()
+        if len(rgb) != 3 or not all(
+            isinstance(c, (int, np.integer)) and not isinstance(c, bool) and 0 <= c <= 255
+            for c in rgb
+        ):
+            raise ValueError(f"trail {name!r}: color must be (r, g, b) ints 0-255, got {color!r}")
+        self.trails[name] = ([(x, y) for x, y in xy.reshape(-1, 2).tolist()], tuple(map(int, rgb)))
 
     def render_view(self) -> Any:
         """What a picture of the env shows now (``diffdrive_env.rendering.RenderView``)."""

@@ -154,3 +154,27 @@ def test_the_title_names_a_catalogue_robot_and_not_the_default_one():
         batched.reset(seed=0)
         assert frame_title(single.render_view()) == expected
         assert frame_title(batched.render_view(0)) == expected
+
+
+@pytest.mark.parametrize(
+    "points, color, match",
+    [
+        ([(0.0, 0.0), (np.nan, 1.0)], (1, 2, 3), "points must be finite"),
+        ([(0.0, 0.0), (np.inf, 1.0)], (1, 2, 3), "points must be finite"),
+        ([(0.0, 0.0, 0.0)], (1, 2, 3), r"points must be \(x, y\) number pairs"),
+        (["ab"], (1, 2, 3), r"points must be \(x, y\) number pairs"),
+        ([(0.0, 0.0)], (300, -5, 0), r"color must be \(r, g, b\) ints 0-255"),
+        ([(0.0, 0.0)], (1.5, 2, 3), r"color must be \(r, g, b\) ints 0-255"),
+        ([(0.0, 0.0)], "red", r"color must be \(r, g, b\) ints 0-255"),
+    ],
+)
+def test_a_trail_that_no_render_could_draw_is_refused_when_set(points, color, match):
+    """Each of these was taken, and then every render failed inside pygame or numpy
+    ('cannot convert float NaN to integer', 'invalid color argument') until it was removed."""
+    env = gym.make("DiffDrive-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.unwrapped.set_trail("mine", points, color)
+    assert "mine" not in env.unwrapped.trails
+    env.unwrapped.set_trail("mine", [(0.0, 0.0), (0.5, 0.2)], (10, 200, 30))
+    assert env.render().shape[2] == 3
