@@ -74,7 +74,9 @@ def _literal_kwargs(text: str, args: str) -> tuple[tuple[str, Any], ...]:
         assert isinstance(call, ast.Call)
         if call.args:
             raise ValueError("positional arguments are not accepted, name them")
-        return tuple((kw.arg, ast.literal_eval(kw.value)) for kw in call.keywords if kw.arg)
+        if any(kw.arg is None for kw in call.keywords):  # **{...}: it was dropped silently
+            raise ValueError("** unpacking is not accepted, name each argument")
+        return tuple((kw.arg, ast.literal_eval(kw.value)) for kw in call.keywords)
     except (SyntaxError, ValueError, AssertionError) as e:
         raise ControllerSpecError(
             f"controller {text!r}: the factory's arguments must be keyword=literal pairs "

@@ -193,7 +193,10 @@ def with_sensor(protocol: Protocol, sensor: str) -> Protocol:
     if sensor == "fan":
         return protocol
     if isinstance(protocol, ProtocolV0):
-        raise ValueError(f"--sensor {sensor}: protocol {protocol.name} runs the fan only (v1, v2)")
+        raise ValueError(
+            f"--sensor {sensor}: protocol {protocol.name} runs the fan only (v1, v2 and v3 run "
+            "the DaNI sensor too)"
+        )
     tracks = tuple(replace(t, env=DANI_ENVS[t.env]) for t in protocol.tracks)
     return replace(protocol, tracks=tracks)
 
@@ -269,7 +272,7 @@ def protocol_tracks(protocol: Protocol, track: str = "all") -> Protocol:
         raise ValueError(f"track {track!r}: expected roam, nav or all")
     if isinstance(protocol, ProtocolV0):
         if track == "nav":
-            raise ValueError(f"protocol {protocol.name} has no nav track (v1 and v2 do)")
+            raise ValueError(f"protocol {protocol.name} has no nav track (v1, v2 and v3 do)")
         return protocol
     if track == "all":
         return protocol

@@ -481,7 +481,7 @@ class EpisodeTask:
                 "is given a seed of its own, never the episode's)"
             )
         if self.version == "v0" and self.track is not None:
-            raise ValueError(f"a v0 task has no track (v1 and v2 do), got {self.track!r}")
+            raise ValueError(f"a v0 task has no track (v1, v2 and v3 do), got {self.track!r}")
         if self.version != "v0" and self.track is None:
             raise ValueError(f"a {self.version} task needs its track (roam or nav)")
         check_traction_model(self.traction_model, allow_none=True)  # None: the version's

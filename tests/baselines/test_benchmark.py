@@ -135,6 +135,8 @@ def test_factory_arguments_rank_a_policy_from_any_file(tmp_path):
     assert [e["metrics"] for e in a] == [e["metrics"] for e in b]  # the same policy
     with pytest.raises(ControllerSpecError, match="keyword=literal"):
         load_controller("baselines.ppo:NumpyPolicy.load(path=open('x'))")
+    with pytest.raises(ControllerSpecError, match=r"\*\* unpacking is not accepted"):
+        load_controller('baselines.scripted:GoToGoal(**{"gain": 1})')  # dropped before
     with pytest.raises(ControllerSpecError, match="no file"):
         load_controller("no/such/file.py:Thing")
 
