@@ -291,6 +291,7 @@ def run_benchmark(
     if len(set(names)) != len(names):
         raise ControllerSpecError(f"two controllers map to one output folder: {names}")
     folder = OutputFolder(out)
+    kept_key = _earlier_test_key(Path(out), split)
     specs_run = task_specs(tasks)
     confined = _confinement(split, confined)
     secret = split is not None and split.split == "test"
@@ -323,6 +324,8 @@ def run_benchmark(
             results = run_episodes(tasks, episode_timeout)
         episodes, kept = _run_tasks(tasks, specs, staging, record, progress, results)
     board = _write_results(staging, specs, episodes, kept, protocol, split)
+    if kept_key is not None:  # the folder is replaced whole: the key it held goes along
+        (staging / KEY_FILE_NAME).write_text(kept_key + "\n")
     record.update(status="complete", seconds=round(time.perf_counter() - started, 1))
     write_record(staging, record)
     moved = folder.publish()
@@ -358,6 +361,27 @@ def _write_results(
     if split is not None and split.fresh:
         (staging / KEY_FILE_NAME).write_text(split.hex + "\n")
     return board
+
+
+def _earlier_test_key(out: Path, split: SplitKey | None) -> str | None:
+    """The test-split key an earlier run left in ``out``, where this run uses that same key
+    (it is carried into the new output); a ``OutputFolderError`` where this run would replace
+    the folder without it, losing the only way to rerun that run's hidden seeds."""
+    path = out / KEY_FILE_NAME
+    if not path.is_file():
+        return None
+    try:
+        earlier = path.read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        earlier = None
+    if split is not None and split.split == "test" and not split.fresh and earlier == split.hex:
+        return earlier
+    raise OutputFolderError(
+        f"--out {str(out)!r} holds {KEY_FILE_NAME}, the key of an earlier test-split run, and "
+        "this run would replace the folder without it (the key is the only way to rerun that "
+        f"run's seeds): run with DIFFDRIVE_BENCH_KEY_FILE={path} to use it again, or move it "
+        "out first, or choose another folder"
+    )
 
 
 def _run_tasks(

@@ -167,6 +167,24 @@ def test_the_test_split_keeps_seeds_secret_and_reruns_from_the_published_key(tmp
     assert dev["overall"]["random"]["score"] != board["overall"]["random"]["score"]
 
 
+def test_a_rerun_into_a_folder_never_loses_the_test_key_an_earlier_run_left_there(tmp_path):
+    """The folder is replaced whole: a rerun (a fresh key, a dev run, or the same key read from
+    that file) deleted test-key.txt, the only way to rerun the hidden seeds."""
+    from baselines.benchmark.run import OutputFolderError
+
+    roam_only = replace(TINY_V2, tracks=(TINY_V2.track("roam"),), scenes=("paper",))
+    out = tmp_path / "a"
+    run_benchmark(["random"], roam_only, out, progress=False, split=SplitKey.fresh_test())
+    key = (out / KEY_FILE_NAME).read_text()
+    for split in (SplitKey.fresh_test(), None, SplitKey.from_hex("ab" * 32, "another key")):
+        with pytest.raises(OutputFolderError, match="holds test-key.txt, the key of an earlier"):
+            run_benchmark(["random"], roam_only, out, progress=False, split=split)
+        assert (out / KEY_FILE_NAME).read_text() == key
+    same = SplitKey.from_hex(key.strip(), str(out / KEY_FILE_NAME))
+    run_benchmark(["random"], roam_only, out, progress=False, split=same)
+    assert (out / KEY_FILE_NAME).read_text() == key  # carried into the new output
+
+
 def test_the_cli_reads_the_key_from_the_environment_never_an_argument(tmp_path):
     env = {**os.environ, "DIFFDRIVE_BENCH_KEY": KEY}
     command = [
