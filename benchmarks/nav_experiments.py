@@ -71,6 +71,7 @@ import argparse
 import json
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -405,27 +406,32 @@ def _read_rows(paths: list[str]) -> dict[tuple[str, int], list[dict]]:
     """The rows of ``paths`` (this command's output) by run: (experiment, seed)."""
     runs: dict[tuple[str, int], list[dict]] = {}
     for path in paths:
-        with open(path) as f:
-            for number, line in enumerate(f, 1):
-                if not line.startswith("{"):
-                    continue
-                where = f"{path}, line {number}"
-                try:
-                    row = json.loads(line)
-                    key = (row["experiment"], row["seed"])
-                    steps, hits = row["steps"], row["hits"]
-                    counts = {len(hits[preset]) for preset in PRESETS}
-                except (json.JSONDecodeError, KeyError, TypeError) as e:
-                    raise ValueError(f"{where}: not a row of an experiment ({e!r})") from None
-                if len(counts) != 1 or counts.pop() % 2:
-                    raise ValueError(
-                        f"{where}: each robot type needs the same, even number of episodes "
-                        "(clutter's seeds, then paper's)"
-                    )
-                if (steps == 0) == (key in runs):
-                    problem = "a second run" if steps == 0 else "a run without its step 0"
-                    raise ValueError(f"{where}: {problem} of {key[0]} with seed {key[1]}")
-                runs.setdefault(key, []).append(row)
+        try:
+            lines = list(enumerate(Path(path).read_text(encoding="utf-8").splitlines(), 1))
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a text file (rows of this command's output)") from None
+        if not any(line.startswith("{") for _, line in lines):
+            raise ValueError(f"{path}: no experiment rows (lines of this command's JSON output)")
+        for number, line in lines:
+            if not line.startswith("{"):
+                continue
+            where = f"{path}, line {number}"
+            try:
+                row = json.loads(line)
+                key = (row["experiment"], row["seed"])
+                steps, hits = row["steps"], row["hits"]
+                counts = {len(hits[preset]) for preset in PRESETS}
+            except (json.JSONDecodeError, KeyError, TypeError) as e:
+                raise ValueError(f"{where}: not a row of an experiment ({e!r})") from None
+            if len(counts) != 1 or counts.pop() % 2:
+                raise ValueError(
+                    f"{where}: each robot type needs the same, even number of episodes "
+                    "(clutter's seeds, then paper's)"
+                )
+            if (steps == 0) == (key in runs):
+                problem = "a second run" if steps == 0 else "a run without its step 0"
+                raise ValueError(f"{where}: {problem} of {key[0]} with seed {key[1]}")
+            runs.setdefault(key, []).append(row)
     return runs
 
 

@@ -168,6 +168,9 @@ def test_pooling_refuses_what_is_not_a_row(tmp_path, capsys):
         "odd": (step0.replace("[1, 2]}", "[1, 2, 3]}"), "same, even number"),
         "headless": (step0.replace('"steps": 0', '"steps": 300'), "without its step 0"),
         "unfinished": (step0, "end at steps [0]"),
+        # an empty file printed nothing and exited 0; a binary one was the codec's message
+        "empty": ("", "empty.jsonl: no experiment rows"),
+        "notes": ("training logs\n", "notes.jsonl: no experiment rows"),
     }
     paths = {}
     for name, (text, _) in cases.items():
@@ -178,6 +181,9 @@ def test_pooling_refuses_what_is_not_a_row(tmp_path, capsys):
     paths["mixed"] = _write(tmp_path / "mixed.jsonl", mixed)
     cases["mixed"] = ("", "end at steps [600, 1200]")
     paths["missing"], cases["missing"] = tmp_path / "missing.jsonl", ("", "No such file")
+    paths["binary"] = tmp_path / "binary.jsonl"
+    paths["binary"].write_bytes(b"{\xff\xfe")
+    cases["binary"] = ("", "binary.jsonl: not a text file")
     for name, (_, says) in cases.items():
         with pytest.raises(SystemExit) as exit_:
             ne.main(["--pool", str(paths[name])])
