@@ -79,7 +79,9 @@ class DiffDriveVectorEnv(VectorEnv):
     ``metadata["autoreset_mode"]``: ``NEXT_STEP`` (default, Gymnasium's), ``SAME_STEP``
     (``final_obs`` and ``final_info`` in ``info``) or ``DISABLED`` (reset done envs with
     ``reset(options={"reset_mask": mask})``), exactly as ``SyncVectorEnv`` does them.
-    Episodes are truncated after ``max_episode_steps`` (1000, from the registration).
+    Episodes are truncated after ``max_episode_steps`` (1000, from the registration);
+    ``None`` means no time limit (unlike ``gym.make``'s ``max_episode_steps=None``, which
+    keeps the registered 1000).
 
     ## Arguments
 
