@@ -839,7 +839,17 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         )
         model.save(args.out / "checkpoints" / "ppo_0_steps.zip")  # the clone, before RL
     evaluation, callbacks = _callbacks(cfg, args.out, eval_env, planned)
-    model.learn(total_timesteps=args.timesteps, callback=callbacks)
+    try:
+        model.learn(total_timesteps=args.timesteps, callback=callbacks)
+    except KeyboardInterrupt:  # keep what was trained, say where, no traceback
+        model.save(args.out / "interrupted_model.zip")
+        print(
+            f"{prog}: interrupted at {model.num_timesteps:,} steps: the model so far is "
+            f"{args.out / 'interrupted_model.zip'}, the checkpoints and evaluations in "
+            f"{args.out}; no {POLICY} was exported",
+            file=sys.stderr,
+        )
+        raise SystemExit(130) from None
     wall = time.perf_counter() - start
     model.save(args.out / "final_model.zip")
     actor, exported, what = _export_best(evaluation, args.out, cfg)

@@ -751,3 +751,23 @@ def test_rllib_env_runners_build_the_runs_physics():
 
     with pytest.raises(ValueError, match="traction_model must be one of"):
         replace(rllib_train.RLlibConfig(), traction_model="grip")
+
+
+def test_ctrl_c_keeps_the_model_trained_so_far_and_says_where(tmp_path, monkeypatch, capsys):
+    """Ctrl-C was a KeyboardInterrupt traceback, and what had been trained was lost."""
+    sb3 = pytest.importorskip("stable_baselines3", reason=NEEDS_TRAIN)
+    pytest.importorskip("torch", reason=NEEDS_TRAIN)
+
+    def interrupted(self, *args, **kwargs):
+        self.num_timesteps = 2048
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sb3.PPO, "learn", interrupted)
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--timesteps", "2048", "--num-envs", "4", "--out", str(out)])
+    assert exit_info.value.code == 130
+    err = capsys.readouterr().err
+    assert "interrupted at 2,048 steps" in err and "interrupted_model.zip" in err
+    model = sb3.PPO.load(out / "interrupted_model.zip", device="cpu")
+    assert model.num_timesteps == 2048
