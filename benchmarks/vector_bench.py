@@ -290,3 +290,11 @@ def plot(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return fig
+
+
+if __name__ == "__main__":  # the same command as python -m benchmarks.env_bench --vector
+    import sys
+
+    from benchmarks.env_bench import main
+
+    main(["--vector", *sys.argv[1:]])
