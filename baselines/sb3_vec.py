@@ -82,10 +82,14 @@ class VectorEnvAdapter(VecEnv):
                     "the envs of one batched env reset with the same options: set_options() "
                     f"per env differs within envs {lo}..{hi - 1}"
                 )
-            obs, info = env.reset(
-                seed=None if all(s is None for s in seeds) else list(seeds),
-                options=dict(options[0]) or None,
-            )
+            try:
+                obs, info = env.reset(
+                    seed=None if all(s is None for s in seeds) else list(seeds),
+                    options=dict(options[0]) or None,
+                )
+            except ValueError as e:  # a start pose in one group's wall is known only there
+                done = f"; envs 0..{lo - 1} were reset already" if lo else ""
+                raise ValueError(f"envs {lo}..{hi - 1}: {e}{done}") from None
             for i in range(hi - lo):
                 self.reset_infos[lo + i] = env_info(info, i)
             parts.append(obs)

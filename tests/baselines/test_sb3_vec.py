@@ -271,3 +271,14 @@ def test_a_non_finite_action_in_a_later_group_steps_no_group_and_names_the_calle
     for venv in (refused, untouched):
         venv.step_async(np.full((4, 2), 0.5))
     np.testing.assert_array_equal(refused.step_wait()[0], untouched.step_wait()[0])
+
+
+def test_a_start_pose_refused_by_a_later_group_says_which_envs_were_reset():
+    """Where a start pose is free in one group's room and in a wall of the next group's, the
+    refusal comes from that group's reset, after the groups before it: it says so."""
+    venv = make_sb3_vec_env({"empty": 1, "paper": 1})
+    venv.seed(0)
+    venv.reset()
+    venv.set_options({"start_pose": [-2.5, -0.5, 0.0]})  # free in empty, a wall in paper
+    with pytest.raises(ValueError, match=r"envs 1..1: start_pose .* envs 0..0 were reset"):
+        venv.reset()
