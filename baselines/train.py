@@ -801,6 +801,22 @@ def _export_best(evaluation: Any, out: Path, cfg: PPOConfig) -> tuple[Any, dict,
     return actor, exported, what
 
 
+def _learn(model: Any, args: argparse.Namespace, callbacks: Any, prog: str) -> None:
+    """``model.learn``; on Ctrl-C the model so far is saved and the run ends with 130 (no
+    traceback, nothing exported)."""
+    try:
+        model.learn(total_timesteps=args.timesteps, callback=callbacks)
+    except KeyboardInterrupt:
+        model.save(args.out / "interrupted_model.zip")
+        print(
+            f"{prog}: interrupted at {model.num_timesteps:,} steps: the model so far is "
+            f"{args.out / 'interrupted_model.zip'}, the checkpoints and evaluations in "
+            f"{args.out}; no {POLICY} was exported",
+            file=sys.stderr,
+        )
+        raise SystemExit(130) from None
+
+
 def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
     parser = build_parser(prog)
     args = parser.parse_args(argv)
@@ -839,17 +855,7 @@ def main(argv: list[str] | None = None, prog: str = "diffdrive-train") -> None:
         )
         model.save(args.out / "checkpoints" / "ppo_0_steps.zip")  # the clone, before RL
     evaluation, callbacks = _callbacks(cfg, args.out, eval_env, planned)
-    try:
-        model.learn(total_timesteps=args.timesteps, callback=callbacks)
-    except KeyboardInterrupt:  # keep what was trained, say where, no traceback
-        model.save(args.out / "interrupted_model.zip")
-        print(
-            f"{prog}: interrupted at {model.num_timesteps:,} steps: the model so far is "
-            f"{args.out / 'interrupted_model.zip'}, the checkpoints and evaluations in "
-            f"{args.out}; no {POLICY} was exported",
-            file=sys.stderr,
-        )
-        raise SystemExit(130) from None
+    _learn(model, args, callbacks, prog)
     wall = time.perf_counter() - start
     model.save(args.out / "final_model.zip")
     actor, exported, what = _export_best(evaluation, args.out, cfg)

@@ -135,6 +135,18 @@ def _replot(parser: argparse.ArgumentParser, numbers: str, png: str) -> None:
     print(f"plot: {png} (from the {len(rates)} configurations in {numbers})")
 
 
+def _check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """--plot and --json: allowed together with what, and writable, before any benchmark (its
+    numbers must not be lost to a path that fails at the end)."""
+    if args.plot and not (args.vector or args.replot):
+        parser.error("--plot goes with --vector (or --replot)")
+    if args.json and not args.vector:
+        parser.error("--json goes with --vector")
+    for path in (args.plot, args.json):
+        if path is not None:
+            create_folder(parser, path.parent, "the folder of")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.env_bench",
@@ -174,13 +186,7 @@ def main(argv: list[str] | None = None) -> None:
         help="with --plot: draw from the numbers --json saved, without benchmarking",
     )
     args = parser.parse_args(argv)
-    if args.plot and not (args.vector or args.replot):
-        parser.error("--plot goes with --vector (or --replot)")
-    if args.json and not args.vector:
-        parser.error("--json goes with --vector")
-    for path in (args.plot, args.json):  # before the benchmark: its numbers must not be lost
-        if path is not None:
-            create_folder(parser, path.parent, "the folder of")
+    _check_outputs(parser, args)
     if args.replot:
         if args.vector or not args.plot:
             parser.error("--replot goes with --plot, and without --vector")

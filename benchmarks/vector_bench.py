@@ -292,9 +292,8 @@ def plot(
     return fig
 
 
-if __name__ == "__main__":  # the same command as python -m benchmarks.env_bench --vector
-    import sys
-
-    from benchmarks.env_bench import main
-
-    main(["--vector", *sys.argv[1:]])
+if __name__ == "__main__":  # a library of env_bench's: say which command runs it
+    raise SystemExit(
+        "benchmarks.vector_bench is the library of the batched rows: run "
+        "python -m benchmarks.env_bench --vector (--help lists its options)"
+    )

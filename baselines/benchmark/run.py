@@ -323,9 +323,7 @@ def run_benchmark(
         else:
             results = run_episodes(tasks, episode_timeout)
         episodes, kept = _run_tasks(tasks, specs, staging, record, progress, results)
-    board = _write_results(staging, specs, episodes, kept, protocol, split)
-    if kept_key is not None:  # the folder is replaced whole: the key it held goes along
-        (staging / KEY_FILE_NAME).write_text(kept_key + "\n")
+    board = _write_results(staging, specs, episodes, kept, protocol, split, kept_key)
     record.update(status="complete", seconds=round(time.perf_counter() - started, 1))
     write_record(staging, record)
     moved = folder.publish()
@@ -345,6 +343,7 @@ def _write_results(
     kept: list[tuple[EpisodeTask, Any]],
     protocol: Protocol,
     split: SplitKey | None,
+    kept_key: str | None = None,
 ) -> dict[str, Any]:
     """The pictures, the leaderboard files and a fresh key, once every episode has ended."""
     # Pictures and TUM files only now: written during the run they would show later
@@ -360,6 +359,8 @@ def _write_results(
         (staging / "leaderboard.html").write_text(render_html(board, staging))
     if split is not None and split.fresh:
         (staging / KEY_FILE_NAME).write_text(split.hex + "\n")
+    if kept_key is not None:  # the folder is replaced whole: the key it held goes along
+        (staging / KEY_FILE_NAME).write_text(kept_key + "\n")
     return board
 
 
