@@ -40,6 +40,15 @@ def check_method(method: str) -> None:
         raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
 
 
+SOURCES = ("measured", "commanded")  # the wheel speeds a deduction integrates
+
+
+def check_source(source: str) -> None:
+    """``ValueError`` for a source of wheel speeds not in ``SOURCES``."""
+    if not isinstance(source, str) or source not in SOURCES:
+        raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
+
+
 # [m] the wheel radii and track widths a deduction takes: from a millimetre to 100 m, so that
 # no ratio of them with a period or a wheel speed overflows or vanishes
 LENGTH_RANGE = (1e-3, 100.0)

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from deduction.kinematics import METHODS, check_method
+from deduction.kinematics import check_method, check_source
 
 
 @dataclass(frozen=True)
@@ -78,8 +78,7 @@ class Trajectory:
                 + (f" after t[{k - 1}] = {float(self.t[k - 1])!r}" if k else "")
             )
         check_method(self.method)
-        if not isinstance(self.source, str) or self.source not in _SOURCES:
-            raise ValueError(f"unknown source {self.source!r}; allowed: {list(_SOURCES)}")
+        check_source(self.source)
 
     def __len__(self) -> int:
         return len(self.wheel_speeds)
@@ -138,7 +137,6 @@ class Trajectory:
 
 _ARRAYS = ("t", "true", "deduced", "wheel_speeds", "wheel_speeds_cmd", "collision")
 _META = ("wheel_radius", "track_width", "method", "source")
-_SOURCES = ("measured", "commanded")
 _OBSTACLE = re.compile(r"obstacle_(0|[1-9][0-9]*)")
 
 
@@ -172,10 +170,8 @@ def _fields(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
     radius = _reals(arrays["wheel_radius"], "wheel_radius", (2,))
     track = _reals(arrays["track_width"], "track_width", ())
     method, source = str(_text(arrays["method"], "method")), _text(arrays["source"], "source")
-    if not isinstance(method, str) or method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
-    if source not in _SOURCES:
-        raise ValueError(f"unknown source {source!r}; allowed: {list(_SOURCES)}")
+    check_method(method)
+    check_source(source)
     obstacles = sorted((int(k.split("_")[1]), k) for k in arrays if k.startswith("obstacle_"))
     if [i for i, _ in obstacles] != list(range(len(obstacles))):
         raise ValueError(f"obstacles must be obstacle_0 .. obstacle_{len(obstacles) - 1}")

@@ -16,12 +16,12 @@ from deduction.integrator import pose_step
 from deduction.kinematics import (
     METHODS,
     check_method,
+    check_source,
     check_track_width,
     check_wheel_radius,
     wrap_angle,
 )
 from deduction.trajectory import Trajectory
-from deduction.wrapper import SOURCES
 
 PI = math.pi
 TWO_PI = 2 * math.pi
@@ -103,8 +103,7 @@ class DeadReckoningVector(VectorWrapper):
                 f"got {type(env).__name__}; wrap a single env with DeadReckoning instead"
             )
         check_method(method)
-        if not isinstance(source, str) or source not in SOURCES:
-            raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
+        check_source(source)
         self.autoreset_mode = _autoreset_mode(env)
         n = env.num_envs
         radius_override = None if wheel_radius is None else check_wheel_radius(wheel_radius)

@@ -17,13 +17,13 @@ from deduction.integrator import pose_step, wrap_heading
 from deduction.kinematics import (
     METHODS,
     check_method,
+    check_source,
     check_track_width,
     check_wheel_radius,
     wrap_angle,
 )
 from deduction.trajectory import Trajectory
 
-SOURCES = ("measured", "commanded")
 PI = math.pi
 _LAST_X, _LAST_Y, _DISTANCE = 8, 9, 10  # in the state array (see reset)
 _STATE = 11  # its length
@@ -78,8 +78,7 @@ class DeadReckoning(gym.Wrapper, gym.utils.RecordConstructorArgs):
         error_model: WheelErrorModel | str | None = None,
     ):
         check_method(method)
-        if not isinstance(source, str) or source not in SOURCES:
-            raise ValueError(f"unknown source {source!r}; allowed: {list(SOURCES)}")
+        check_source(source)
         layer = env
         while isinstance(layer, gym.Wrapper):  # two would write one info['odometry']
             if isinstance(layer, DeadReckoning):

@@ -122,9 +122,9 @@ def test_calibrate_refuses_an_empty_trajectory_and_what_is_not_one():
 
 
 # -- the wrappers' inputs: info as another wrapper between the env and them may leave it ------
-class _Altered(gym.Wrapper):
-    """Passes the env through, with ``info[key]`` replaced by ``change(info[key])`` from the
-    ``at``-th step on."""
+class _Alters:
+    """Passes the env through, with ``info[key]`` replaced by ``change(info[key])`` at the
+    ``at``-th step."""
 
     def __init__(self, env, key, change, at):
         super().__init__(env)
@@ -138,19 +138,12 @@ class _Altered(gym.Wrapper):
         return out
 
 
-class _AlteredVector(gym.vector.VectorWrapper):
-    """``_Altered`` for a vector env."""
+class _Altered(_Alters, gym.Wrapper):
+    """``_Alters`` for a single env."""
 
-    def __init__(self, env, key, change, at):
-        super().__init__(env)
-        self.key, self.change, self.at, self.steps = key, change, at, 0
 
-    def step(self, actions):
-        out = self.env.step(actions)
-        self.steps += 1
-        if self.steps == self.at:
-            out[4][self.key] = self.change(out[4][self.key])
-        return out
+class _AlteredVector(_Alters, gym.vector.VectorWrapper):
+    """``_Alters`` for a vector env."""
 
 
 def _nan_first(value):
