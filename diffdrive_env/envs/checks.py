@@ -68,7 +68,13 @@ def check_actions(action: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
                 f"{what} is not an array of numbers, got {shown(action)} ({e}); {allowed}"
             ) from None
         if arr.dtype == object and all(type(v) in (int, float) for v in arr.flat):
-            arr = arr.astype(np.float64)  # Python ints beyond int64 (and floats beside them)
+            try:  # Python ints beyond int64 (and floats beside them)
+                arr = arr.astype(np.float64)
+            except OverflowError:  # and beyond float64's range
+                raise ValueError(
+                    f"{what} must be finite numbers, got {shown(action)}: an int beyond "
+                    f"float64's range (about ±1.8e308); {allowed}"
+                ) from None
     kind = arr.dtype.kind
     if kind not in REAL_KINDS:
         name = _KIND_NAMES.get(kind, str(arr.dtype))

@@ -221,6 +221,23 @@ def add_masks(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
     return info
 
 
+def drop_row(info: dict[str, Any], key: str, i: int) -> None:
+    """Take env ``i`` out of the batched entry ``info[key]`` (nested dicts too), as
+    ``SyncVectorEnv`` leaves a row no env info filled: the value zero (``None`` in an object
+    array), the mask False. Copies before writing: arrays may be shared with other entries."""
+    value = info[key]
+    if isinstance(value, dict):
+        for inner in [k for k in value if not k.startswith("_")]:
+            drop_row(value, inner, i)
+    elif isinstance(value, np.ndarray):
+        value = info[key] = value.copy()
+        value[i] = None if value.dtype == object else 0
+    mask = info["_" + key] = info["_" + key].copy()
+    mask[i] = False
+    if not mask.any():  # no env's info has it: SyncVectorEnv would not have the key
+        del info[key], info["_" + key]
+
+
 def env_info(info: dict[str, Any], i: int) -> dict[str, Any]:
     """Env ``i``'s info out of a batched one, as the single env's ``info`` (plain Python
     scalars, numpy arrays): the keys whose ``_key`` mask holds for ``i`` (or that have no mask),

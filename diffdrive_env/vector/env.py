@@ -17,6 +17,7 @@ from diffdrive_env.envs.checks import InputTypeError, check_actions, shown
 from diffdrive_env.envs.core import (
     CommandDelay,
     add_masks,
+    drop_row,
     env_info,
     observation_bounds,
     robot_info,
@@ -236,7 +237,9 @@ class DiffDriveVectorEnv(VectorEnv):
             raise ValueError(
                 f"unknown reset options {sorted(unknown)}; allowed: ['reset_mask', 'start_pose']"
             )
-        mask = self._check_mask(options.get("reset_mask"))
+        mask = np.ones(N, dtype=bool)  # no reset_mask (an explicit None is refused)
+        if "reset_mask" in options:
+            mask = self._check_mask(options["reset_mask"])
         if not self._started and not mask.all():
             raise ValueError("the first reset must reset every env (no reset_mask)")
         starts = self._check_starts(options.get("start_pose"))
@@ -262,8 +265,6 @@ class DiffDriveVectorEnv(VectorEnv):
         """``options["reset_mask"]`` checked as ``SyncVectorEnv`` checks it (the same exception
         types: ``InputTypeError`` is the ``TypeError`` it raises and a ``ValueError``)."""
         N = self.num_envs
-        if mask is None:
-            return np.ones(N, dtype=bool)
         want = f"a numpy bool array of shape ({N},) with at least one True"
         if not isinstance(mask, np.ndarray):
             raise InputTypeError(
@@ -420,10 +421,9 @@ class DiffDriveVectorEnv(VectorEnv):
             row = env_info(batch, i)
             room = self._world.rooms[i]
             row["robot"] = robot_info(room.cfg, room.floor)
-            for key in info:  # entries of the step the reset replaces: gone for this row
-                if not key.startswith("_") and key not in row and "_" + key in info:
-                    info["_" + key] = info["_" + key].copy()
-                    info["_" + key][i] = False
+            for key in [k for k in info if not k.startswith("_")]:
+                if key not in row and "_" + key in info:  # the replaced step's: gone for i
+                    drop_row(info, key, i)
             self._add_info(info, row, i)
 
     # -- step ---------------------------------------------------------------------------------

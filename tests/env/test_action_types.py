@@ -140,3 +140,23 @@ def test_python_ints_beyond_int64_are_real_numbers_too():
     assert commands.tolist() == [[15.7, -15.7], [0.0, 7.85]]
     with pytest.raises(InputTypeError, match="object values"):
         single.step([2**70, "a"])
+
+
+def test_ints_beyond_float64_are_refused_as_values_with_nothing_changed():
+    """10**400 has no float64: a ValueError (not Python's OverflowError) for an action and a
+    start pose, in the single and the batched env, and the next step is as if it never came."""
+    huge = 10**400
+    single, fresh = gym.make("DiffDriveNav-v0"), gym.make("DiffDriveNav-v0")
+    single.reset(seed=2)
+    fresh.reset(seed=2)
+    with pytest.raises(ValueError, match="beyond float64's range"):
+        single.step([huge, 0])
+    with pytest.raises(ValueError, match="beyond float64's range"):
+        single.reset(options={"start_pose": [huge, 1.0, 0.0]})
+    assert single.step([0.5, 0.5])[0].tolist() == fresh.step([0.5, 0.5])[0].tolist()
+    batched = gym.make_vec("DiffDrive-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    batched.reset(seed=0)
+    with pytest.raises(ValueError, match="beyond float64's range"):
+        batched.step([[huge, 0], [0, 0]])
+    with pytest.raises(ValueError, match="beyond float64's range"):
+        batched.reset(options={"start_pose": [[huge, 1.0, 0.0]] * 2})

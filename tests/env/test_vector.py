@@ -337,6 +337,7 @@ def test_np_random_seed_as_gymnasium_native_vector_envs_report_it():
     "mask, error, words",
     [
         ([True, False, True], TypeError, "got a list"),
+        (None, TypeError, "got a NoneType"),
         (np.array([1, 0, 1]), TypeError, "dtype int64"),
         (np.array([1.0, 0.0, 1.0]), TypeError, "dtype float64"),
         (np.array([True, False]), ValueError, r"shape \(2,\)"),
