@@ -229,10 +229,13 @@ class RobotConfig:
                 f"gives a top speed of {top_speed:.4g} m/s; at most {MAX_TOP_SPEED:g} m/s is "
                 "accepted (faster, contacts gain energy): lower max_wheel_speed or wheel_radius"
             )
-        if self.track_width * (1 + self.track_width_error) >= self.chassis_width:
+        actual_track = self.track_width * (1 + self.track_width_error)
+        if actual_track >= self.chassis_width:
             raise ValueError(
-                f"track_width {self.track_width} (actual, with error) must be smaller than "
-                f"chassis_width {self.chassis_width}: the wheels sit inside the footprint"
+                f"the actual track width (track_width {self.track_width} x (1 + "
+                f"track_width_error {self.track_width_error}) = {actual_track:.4g} m) must be "
+                f"smaller than chassis_width {self.chassis_width}: the wheels sit inside the "
+                "footprint; lower track_width or track_width_error, or widen the chassis"
             )
 
     @property
@@ -444,19 +447,13 @@ class EnvConfig:
             raise ValueError(
                 f"at top speed (max_wheel_speed x wheel radius = {top_speed:.3g} m/s) the robot "
                 f"moves {travel:.4g} m in one physics step (dt / substeps); keep it <= "
-                f"{MAX_SUBSTEP_TRAVEL} m (a contact overlaps by up to about 1.5 times that): raise "
-                "substeps to at "
-                f"least {math.ceil(top_speed * sim.dt / MAX_SUBSTEP_TRAVEL)} or lower "
-                "max_wheel_speed"
+                f"{MAX_SUBSTEP_TRAVEL} m (a contact overlaps by up to about 1.5 times that): "
+                f"{_more_substeps(math.ceil(top_speed * sim.dt / MAX_SUBSTEP_TRAVEL))}lower "
+                "max_wheel_speed or dt"
             )
         corner = top_speed * corner_speed_factor(robot)  # [m/s] the fastest chassis point
         if corner * sim.dt / sim.substeps > MAX_CORNER_TRAVEL:
-            needed = math.ceil(corner * sim.dt / MAX_CORNER_TRAVEL)
-            more = (
-                f"raise substeps to at least {needed}, "
-                if needed <= SUBSTEPS_RANGE[1]
-                else f"({needed} substeps would be needed, more than {SUBSTEPS_RANGE[1]}) "
-            )
+            more = _more_substeps(math.ceil(corner * sim.dt / MAX_CORNER_TRAVEL))
             raise ValueError(
                 f"spinning in place at top speed ({top_speed:.3g} m/s), the chassis corners "
                 f"{robot.bounding_radius:.3g} m from the axle midpoint move "
@@ -466,6 +463,13 @@ class EnvConfig:
                 f"about half of that): {more}lower max_wheel_speed, widen track_width or "
                 "shrink the chassis"
             )
+
+
+def _more_substeps(needed: int) -> str:
+    """The substeps advice of a physics step too coarse: ``needed``, where the range has it."""
+    if needed <= SUBSTEPS_RANGE[1]:
+        return f"raise substeps to at least {needed}, or "
+    return f"({needed} substeps would be needed, more than {SUBSTEPS_RANGE[1]}) "
 
 
 def corner_speed_factor(robot: RobotConfig) -> float:
