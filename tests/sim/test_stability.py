@@ -209,3 +209,119 @@ def test_fuzzed_commands_stay_finite_bounded_and_inside(name, scene):
         if not info["collision"]:
             assert math.dist(info["pose"][:2], pose[:2]) <= top_step
         pose = info["pose"]
+
+
+# A long heavy chassis on a narrow track with rigid tyres: its motors have almost no lever on a
+# spin (an adversary's fuzz found it; the stall force is at the accepted limit).
+LONG_ON_NARROW_TRACK = {
+    "mass": 7.663197,
+    "friction": 1e6,
+    "wheel_radius": 0.047672,
+    "wheel_radius_error": (0.26, 0.4999),
+    "chassis_length": 0.543525,
+    "chassis_width": 0.05,
+    "track_width": 0.021661,
+    "track_width_error": -0.4999,
+    "drive_load_fraction": 0.05,
+    "motor_time_constant": 0.001,
+    "motor_max_torque": 22.5,
+    "wheel_inertia": 0.003227,
+    "max_wheel_speed": 0.655964,
+    "dt": 0.2,
+    "substeps": 35,
+}
+
+
+def _peak_after(overrides: dict, first: tuple, then: tuple, periods: int = 10) -> tuple:
+    """Drive ``first`` for ``periods`` control periods from rest in free space, then ``then``
+    for 20; returns the fastest wheel (× its command) and chassis (× the top speed) of the
+    second part, and whether anything touched."""
+    env = gym.make("DiffDrive-v0", scene="empty", max_episode_steps=None, **overrides)
+    env.reset(seed=0, options={"start_pose": [0.0, 0.0, 0.0]})
+    world = env.unwrapped.world
+    robot, h, n = world.robot, world.substep_dt, world.cfg.sim.substeps
+    top = robot.max_wheel_speed
+    top_speed = top * max(robot.radius_l, robot.radius_r)
+    wheel = chassis = 0.0
+    for period in range(periods + 20):
+        cmd_l, cmd_r = first if period < periods else then
+        for _ in range(n):
+            robot.drive(cmd_l * top, cmd_r * top, h, 1)
+            if period >= periods:
+                wheel = max(wheel, abs(robot.omega_l) / top, abs(robot.omega_r) / top)
+                chassis = max(chassis, robot.chassis.velocity.length / top_speed)
+    return wheel, chassis, world.contacts > 0 or world.space.shape_query(robot.shape) != []
+
+
+@pytest.mark.parametrize(
+    "name, overrides, spun, from_rest",
+    [
+        ("default", {}, (1.03, 1.08), (0.99, 1.02)),
+        ("long-on-narrow-track", LONG_ON_NARROW_TRACK, (1.25, 1.4), (1.05, 1.1)),
+    ],
+)
+def test_a_spin_carries_a_wheel_past_its_command(name, overrides, spun, from_rest):
+    """Spun in place at full command, then commanded straight at full: the spin's angular
+    momentum carries on while the motors brake it and drags the outer wheel past its command,
+    as on a real robot (docs/environments/diffdrive.md, Stability). From rest, the default
+    robot's wheels stay under 1.02 x; the long chassis on a narrow track, whose unequal wheels
+    turn it fast while commanded straight, overshoots from rest too. Bands around the measured
+    figures (``-s`` prints them), all under the command plus the spin's half (2 x); nothing
+    touches anything."""
+    wheel, chassis, touched = _peak_after(overrides, (-1.0, 1.0), (1.0, 1.0))
+    rest, rest_chassis, rest_touched = _peak_after(overrides, (0.0, 0.0), (1.0, 1.0))
+    print(f"{name}: wheel {wheel:.3f} x its command after a spin, {rest:.3f} x from rest; "
+          f"chassis {chassis:.3f} and {rest_chassis:.3f} x the top speed")  # fmt: skip
+    assert not touched and not rest_touched
+    assert spun[0] < wheel < spun[1] and from_rest[0] < rest < from_rest[1]
+    assert max(chassis, rest_chassis) <= 1.02
+
+
+# A light robot at the top-speed limit on rigid tyres, its wheels and motors unequal, driven at
+# full throttle into the -x wall (an adversary's fuzz found it).
+JAMMED_LIGHT_FAST = {
+    "mass": 0.5,
+    "friction": 1e6,
+    "wheel_radius": 0.07582728419858781,
+    "wheel_radius_error": (-0.4999, -0.2381864721448883),
+    "chassis_length": 0.05,
+    "chassis_width": 0.29121406037440356,
+    "track_width": 0.3710396169742447,
+    "track_width_error": -0.21514103659567585,
+    "drive_load_fraction": 0.0642485819264736,
+    "motor_time_constant": 0.050042375538950384,
+    "motor_gain_error": (0.0, -0.20885722732853962),
+    "wheel_inertia": 0.0022030550035061704,
+    "motor_max_torque": 0.734276199255487,
+    "max_wheel_speed": 86.5557210927045,
+    "dt": 0.2,
+    "substeps": 85,
+    "traction_model": "pivot",
+}
+JAMMED_START = (-2.8422623702642533, -0.613580237829985, 0.0)
+
+
+def _jammed_gain(iterations: int | None = None) -> float:
+    env = gym.make("DiffDrive-v0", scene="empty", **JAMMED_LIGHT_FAST)
+    env.reset(seed=0, options={"start_pose": list(JAMMED_START)})
+    if iterations is not None:
+        env.unwrapped.world.space.iterations = iterations
+    return max(drive_substeps(env, [(1, 1)] * 20, reset=False).energy_gain)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known (docs/environments/diffdrive.md, 'Known exception to the energy bound'): "
+    "Chipmunk's solve of this jammed contact does not converge in 20 iterations",
+)
+def test_a_light_fast_robot_on_rigid_tyres_jammed_into_a_wall_adds_no_energy():
+    assert _jammed_gain() <= 0.0
+
+
+def test_the_jammed_robot_gains_energy_only_for_want_of_solver_iterations():
+    """The known exception above, pinned: 0.3-0.6 J in one physics step at the env's 20
+    iterations, nothing at 160 (the solve converges)."""
+    gain = _jammed_gain()
+    print(f"gain {gain:.3f} J at 20 iterations")
+    assert 0.3 < gain < 0.6
+    assert _jammed_gain(160) <= 0.0
