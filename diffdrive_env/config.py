@@ -27,7 +27,7 @@ CHASSIS_SIZE_RANGE = (0.05, 1.0)  # [m] length and width of the collision box
 FRICTION_RANGE = (0.01, 1e6)  # [-] finite mu; math.inf is accepted too (no slip)
 MOTOR_TORQUE_RANGE = (0.01, 100.0)  # [N m] per wheel
 MOTOR_TIME_CONSTANT_RANGE = (0.001, 10.0)  # [s]
-WHEEL_MASS_RATIO_RANGE = (0.1, 1.0)  # [-] (wheel_inertia / wheel_radius**2) / mass
+WHEEL_MASS_RATIO_RANGE = (0.1, 1.0)  # [-] (wheel_inertia / r**2) / mass, r each actual radius
 WHEEL_RADIUS_RANGE = (0.01, 0.5)  # [m] nominal
 TRACK_WIDTH_RANGE = (0.02, 1.0)  # [m] nominal, and below chassis_width
 MAX_WHEEL_SPEED_RANGE = (0.1, 1000.0)  # [rad/s], and MAX_SUBSTEP_TRAVEL per physics step
@@ -196,22 +196,12 @@ class RobotConfig:
         _in_range(self, "motor_time_constant", *MOTOR_TIME_CONSTANT_RANGE)
         _in_range(self, "drive_load_fraction", *DRIVE_LOAD_FRACTION_RANGE)
         _integer(self, "command_delay", 0, MAX_COMMAND_DELAY)
-        # The wheels' inertia seen at the tyre against the chassis mass: Chipmunk's iterative
-        # solver couples the two, and converges only while neither is negligible next to the other
-        # (lighter wheels than 0.1 x mass let a chassis that turns on an impact gain energy).
-        ratio = self.wheel_inertia / self.wheel_radius**2 / self.mass
-        low, high = WHEEL_MASS_RATIO_RANGE
-        if not low <= ratio <= high:
-            raise ValueError(
-                f"wheel_inertia / wheel_radius**2 (the wheels' inertia at the tyre, "
-                f"{self.wheel_inertia / self.wheel_radius**2:.4g} kg) must be {low} to {high} "
-                f"times mass ({self.mass} kg), got {ratio:.4g} times: change wheel_inertia"
-            )
         for name in ("wheel_radius_error", "motor_gain_error"):
             object.__setattr__(self, name, _error_pair(getattr(self, name), name))
         object.__setattr__(
             self, "track_width_error", _error(self.track_width_error, "track_width_error")
         )
+        self._check_wheel_mass()
         # The strongest wheel: the larger motor gain error on the smaller actual radius.
         torque = self.motor_max_torque * (1 + max(self.motor_gain_error))
         stall = 2 * torque / min(self.actual_wheel_radii) / (self.mass * GRAVITY)
@@ -237,6 +227,27 @@ class RobotConfig:
                 f"smaller than chassis_width {self.chassis_width}: the wheels sit inside the "
                 "footprint; lower track_width or track_width_error, or widen the chassis"
             )
+
+    def _check_wheel_mass(self) -> None:
+        """The wheels' inertia seen at the tyre (``wheel_inertia / r**2``, ``r`` each wheel's
+        actual radius, as the physics uses it) against the chassis mass: Chipmunk's iterative
+        solver couples the two, and converges only while neither is negligible next to the
+        other (lighter wheels than 0.1 x mass let a chassis that turns on an impact gain energy,
+        heavier ones than the chassis a jammed wall contact)."""
+        low, high = WHEEL_MASS_RATIO_RANGE
+        for side, radius, error in zip(
+            ("left", "right"), self.actual_wheel_radii, self.wheel_radius_error
+        ):
+            ratio = self.wheel_inertia / radius**2 / self.mass
+            if not low <= ratio <= high:
+                raise ValueError(
+                    f"the {side} wheel's inertia at the tyre (wheel_inertia / r**2 with its "
+                    f"actual radius r = wheel_radius {self.wheel_radius} x (1 + "
+                    f"wheel_radius_error {error:g}) = {radius:.4g} m: "
+                    f"{self.wheel_inertia / radius**2:.4g} kg) must be {low} to {high} times "
+                    f"mass ({self.mass} kg), got {ratio:.4g} times: change wheel_inertia or "
+                    "wheel_radius_error"
+                )
 
     @property
     def actual_wheel_radii(self) -> tuple[float, float]:

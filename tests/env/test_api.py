@@ -211,9 +211,9 @@ def test_step_before_reset_is_a_clear_error():
         ({"friction": "x"}, "friction must be a number, got 'x'"),
         ({"mass": 1000.0}, r"mass must be in \[0.5, 200.0\], got 1000.0"),
         ({"mass": 0.1}, r"mass must be in \[0.5, 200.0\]"),
-        ({"wheel_inertia": 1e-7}, "wheel_inertia / wheel_radius.*must be 0.1 to 1.0 times mass"),
-        ({"wheel_inertia": 2.4e-4}, "wheel_inertia / wheel_radius.*must be 0.1 to 1.0 times mass"),
-        ({"wheel_inertia": 0.011}, "wheel_inertia / wheel_radius.*got 1.1 times"),  # too heavy
+        ({"wheel_inertia": 1e-7}, "inertia at the tyre.*must be 0.1 to 1.0 times mass"),
+        ({"wheel_inertia": 2.4e-4}, "inertia at the tyre.*must be 0.1 to 1.0 times mass"),
+        ({"wheel_inertia": 0.011}, "inertia at the tyre.*got 1.1 times"),  # too heavy
         ({"wheel_radius": 0.005}, r"wheel_radius must be in \[0.01, 0.5\]"),
         ({"track_width": 0.01}, r"track_width must be in \[0.02, 1.0\]"),
         ({"max_wheel_speed": 0.01}, r"max_wheel_speed must be in \[0.1, 1000.0\]"),

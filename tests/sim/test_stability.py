@@ -225,7 +225,7 @@ LONG_ON_NARROW_TRACK = {
     "drive_load_fraction": 0.05,
     "motor_time_constant": 0.001,
     "motor_max_torque": 22.5,
-    "wheel_inertia": 0.003227,
+    "wheel_inertia": 0.008,
     "max_wheel_speed": 0.655964,
     "dt": 0.2,
     "substeps": 35,
@@ -257,7 +257,7 @@ def _peak_after(overrides: dict, first: tuple, then: tuple, periods: int = 10) -
     "name, overrides, spun, from_rest",
     [
         ("default", {}, (1.03, 1.08), (0.99, 1.02)),
-        ("long-on-narrow-track", LONG_ON_NARROW_TRACK, (1.25, 1.4), (1.05, 1.1)),
+        ("long-on-narrow-track", LONG_ON_NARROW_TRACK, (1.3, 1.5), (1.05, 1.1)),
     ],
 )
 def test_a_spin_carries_a_wheel_past_its_command(name, overrides, spun, from_rest):
@@ -277,8 +277,9 @@ def test_a_spin_carries_a_wheel_past_its_command(name, overrides, spun, from_res
     assert max(chassis, rest_chassis) <= 1.02
 
 
-# A light robot at the top-speed limit on rigid tyres, its wheels and motors unequal, driven at
-# full throttle into the -x wall (an adversary's fuzz found it).
+# Two robots an adversary's fuzz found gaining energy, accepted while the wheels' inertia at the
+# tyre was checked with the nominal radius: with the actual radii the left wheel of the first is
+# 3.1 x the chassis mass at the tyre (a jammed wall contact gained 0.46 J), of the second 0.048 x.
 JAMMED_LIGHT_FAST = {
     "mass": 0.5,
     "friction": 1e6,
@@ -298,30 +299,55 @@ JAMMED_LIGHT_FAST = {
     "substeps": 85,
     "traction_model": "pivot",
 }
-JAMMED_START = (-2.8422623702642533, -0.613580237829985, 0.0)
+REVERSING_LIGHT_WHEELS = {
+    "mass": 0.5,
+    "friction": 1e6,
+    "wheel_radius": 0.01,
+    "wheel_radius_error": (0.4473038395082132, -0.03601917385364789),
+    "chassis_length": 0.07229115232153288,
+    "chassis_width": 0.16478609243331316,
+    "track_width": 0.16478592764722072,
+    "drive_load_fraction": 0.05,
+    "motor_time_constant": 0.5745926548053274,
+    "motor_gain_error": (0.3554447586598844, -0.4994001),
+    "wheel_inertia": 5.000000005000001e-06,
+    "motor_max_torque": 0.01,
+    "max_wheel_speed": 212.4640043478963,
+    "dt": 0.2,
+    "substeps": 41,
+    "traction_model": "pivot",
+}
 
 
-def _jammed_gain(iterations: int | None = None) -> float:
-    env = gym.make("DiffDrive-v0", scene="empty", **JAMMED_LIGHT_FAST)
-    env.reset(seed=0, options={"start_pose": list(JAMMED_START)})
-    if iterations is not None:
-        env.unwrapped.world.space.iterations = iterations
-    return max(drive_substeps(env, [(1, 1)] * 20, reset=False).energy_gain)
+def _at_ratio(overrides: dict, ratio: float, side: int) -> dict:
+    """``overrides`` with the wheel inertia that puts wheel ``side``'s (0 left, 1 right) inertia
+    at its actual tyre at ``ratio`` x the mass."""
+    radius = overrides["wheel_radius"] * (1 + overrides["wheel_radius_error"][side])
+    return {**overrides, "wheel_inertia": ratio * overrides["mass"] * radius**2}
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known (docs/environments/diffdrive.md, 'Known exception to the energy bound'): "
-    "Chipmunk's solve of this jammed contact does not converge in 20 iterations",
+@pytest.mark.parametrize(
+    "overrides, words",
+    [(JAMMED_LIGHT_FAST, "left wheel.*got 3.064 times"), (REVERSING_LIGHT_WHEELS, "got 0.04774")],
 )
-def test_a_light_fast_robot_on_rigid_tyres_jammed_into_a_wall_adds_no_energy():
-    assert _jammed_gain() <= 0.0
+def test_wheels_too_heavy_or_light_at_their_actual_tyre_are_refused(overrides, words):
+    with pytest.raises(ValueError, match=f"{words}.*wheel_radius_error"):
+        gym.make("DiffDrive-v0", **overrides)
 
 
-def test_the_jammed_robot_gains_energy_only_for_want_of_solver_iterations():
-    """The known exception above, pinned: 0.3-0.6 J in one physics step at the env's 20
-    iterations, nothing at 160 (the solve converges)."""
-    gain = _jammed_gain()
-    print(f"gain {gain:.3f} J at 20 iterations")
-    assert 0.3 < gain < 0.6
-    assert _jammed_gain(160) <= 0.0
+def test_the_fuzzed_energy_cases_at_the_accepted_wheel_limits_stay_within_the_residual():
+    """The two robots above with wheels moved to the accepted end (1.0 and 0.1 x the mass at
+    the actual tyre): the jammed drive at full throttle into the -x wall gains nothing; the
+    reversing one (full forward and back every period, against the +x wall) leaves at most
+    the residual of the iterative solve at the lightest wheels, 10^-4 J (measured 80 uJ, 3.6 x
+    10^-5 of the kinetic energy: docs/environments/diffdrive.md, Solver residual)."""
+    env = gym.make("DiffDrive-v0", scene="empty", **_at_ratio(JAMMED_LIGHT_FAST, 1.0, 0))
+    start = (-2.8422623702642533, -0.613580237829985, 0.0)
+    jammed = max(drive_substeps(env, [(1, 1)] * 20, start=start).energy_gain)
+    env = gym.make("DiffDrive-v0", scene="empty", **_at_ratio(REVERSING_LIGHT_WHEELS, 0.1, 0))
+    commands = [(1, 1) if k % 2 == 0 else (-1, -1) for k in range(20)]
+    reversing = max(drive_substeps(env, commands, start=(2.86003, 0.0, -0.47333)).energy_gain)
+    print(f"gains beyond the motors' work and the relative precision: jammed {jammed:.3g} J, "
+          f"reversing {reversing:.3g} J")  # fmt: skip
+    assert jammed <= 0.0
+    assert reversing <= 1e-4
