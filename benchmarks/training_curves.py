@@ -232,7 +232,8 @@ def _panel(ax: Any, data: dict[str, Any], key: str, runs: list[dict[str, Any]]) 
     s = data[key]
     steps = np.array(s["timesteps"]) / 1e6
     ax.fill_between(steps, s["min"], s["max"], alpha=0.25, label=SPREAD)
-    ax.plot(steps, s["mean"], "o-", ms=3, lw=2, label=f"mean of {len(runs)} training seeds")
+    label = "one training seed" if len(runs) == 1 else f"mean of {len(runs)} training seeds"
+    ax.plot(steps, s["mean"], "o-", ms=3, lw=2, label=label)
     ax.set_xlabel("timesteps (millions)")
     ax.set_xlim(left=0)
     ax.grid(True, alpha=0.3)
@@ -264,7 +265,8 @@ def plot(data: dict[str, Any], path: str | Path) -> Any:
     handles, labels = right.get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=9)
     seeds = ", ".join(str(r["seed"]) for r in runs)
-    fig.suptitle(f"PPO training, task {data['task']} (training seeds {seeds})", fontsize=11)
+    seeds = f"training seed{'s' if len(runs) > 1 else ''} {seeds}"
+    fig.suptitle(f"PPO training, task {data['task']} ({seeds})", fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return fig

@@ -549,10 +549,18 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def make_config(preset: str = "default", robot: str = "dani", **overrides: Any) -> EnvConfig:
+def make_config(
+    preset: str = "default",
+    robot: str = "dani",
+    *,
+    env_keywords: tuple[str, ...] = (),
+    **overrides: Any,
+) -> EnvConfig:
     """Build a validated ``EnvConfig`` from a preset name, a catalogue robot and flat keyword
     overrides. Precedence: the robot's values (``diffdrive_env.robots``), then the preset's,
     then the overrides (``robot="turtlebot3_burger", preset="ideal"`` is an ideal Burger).
+    ``env_keywords``: the caller's own keyword names (an env's ``scene``, ``render_mode``...),
+    offered beside the config's when an override is unknown, so that a misspelt one is named.
 
     >>> make_config("ideal", num_rays=8).sensor.num_rays
     8
@@ -576,11 +584,10 @@ def make_config(preset: str = "default", robot: str = "dani", **overrides: Any) 
     per_group: dict[str, dict[str, Any]] = {g: {} for g in _GROUP_CLASSES}
     for name, value in values.items():
         if name not in FIELD_GROUP:
-            close = difflib.get_close_matches(name, FIELD_GROUP, n=1)
+            known = sorted({*FIELD_GROUP, "preset", "robot", *env_keywords})
+            close = difflib.get_close_matches(name, known, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ValueError(
-                f"unknown parameter {name!r}{hint}; allowed: {', '.join(sorted(FIELD_GROUP))}"
-            )
+            raise ValueError(f"unknown parameter {name!r}{hint}; allowed: {', '.join(known)}")
         per_group[FIELD_GROUP[name]][name] = value
     if values.get("fleet"):
         clash = sorted(set(FLEET_FIELDS) & set(overrides))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
 from dataclasses import replace
@@ -160,7 +161,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         task_args: dict[str, Any],
     ) -> None:
         check_scene_and_render_mode(scene, render_mode, self.metadata["render_modes"])
-        self.config: EnvConfig = make_config(preset, **overrides)
+        self.config: EnvConfig = make_config(preset, env_keywords=own_keywords(self), **overrides)
         self.task: Task = self._make_task(self.config, overrides)
         self._init_args = {"scene": scene, "preset": preset, **overrides, **task_args}
         self.scene_name = scene
@@ -477,6 +478,19 @@ def renderer_for(renderer: Any, mode: str, backend: str) -> Any:
     from diffdrive_env.rendering import Renderer
 
     return Renderer(mode, DiffDriveEnv.metadata["render_fps"], backend=backend)
+
+
+def own_keywords(env: object) -> tuple[str, ...]:
+    """The keyword names ``env``'s constructors take themselves (not as config overrides),
+    with ``gym.make``'s ``max_episode_steps``: what a misspelt keyword may have meant."""
+    names = {"max_episode_steps"}
+    for cls in type(env).__mro__:
+        init = cls.__dict__.get("__init__")
+        if init is not None:
+            for p in inspect.signature(init).parameters.values():
+                if p.name != "self" and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL):
+                    names.add(p.name)
+    return tuple(sorted(names))
 
 
 def check_scene_and_render_mode(scene: Any, render_mode: Any, render_modes: list[str]) -> None:

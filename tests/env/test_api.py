@@ -206,6 +206,8 @@ def test_step_before_reset_is_a_clear_error():
     "kwargs, match",
     [
         ({"frction": 0.5}, "unknown parameter 'frction'.*friction"),
+        ({"sceen": "paper"}, r"unknown parameter 'sceen' \(did you mean 'scene'\?\)"),
+        ({"pressett": "ideal"}, r"did you mean 'preset'\?\); allowed: .*preset, .*scene"),
         ({"friction": -1.0}, r"friction must be in \[0.01, .*\] or math.inf, got -1.0"),
         ({"friction": float("nan")}, "friction must be a number, got NaN"),
         ({"friction": "x"}, "friction must be a number, got 'x'"),

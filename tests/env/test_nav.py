@@ -158,6 +158,7 @@ def test_copy_and_pickle_mid_episode_continue_identically():
         ({"success_radius": "far"}, "success_radius must be a number"),
         ({"odometry_method": "kalman"}, "unknown odometry_method 'kalman'"),
         ({"frction": 0.4}, "unknown parameter 'frction'"),
+        ({"num_goal": 3}, r"unknown parameter 'num_goal' \(did you mean 'num_goals'\?\)"),
     ],
 )
 def test_bad_nav_arguments_name_the_problem(kwargs, match):
