@@ -234,8 +234,9 @@ LONG_ON_NARROW_TRACK = {
 
 def _peak_after(overrides: dict, first: tuple, then: tuple, periods: int = 10) -> tuple:
     """Drive ``first`` for ``periods`` control periods from rest in free space, then ``then``
-    for 20; returns the fastest wheel (× its command) and chassis (× the top speed) of the
-    second part, and whether anything touched."""
+    for 20; returns the fastest tyre surface and the fastest chassis of the second part, both
+    over the top speed (``max_wheel_speed`` x the larger actual radius), and whether anything
+    touched."""
     env = gym.make("DiffDrive-v0", scene="empty", max_episode_steps=None, **overrides)
     env.reset(seed=0, options={"start_pose": [0.0, 0.0, 0.0]})
     world = env.unwrapped.world
@@ -248,33 +249,30 @@ def _peak_after(overrides: dict, first: tuple, then: tuple, periods: int = 10) -
         for _ in range(n):
             robot.drive(cmd_l * top, cmd_r * top, h, 1)
             if period >= periods:
-                wheel = max(wheel, abs(robot.omega_l) / top, abs(robot.omega_r) / top)
+                tyre = max(abs(robot.omega_l) * robot.radius_l, abs(robot.omega_r) * robot.radius_r)
+                wheel = max(wheel, tyre / top_speed)
                 chassis = max(chassis, robot.chassis.velocity.length / top_speed)
     return wheel, chassis, world.contacts > 0 or world.space.shape_query(robot.shape) != []
 
 
 @pytest.mark.parametrize(
-    "name, overrides, spun, from_rest",
-    [
-        ("default", {}, (1.03, 1.08), (0.99, 1.02)),
-        ("long-on-narrow-track", LONG_ON_NARROW_TRACK, (1.3, 1.5), (1.05, 1.1)),
-    ],
+    "name, overrides, band",
+    [("default", {}, (1.03, 1.08)), ("long-on-narrow-track", LONG_ON_NARROW_TRACK, (1.3, 1.5))],
 )
-def test_a_spin_carries_a_wheel_past_its_command(name, overrides, spun, from_rest):
+def test_a_spin_carries_a_wheel_past_the_top_speed(name, overrides, band):
     """Spun in place at full command, then commanded straight at full: the spin's angular
-    momentum carries on while the motors brake it and drags the outer wheel past its command,
-    as on a real robot (docs/environments/diffdrive.md, Stability). From rest, the default
-    robot's wheels stay under 1.02 x; the long chassis on a narrow track, whose unequal wheels
-    turn it fast while commanded straight, overshoots from rest too. Bands around the measured
-    figures (``-s`` prints them), all under the command plus the spin's half (2 x); nothing
-    touches anything."""
+    momentum carries on while the motors brake it and drags the outer tyre past the top speed,
+    as on a real robot (docs/environments/diffdrive.md, Stability). From rest, no tyre and no
+    chassis passes 1.02 x the top speed. Bands around the measured figures (``-s`` prints
+    them), under the command plus the spin's half of the wheel speeds (2 x); nothing touches
+    anything."""
     wheel, chassis, touched = _peak_after(overrides, (-1.0, 1.0), (1.0, 1.0))
     rest, rest_chassis, rest_touched = _peak_after(overrides, (0.0, 0.0), (1.0, 1.0))
-    print(f"{name}: wheel {wheel:.3f} x its command after a spin, {rest:.3f} x from rest; "
-          f"chassis {chassis:.3f} and {rest_chassis:.3f} x the top speed")  # fmt: skip
+    print(f"{name}: tyre {wheel:.3f} x the top speed after a spin, {rest:.3f} x from rest; "
+          f"chassis {chassis:.3f} and {rest_chassis:.3f} x")  # fmt: skip
     assert not touched and not rest_touched
-    assert spun[0] < wheel < spun[1] and from_rest[0] < rest < from_rest[1]
-    assert max(chassis, rest_chassis) <= 1.02
+    assert band[0] < wheel < band[1] < 2.0
+    assert max(rest, chassis, rest_chassis) <= 1.02
 
 
 # Two robots an adversary's fuzz found gaining energy, accepted while the wheels' inertia at the
