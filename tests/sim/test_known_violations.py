@@ -6,7 +6,8 @@ passes (so fails the run) once a fix holds it, when it should leave this file.
 Full throttle from ``start`` in the empty arena until half a second after the first contact,
 measured substep by substep with ``physics_probe.drive_substeps``: the kinetic energy beyond
 the motors' work and the solver's relative precision (bound: 10^-4 J, the residual the page
-allows), or the overlap over the travel per physics step at top speed (bound: 1.5 x).
+allows), or the overlap over the travel per physics step at top speed (bound: 1.5 x). And
+spinning set-downs in a corner (``SPIN_CASES``), measured the same way.
 """
 
 from __future__ import annotations
@@ -16,7 +17,14 @@ import math
 import gymnasium as gym
 import pytest
 
-from tests.sim.physics_probe import drive_substeps
+from diffdrive_env.sim.scenes import ARENA_BOUNDS
+from tests.sim.physics_probe import (
+    SOLVER_PRECISION,
+    drive_substeps,
+    kinetic_energy,
+    overlap,
+    translate_robot,
+)
 
 # name: (bound broken, measured, start pose, overrides)
 CASES = {
@@ -172,3 +180,157 @@ def test_known_violation_holds_its_bound(name):
         assert max(rec.overlap) <= 1.5 * travel, (
             f"{max(rec.overlap) / travel:.2f} x (was {measured})"
         )
+
+
+# name: (measured, heading [rad], spin-up substeps, set-down reach (x the bounding radius from
+# both walls of the (+x, +y) corner), substeps after, overrides)
+SPIN_CASES = {
+    "115-spin": (
+        "43 J",
+        2.1117533600097875,
+        3500,
+        0.9136292810532398,
+        1921,
+        {
+            "mass": 200.0,
+            "friction": 71796.57249716521,
+            "wheel_radius": 0.01,
+            "chassis_length": 0.05,
+            "motor_time_constant": 1.3215509715626605,
+            "wheel_radius_error": (0.4999, 0.4999),
+            "track_width_error": 0.4999,
+            "wheel_inertia": 0.044994000155006,
+            "track_width": 0.02,
+            "motor_max_torque": 100.0,
+            "dt": 0.35701123524560185,
+            "substeps": 343,
+            "max_wheel_speed": 177.27099811216402,
+            "traction_model": "pivot",
+        },
+    ),
+    "258-spin": (
+        "0.884 J",
+        1.1691687002710895,
+        1002,
+        0.9292288937881792,
+        2000,
+        {
+            "mass": 22.939910861712,
+            "friction": 1000000.0,
+            "wheel_radius": 0.01,
+            "chassis_length": 0.06284971476805698,
+            "chassis_width": 0.06389766735126248,
+            "motor_time_constant": 0.001,
+            "wheel_radius_error": (-0.09589081382426062, -0.4999),
+            "track_width_error": 0.200449466505067,
+            "wheel_inertia": 0.0004236233177676705,
+            "track_width": 0.02,
+            "dt": 0.001,
+            "substeps": 1,
+            "max_wheel_speed": 553.0304941540666,
+        },
+    ),
+    "320-spin": (
+        "0.727 J",
+        1.0282219364108505,
+        4000,
+        1.0,
+        2327,
+        {
+            "friction": 1000000.0,
+            "wheel_radius": 0.2765810934833786,
+            "chassis_length": 0.05,
+            "chassis_width": 0.7892298755130656,
+            "track_width_error": -0.4999,
+            "motor_gain_error": (-0.4994001, -0.2664784136358751),
+            "wheel_inertia": 0.08572101418909568,
+            "track_width": 1.0,
+            "dt": 0.00859158814149183,
+            "substeps": 10,
+        },
+    ),
+    "305-spin": (
+        "0.165 J",
+        2.654185898039003,
+        4000,
+        0.9777348659212795,
+        2923,
+        {
+            "mass": 165.47823380904032,
+            "friction": 1000000.0,
+            "chassis_length": 0.05,
+            "chassis_width": 0.05,
+            "motor_time_constant": 10.0,
+            "wheel_radius_error": (0.4999, -0.055446780526350936),
+            "wheel_inertia": 0.36909125074056043,
+            "track_width": 0.04402166701171074,
+            "substeps": 13,
+            "traction_model": "pivot",
+        },
+    ),
+    "5-spin": (
+        "0.111 J",
+        2.889977691396627,
+        4000,
+        0.9830894819372611,
+        1667,
+        {
+            "mass": 10.981757446107844,
+            "friction": 6392.641899717451,
+            "wheel_radius": 0.01,
+            "chassis_length": 0.05,
+            "chassis_width": 0.05,
+            "motor_time_constant": 10.0,
+            "wheel_radius_error": (-0.4999, 0.06260600843294362),
+            "track_width_error": 0.44186654739905773,
+            "wheel_inertia": 0.0001395623635507085,
+            "track_width": 0.022629409579431145,
+            "dt": 0.0011995170404571663,
+            "substeps": 1,
+            "max_wheel_speed": 470.54124109213785,
+        },
+    ),
+}
+
+
+def _spun_into_the_corner(overrides, heading, spin_up, reach, substeps) -> float:
+    """Spun up in the open at full command (one physics step at a time), set down with its
+    velocities near the (+x, +y) corner (``reach`` x its bounding radius from both walls, moved
+    out by 2 % steps while it would overlap), spinning on: the largest energy gain of a
+    physics step after the set-down beyond the motors' work and the solver's precision [J]."""
+    env = gym.make("DiffDrive-v0", scene="empty", **overrides)
+    env.reset(seed=0, options={"start_pose": [0.0, 0.0, heading]})
+    world = env.unwrapped.world
+    robot, h, top = world.robot, world.substep_dt, world.robot.max_wheel_speed
+    for _ in range(spin_up):
+        robot.drive(-top, top, h, 1)
+    radius = env.unwrapped.config.robot.bounding_radius
+    wall = ARENA_BOUNDS[2]
+    while True:
+        x, y, _ = robot.pose
+        translate_robot(world, wall - reach * radius - x, wall - reach * radius - y)
+        if overlap(world) == 0 or reach >= 1.0:
+            break
+        reach = min(1.0, reach + 0.02)
+    assert overlap(world) == 0
+    gain = -math.inf
+    for _ in range(substeps):
+        before = kinetic_energy(robot)
+        speeds = [w.velocity.length for w in robot.wheels]
+        robot.drive(-top, top, h, 1)
+        work = sum(
+            m.impulse * max(v0, w.velocity.length)
+            for m, w, v0 in zip(robot.motors, robot.wheels, speeds)
+        )
+        gain = max(gain, kinetic_energy(robot) - before - work - SOLVER_PRECISION * before - 1e-9)
+    return gain
+
+
+@pytest.mark.xfail(
+    strict=True, raises=AssertionError, reason="a known violation (docs/environments/diffdrive.md)"
+)
+@pytest.mark.parametrize("name", list(SPIN_CASES))
+def test_known_spinning_set_down_adds_no_energy(name):
+    measured, heading, spin_up, reach, substeps, overrides = SPIN_CASES[name]
+    gain = _spun_into_the_corner(overrides, heading, spin_up, reach, substeps)
+    assert gain <= 1e-4, f"{gain:.3g} J (was {measured})"
