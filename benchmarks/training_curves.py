@@ -231,7 +231,8 @@ def curves(run_dirs: list[Path], robot: str = "default", episodes: int = 5) -> d
 def _panel(ax: Any, data: dict[str, Any], key: str, runs: list[dict[str, Any]]) -> None:
     s = data[key]
     steps = np.array(s["timesteps"]) / 1e6
-    ax.fill_between(steps, s["min"], s["max"], alpha=0.25, label=SPREAD)
+    if len(runs) > 1:  # one run has no spread to shade
+        ax.fill_between(steps, s["min"], s["max"], alpha=0.25, label=SPREAD)
     label = "one training seed" if len(runs) == 1 else f"mean of {len(runs)} training seeds"
     ax.plot(steps, s["mean"], "o-", ms=3, lw=2, label=label)
     ax.set_xlabel("timesteps (millions)")
@@ -264,8 +265,8 @@ def plot(data: dict[str, Any], path: str | Path) -> Any:
     )
     handles, labels = right.get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=9)
-    seeds = ", ".join(str(r["seed"]) for r in runs)
-    seeds = f"training seed{'s' if len(runs) > 1 else ''} {seeds}"
+    numbers = ", ".join(str(r["seed"]) for r in runs)
+    seeds = f"training seed{'s' if len(runs) > 1 else ''} {numbers}"
     fig.suptitle(f"PPO training, task {data['task']} ({seeds})", fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)

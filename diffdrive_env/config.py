@@ -480,7 +480,7 @@ def _more_substeps(needed: int) -> str:
     """The substeps advice of a physics step too coarse: ``needed``, where the range has it."""
     if needed <= SUBSTEPS_RANGE[1]:
         return f"raise substeps to at least {needed}, or "
-    return f"({needed} substeps would be needed, more than {SUBSTEPS_RANGE[1]}) "
+    return f"{needed} substeps would be needed, more than {SUBSTEPS_RANGE[1]}: "
 
 
 def corner_speed_factor(robot: RobotConfig) -> float:
@@ -553,14 +553,15 @@ def make_config(
     preset: str = "default",
     robot: str = "dani",
     *,
-    env_keywords: tuple[str, ...] = (),
+    _env_keywords: tuple[str, ...] = (),
     **overrides: Any,
 ) -> EnvConfig:
     """Build a validated ``EnvConfig`` from a preset name, a catalogue robot and flat keyword
     overrides. Precedence: the robot's values (``diffdrive_env.robots``), then the preset's,
     then the overrides (``robot="turtlebot3_burger", preset="ideal"`` is an ideal Burger).
-    ``env_keywords``: the caller's own keyword names (an env's ``scene``, ``render_mode``...),
-    offered beside the config's when an override is unknown, so that a misspelt one is named.
+    ``_env_keywords``: the calling env's own keyword names (``scene``, ``render_mode``...),
+    offered beside the config's when an override is unknown, so that a misspelt one is named
+    (the envs pass it; it is no config field).
 
     >>> make_config("ideal", num_rays=8).sensor.num_rays
     8
@@ -584,7 +585,7 @@ def make_config(
     per_group: dict[str, dict[str, Any]] = {g: {} for g in _GROUP_CLASSES}
     for name, value in values.items():
         if name not in FIELD_GROUP:
-            known = sorted({*FIELD_GROUP, "preset", "robot", *env_keywords})
+            known = sorted({*FIELD_GROUP, "preset", "robot", *_env_keywords})
             close = difflib.get_close_matches(name, known, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ValueError(f"unknown parameter {name!r}{hint}; allowed: {', '.join(known)}")

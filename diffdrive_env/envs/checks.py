@@ -54,7 +54,8 @@ def check_actions(action: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     string, bytes and object arrays (and lists holding any of them), and a scalar where an
     array is wanted (Gymnasium's vector envs cannot iterate over one: ``TypeError``). A wrong
     shape or a non-finite value is left to the caller (``ValueError``). ``what`` names the
-    argument and its layout in messages, e.g. ``"action (left, right)"``.
+    argument and its layout in messages, e.g. ``"action (left, right)"``. A Python int too
+    large for a float64 is a ``ValueError``.
     """
     allowed = f"allowed: real numbers (int or float) of shape {shape}"
     arr = action if isinstance(action, np.ndarray) else None
@@ -73,7 +74,7 @@ def check_actions(action: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
             except OverflowError:  # and beyond float64's range
                 raise ValueError(
                     f"{what} must be finite numbers, got {shown(action)}: an int beyond "
-                    f"float64's range (about ±1.8e308); {allowed}"
+                    f"float64's range (about 1.8e308 in size); {allowed}"
                 ) from None
     kind = arr.dtype.kind
     if kind not in REAL_KINDS:

@@ -161,7 +161,7 @@ class DiffDriveEnv(gym.Env[np.ndarray, np.ndarray]):
         task_args: dict[str, Any],
     ) -> None:
         check_scene_and_render_mode(scene, render_mode, self.metadata["render_modes"])
-        self.config: EnvConfig = make_config(preset, env_keywords=own_keywords(self), **overrides)
+        self.config: EnvConfig = make_config(preset, _env_keywords=own_keywords(self), **overrides)
         self.task: Task = self._make_task(self.config, overrides)
         self._init_args = {"scene": scene, "preset": preset, **overrides, **task_args}
         self.scene_name = scene

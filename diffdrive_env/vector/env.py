@@ -140,7 +140,7 @@ class DiffDriveVectorEnv(VectorEnv):
                 f"unknown autoreset_mode {autoreset_mode!r}; allowed: {[m.value for m in _MODES]}"
             ) from None
         check_scene_and_render_mode(scene, render_mode, self.metadata["render_modes"])
-        self.config: EnvConfig = make_config(preset, env_keywords=own_keywords(self), **overrides)
+        self.config: EnvConfig = make_config(preset, _env_keywords=own_keywords(self), **overrides)
         if self.config.sensor.sensor_kind != "fan":
             raise ValueError(
                 f"sensor_kind={self.config.sensor.sensor_kind!r}: the batched env casts the fan "

@@ -224,7 +224,7 @@ def test_step_before_reset_is_a_clear_error():
         ({"motor_max_torque": 1e4}, "motor_max_torque must be in"),
         ({"max_wheel_speed": 101.0, "substeps": 40}, "top speed of 5.05 m/s; at most 5 m/s"),
         ({"max_wheel_speed": 90.0}, "raise substeps to at least 16"),
-        ({"dt": 20.0, "substeps": 1000}, r"\(1047 substeps would be needed, more than 1000\)"),
+        ({"dt": 20.0, "substeps": 1000}, "1047 substeps would be needed, more than 1000: lower"),
         ({"track_width_error": 0.3}, r"track_width 0.2 x \(1 \+ track_width_error 0.3\) = 0.26"),
         ({"chassis_length": 5.0}, "chassis_length must be in"),
         ({"wheel_radius_error": (None, 0.0)}, "wheel_radius_error left must be a number"),

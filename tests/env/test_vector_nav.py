@@ -99,16 +99,18 @@ def test_autoreset_as_sync_vector_env(mode):
         assert ends >= 2 * num_envs and arrivals >= num_envs
 
 
+@pytest.mark.parametrize("num_envs", [1, 3])
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_an_episode_ended_by_its_last_arrival_leaves_no_arrival_in_the_reset_info(mode):
-    """An episode that ends with its last goal reached: with the same-step autoreset the
-    arrival goes into ``final_info`` and is gone from the step's info (its row is the reset's),
-    in the same keys and masks as SyncVectorEnv; one env bit for bit."""
+def test_an_episode_ended_by_its_last_arrival_leaves_no_arrival_in_the_reset_info(mode, num_envs):
+    """Episodes that end with their last goal reached: with the same-step autoreset the
+    arrival goes into ``final_info`` and is gone from the step's info (its row is the reset's,
+    zeroed and masked out where another env keeps the key), in the same keys, masks and
+    values as SyncVectorEnv; one env bit for bit, three to rounding (their rooms' frames)."""
     kwargs = dict(scene="empty", num_goals=1, arrival_tolerance=2.0, success_radius=2.0)
-    native = make_native(1, autoreset_mode=mode, **kwargs)
+    native = make_native(num_envs, autoreset_mode=mode, **kwargs)
     sync = gym.make_vec(
         "DiffDriveNav-v0",
-        num_envs=1,
+        num_envs=num_envs,
         vectorization_mode="sync",
         vector_kwargs={"autoreset_mode": mode},
         **kwargs,
@@ -116,13 +118,15 @@ def test_an_episode_ended_by_its_last_arrival_leaves_no_arrival_in_the_reset_inf
     native.reset(seed=1)
     sync.reset(seed=1)
     ends = 0
-    for t in range(80):
-        step_n, step_s = native.step(np.full((1, 2), 0.5)), sync.step(np.full((1, 2), 0.5))
-        assert_same(step_n[4], step_s[4], f"info {t}")
-        ends += bool(step_s[2][0])
-        if step_s[2][0] and mode == AutoresetMode.SAME_STEP:
+    actions = np.full((num_envs, 2), 0.5)
+    actions[1:, 0] = 0.45  # the others arrive at other steps
+    for t in range(130):
+        step_n, step_s = native.step(actions), sync.step(actions)
+        assert_same(step_n[4], step_s[4], f"info {t}", num_envs == 1, atol=1e-6)
+        ends += int(step_s[2].sum())
+        if step_s[2].all() and mode == AutoresetMode.SAME_STEP:
             assert "arrival" not in step_n[4] and "arrival" in step_n[4]["final_info"]
-    assert ends >= 2
+    assert ends >= num_envs + 1
 
 
 @pytest.mark.parametrize(

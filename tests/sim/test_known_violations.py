@@ -173,7 +173,8 @@ def test_known_violation_holds_its_bound(name):
     world = env.unwrapped.world
     robot = world.robot
     travel = robot.max_wheel_speed * max(robot.radius_l, robot.radius_r) * world.substep_dt
-    assert any(rec.in_contact)
+    if not any(rec.in_contact):  # a precondition, not the bound: never an expected failure
+        pytest.fail(f"{name} no longer reaches the wall")
     if kind == "energy":
         assert max(rec.energy_gain) <= 1e-4, f"{max(rec.energy_gain):.3g} J (was {measured})"
     else:
@@ -312,7 +313,8 @@ def _spun_into_the_corner(overrides, heading, spin_up, reach, substeps) -> float
         if overlap(world) == 0 or reach >= 1.0:
             break
         reach = min(1.0, reach + 0.02)
-    assert overlap(world) == 0
+    if overlap(world) > 0:  # a precondition, not the bound: never an expected failure
+        pytest.fail("the set-down overlaps the walls")
     gain = -math.inf
     for _ in range(substeps):
         before = kinetic_energy(robot)

@@ -212,7 +212,7 @@ def test_fuzzed_commands_stay_finite_bounded_and_inside(name, scene):
 
 
 # A long heavy chassis on a narrow track with rigid tyres: its motors have almost no lever on a
-# spin (an adversary's fuzz found it; the stall force is at the accepted limit).
+# spin (the stall force is at the accepted limit).
 LONG_ON_NARROW_TRACK = {
     "mass": 7.663197,
     "friction": 1e6,
@@ -236,7 +236,7 @@ def _peak_after(overrides: dict, first: tuple, then: tuple, periods: int = 10) -
     """Drive ``first`` for ``periods`` control periods from rest in free space, then ``then``
     for 20; returns the fastest tyre surface and the fastest chassis of the second part, both
     over the top speed (``max_wheel_speed`` x the larger actual radius), and whether anything
-    touched."""
+    touched in any physics step."""
     env = gym.make("DiffDrive-v0", scene="empty", max_episode_steps=None, **overrides)
     env.reset(seed=0, options={"start_pose": [0.0, 0.0, 0.0]})
     world = env.unwrapped.world
@@ -244,15 +244,17 @@ def _peak_after(overrides: dict, first: tuple, then: tuple, periods: int = 10) -
     top = robot.max_wheel_speed
     top_speed = top * max(robot.radius_l, robot.radius_r)
     wheel = chassis = 0.0
+    touched = False
     for period in range(periods + 20):
         cmd_l, cmd_r = first if period < periods else then
         for _ in range(n):
             robot.drive(cmd_l * top, cmd_r * top, h, 1)
+            touched = touched or world.contacts > 0 or bool(world.space.shape_query(robot.shape))
             if period >= periods:
                 tyre = max(abs(robot.omega_l) * robot.radius_l, abs(robot.omega_r) * robot.radius_r)
                 wheel = max(wheel, tyre / top_speed)
                 chassis = max(chassis, robot.chassis.velocity.length / top_speed)
-    return wheel, chassis, world.contacts > 0 or world.space.shape_query(robot.shape) != []
+    return wheel, chassis, touched
 
 
 @pytest.mark.parametrize(
@@ -271,13 +273,13 @@ def test_a_spin_carries_a_wheel_past_the_top_speed(name, overrides, band):
     print(f"{name}: tyre {wheel:.3f} x the top speed after a spin, {rest:.3f} x from rest; "
           f"chassis {chassis:.3f} and {rest_chassis:.3f} x")  # fmt: skip
     assert not touched and not rest_touched
-    assert band[0] < wheel < band[1] < 2.0
+    assert band[0] < wheel < band[1]
     assert max(rest, chassis, rest_chassis) <= 1.02
 
 
-# Two robots an adversary's fuzz found gaining energy, accepted while the wheels' inertia at the
-# tyre was checked with the nominal radius: with the actual radii the left wheel of the first is
-# 3.1 x the chassis mass at the tyre (a jammed wall contact gained 0.46 J), of the second 0.048 x.
+# Two robots whose radius errors put a wheel outside the accepted inertia at its actual tyre:
+# the left wheel of the first at 3.1 x the chassis mass (jammed into a wall it gained energy),
+# of the second at 0.048 x (reversing against a wall it gained energy).
 JAMMED_LIGHT_FAST = {
     "mass": 0.5,
     "friction": 1e6,
@@ -337,15 +339,18 @@ def test_the_fuzzed_energy_cases_at_the_accepted_wheel_limits_stay_within_the_re
     """The two robots above with wheels moved to the accepted end (1.0 and 0.1 x the mass at
     the actual tyre): the jammed drive at full throttle into the -x wall gains nothing; the
     reversing one (full forward and back every period, against the +x wall) leaves at most
-    the residual of the iterative solve at the lightest wheels, 10^-4 J (measured 80 uJ, 3.6 x
-    10^-5 of the kinetic energy: docs/environments/diffdrive.md, Solver residual)."""
+    the residual of the iterative solve at the lightest wheels, 10^-4 J (measured 80 uJ:
+    docs/environments/diffdrive.md, Solver residual). Both touch the wall."""
     env = gym.make("DiffDrive-v0", scene="empty", **_at_ratio(JAMMED_LIGHT_FAST, 1.0, 0))
     start = (-2.8422623702642533, -0.613580237829985, 0.0)
-    jammed = max(drive_substeps(env, [(1, 1)] * 20, start=start).energy_gain)
+    jammed_rec = drive_substeps(env, [(1, 1)] * 20, start=start)
+    jammed = max(jammed_rec.energy_gain)
     env = gym.make("DiffDrive-v0", scene="empty", **_at_ratio(REVERSING_LIGHT_WHEELS, 0.1, 0))
     commands = [(1, 1) if k % 2 == 0 else (-1, -1) for k in range(20)]
-    reversing = max(drive_substeps(env, commands, start=(2.86003, 0.0, -0.47333)).energy_gain)
+    reversing_rec = drive_substeps(env, commands, start=(2.86003, 0.0, -0.47333))
+    reversing = max(reversing_rec.energy_gain)
     print(f"gains beyond the motors' work and the relative precision: jammed {jammed:.3g} J, "
           f"reversing {reversing:.3g} J")  # fmt: skip
+    assert any(jammed_rec.in_contact) and any(reversing_rec.in_contact)
     assert jammed <= 0.0
     assert reversing <= 1e-4
