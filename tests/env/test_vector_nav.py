@@ -20,6 +20,17 @@ def make_native(num_envs: int, **kwargs) -> gym.vector.VectorEnv:
     )
 
 
+def make_sync(num_envs: int, mode: AutoresetMode, **kwargs) -> gym.vector.VectorEnv:
+    """Gymnasium's SyncVectorEnv of single nav envs, the reference the native env matches."""
+    return gym.make_vec(
+        "DiffDriveNav-v0",
+        num_envs=num_envs,
+        vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": mode},
+        **kwargs,
+    )
+
+
 def test_make_vec_is_native_with_the_registered_limit():
     venv = make_native(3)
     assert isinstance(venv.unwrapped, DiffDriveNavVectorEnv)
@@ -75,13 +86,7 @@ def test_autoreset_as_sync_vector_env(mode):
     for num_envs, exact in ((1, True), (3, False)):
         kwargs = dict(num_goals=2, arrival_tolerance=0.5, max_episode_steps=120)
         native = make_native(num_envs, autoreset_mode=mode, **kwargs)
-        sync = gym.make_vec(
-            "DiffDriveNav-v0",
-            num_envs=num_envs,
-            vectorization_mode="sync",
-            vector_kwargs={"autoreset_mode": mode},
-            **kwargs,
-        )
+        sync = make_sync(num_envs, mode, **kwargs)
         pilot_n, pilot_s = GoToGoal(), GoToGoal()
         on, info_n = native.reset(seed=3)
         os_, info_s = sync.reset(seed=3)
@@ -108,13 +113,7 @@ def test_an_episode_ended_by_its_last_arrival_leaves_no_arrival_in_the_reset_inf
     values as SyncVectorEnv; one env bit for bit, three to rounding (their rooms' frames)."""
     kwargs = dict(scene="empty", num_goals=1, arrival_tolerance=2.0, success_radius=2.0)
     native = make_native(num_envs, autoreset_mode=mode, **kwargs)
-    sync = gym.make_vec(
-        "DiffDriveNav-v0",
-        num_envs=num_envs,
-        vectorization_mode="sync",
-        vector_kwargs={"autoreset_mode": mode},
-        **kwargs,
-    )
+    sync = make_sync(num_envs, mode, **kwargs)
     native.reset(seed=1)
     sync.reset(seed=1)
     ends = 0
